@@ -1,0 +1,115 @@
+"""Design data of a catenary section (what a catenary designer specifies).
+
+Plain frozen dataclasses; reading and range-checking of scenario files lives in
+``scenarios.scenario`` so that every allowed range is stated in one place.
+Lengths in m, masses in kg, forces in N, stiffnesses in N/m.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Optional
+
+DropperLaw = Literal["continuous", "paper"]
+
+
+@dataclass(frozen=True)
+class Wire:
+    """A tensioned wire: linear mass [kg/m], tension [N], axial EA [N], bending EI [N m²]."""
+    linear_mass: float
+    tension: float
+    axial_stiffness: float = 0.0
+    bending_stiffness: float = 0.0
+
+
+@dataclass(frozen=True)
+class Droppers:
+    """Dropper properties, identical for all droppers (as in the paper).
+
+    ``stiffness`` is the tensile k; a slack dropper keeps ``kappa * k`` (eq. (1)).
+    The dropper's own mass is lumped half at each clamp in the dynamics.
+    """
+    stiffness: float = 100e3
+    kappa: float = 0.01
+    law: DropperLaw = "continuous"
+    mass: float = 0.0
+    clamp_mass_messenger: float = 0.0
+    clamp_mass_contact: float = 0.0
+
+
+@dataclass(frozen=True)
+class SteadyArm:
+    """Registration (steady) arm at each interior support: lumped mass on the contact wire
+    and a vertical spring to the mast.
+
+    A steady arm registers the wire sideways; hinged at the mast it carries no vertical
+    static load of its own (``holds_design_height = False``): its weight hangs on the contact
+    wire, which then sags a little at the support between the two neighbouring droppers.
+    With ``holds_design_height = True`` the arm is preloaded to hold the wire at its design
+    height 0 there (a support point of the contact-wire statics)."""
+    mass: float
+    stiffness: float
+    holds_design_height: bool = False
+
+
+@dataclass(frozen=True)
+class MessengerSupport:
+    """Messenger support at each interior mast: rigid (stiffness None) or a vertical spring.
+    The messenger slides on it horizontally, so the tension is common to all spans."""
+    stiffness: Optional[float] = None
+
+
+@dataclass(frozen=True)
+class Damping:
+    """Rayleigh damping C = alpha M + beta K per wire, fitted to the damping ratios at the
+    two frequencies of ``band_hz``."""
+    messenger_ratio: float = 0.005
+    contact_ratio: float = 0.005
+    band_hz: tuple[float, float] = (1.0, 20.0)
+
+
+@dataclass(frozen=True)
+class CatenaryDesign:
+    """One tensioning section: spans between masts, anchored at both ends.
+
+    ``dropper_positions[i]`` are the dropper abscissae in span i measured from the span's
+    left support; ``contact_presag[i]`` the contact-wire pre-sag (downward, m) at each of
+    those droppers.  The contact wire is at its design height 0 at every support, the
+    messenger at ``encumbrance``.
+    """
+    span_lengths: tuple[float, ...]
+    encumbrance: float
+    dropper_positions: tuple[tuple[float, ...], ...]
+    contact_presag: tuple[tuple[float, ...], ...]
+    messenger: Wire
+    contact_wire: Wire
+    droppers: Droppers
+    steady_arm: SteadyArm
+    messenger_support: MessengerSupport = field(default_factory=MessengerSupport)
+    damping: Damping = field(default_factory=Damping)
+    element_length: float = 0.5
+    gravity: float = 9.81
+    messenger_ea_coupling: bool = True
+    local_deflection: bool = True      # exact string deflection under the contact point
+
+    @property
+    def n_spans(self) -> int:
+        return len(self.span_lengths)
+
+    @property
+    def length(self) -> float:
+        return float(sum(self.span_lengths))
+
+    def support_positions(self) -> list[float]:
+        """Abscissae of all masts, section ends included."""
+        xs = [0.0]
+        for L in self.span_lengths:
+            xs.append(xs[-1] + L)
+        return xs
+
+    def span_of(self, x: float) -> int:
+        """0-based index of the span containing x."""
+        xs = self.support_positions()
+        for i in range(self.n_spans):
+            if x <= xs[i + 1] + 1e-12:
+                return i
+        return self.n_spans - 1

@@ -1,0 +1,194 @@
+"""From a design and its static state to the discretised dynamic system.
+
+Finite string/cable elements were chosen over Ritz functions: the dropper clamps, masts and
+the moving contact point are concentrated forces, which linear elements with nodes at the
+clamps represent exactly, while a global Ritz basis would need many terms to resolve the
+dropper kinks and would give dense matrices.  With interleaved DOFs all matrices are banded
+(half-bandwidth 2; 4 with contact-wire bending), so a step costs O(N).
+
+Displacements are measured from the static state (``statics.form_find``), upward positive.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import banded
+from .design import CatenaryDesign
+from .statics import StaticState, form_find
+from .wires import bending_matrix, string_matrices
+
+
+@dataclass(frozen=True)
+class CatenarySystem:
+    design: CatenaryDesign
+    statics: StaticState
+    M: np.ndarray               # lower band storage
+    C: np.ndarray
+    K: np.ndarray               # wires + droppers at tensile k + steady arms + support springs
+    ea_coefficient: float       # EA / L_e of the whole (sliding) messenger
+    ea_vector: np.ndarray       # g_i = ∫ y' φ_i' dx over the messenger
+    dropper_dof_m: np.ndarray
+    dropper_dof_c: np.ndarray
+    dropper_k: np.ndarray
+    dropper_R0: np.ndarray
+    dropper_x: np.ndarray
+    wire_x: np.ndarray          # contact-wire node abscissae
+    wire_dof: np.ndarray        # their DOF, -1 where anchored
+    support_x: np.ndarray       # interior masts
+    support_dof_c: np.ndarray   # steady-arm (contact-wire) DOF
+    support_dof_m: np.ndarray   # messenger DOF, -1 where the support is rigid
+    messenger_dof: np.ndarray   # per node, -1 where fixed
+    contact_tension: float      # for the local deflection under a point load (0: none)
+
+    @property
+    def n_dof(self) -> int:
+        return self.M.shape[1]
+
+    @property
+    def bandwidth(self) -> int:
+        return self.M.shape[0] - 1
+
+    @property
+    def dropper_delta_s(self) -> np.ndarray:
+        """Relative displacement at which each dropper goes slack (dynamic compression = R0)."""
+        return -self.dropper_R0 / self.dropper_k
+
+    def wire_interpolation(self, x: float):
+        """(dofs, weights) of the contact-wire displacement at abscissa x (linear element)."""
+        xs = self.wire_x
+        if not (xs[0] <= x <= xs[-1]):
+            raise ValueError(f"position {x!r} m is outside the section [{xs[0]}, {xs[-1]}] m")
+        e = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
+        t = (x - xs[e]) / (xs[e + 1] - xs[e])
+        return (int(self.wire_dof[e]), int(self.wire_dof[e + 1])), (1.0 - t, t)
+
+    def local_compliance(self, x: float) -> float:
+        """Deflection per unit force under a point load at x, beyond the nodal interpolation.
+
+        A linear string element loaded at an inner point deflects there by F·a·b/(T·l)
+        (a, b: distances to its nodes), which the nodal solution misses; adding it makes
+        the static wire displacement under the pantograph exact for any mesh, so the
+        contact stiffness seen by the pantograph no longer varies as it crosses elements.
+        """
+        if self.contact_tension <= 0.0:
+            return 0.0
+        xs = self.wire_x
+        e = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
+        a, b = x - xs[e], xs[e + 1] - x
+        return a * b / (self.contact_tension * (a + b))
+
+    def wire_vector(self, x: float) -> np.ndarray:
+        """N(x): nodal load vector of a unit upward force at x on the contact wire."""
+        v = np.zeros(self.n_dof)
+        for d, w in zip(*self.wire_interpolation(x)):
+            if d >= 0:
+                v[d] += w
+        return v
+
+
+def _rayleigh(ratio: float, band_hz: tuple[float, float]) -> tuple[float, float]:
+    w1, w2 = 2 * np.pi * band_hz[0], 2 * np.pi * band_hz[1]
+    return 2 * ratio * w1 * w2 / (w1 + w2), 2 * ratio / (w1 + w2)
+
+
+def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> CatenarySystem:
+    st = statics or form_find(design)
+    mesh = st.mesh
+    n = mesh.n_nodes
+    x = mesh.x
+    interior = mesh.support_nodes[1:-1]
+    rigid = design.messenger_support.stiffness is None
+
+    # DOF numbering: per node messenger then contact wire, skipping fixed ones.
+    m_fixed = np.zeros(n, bool)
+    m_fixed[mesh.support_nodes[[0, -1]]] = True
+    if rigid:
+        m_fixed[interior] = True
+    c_fixed = np.zeros(n, bool)
+    c_fixed[mesh.support_nodes[[0, -1]]] = True
+    dof_m = -np.ones(n, int)
+    dof_c = -np.ones(n, int)
+    k = 0
+    for i in range(n):
+        if not m_fixed[i]:
+            dof_m[i] = k; k += 1
+        if not c_fixed[i]:
+            dof_c[i] = k; k += 1
+    N = k
+
+    rows, cols, kvals, mvals, cvals = [], [], [], [], []
+
+    def add(dmap, r, c, kv=None, mv=None, cv=None):
+        dr, dc = dmap[r], dmap[c]
+        ok = (dr >= 0) & (dc >= 0)
+        rows.append(dr[ok]); cols.append(dc[ok])
+        z = np.zeros(int(ok.sum()))
+        kvals.append(kv[ok] if kv is not None else z)
+        mvals.append(mv[ok] if mv is not None else z)
+        cvals.append(cv[ok] if cv is not None else z)
+
+    dmp = design.damping
+    # messenger: string at its tension (common to all spans: it slides on the supports)
+    mw = design.messenger
+    r, c, kv, mv = string_matrices(x, mw.linear_mass, mw.tension)
+    al, be = _rayleigh(dmp.messenger_ratio, dmp.band_hz)
+    add(dof_m, r, c, kv, mv, al * mv + be * kv)
+    # contact wire: string (+ bending)
+    cw = design.contact_wire
+    r, c, kv, mv = string_matrices(x, cw.linear_mass, cw.tension)
+    al_c, be_c = _rayleigh(dmp.contact_ratio, dmp.band_hz)
+    add(dof_c, r, c, kv, mv, al_c * mv + be_c * kv)
+    rb, cb, kb = bending_matrix(x, cw.bending_stiffness)
+    if kb.size:
+        add(dof_c, rb, cb, kb, None, be_c * kb)
+
+    # lumped masses (damped with the wire they sit on) and point springs
+    dr_ = design.droppers
+    dn = mesh.dropper_nodes
+    add(dof_m, dn, dn, None, np.full(len(dn), dr_.clamp_mass_messenger + dr_.mass / 2),
+        al * np.full(len(dn), dr_.clamp_mass_messenger + dr_.mass / 2))
+    add(dof_c, dn, dn, None, np.full(len(dn), dr_.clamp_mass_contact + dr_.mass / 2),
+        al_c * np.full(len(dn), dr_.clamp_mass_contact + dr_.mass / 2))
+    sa = design.steady_arm
+    add(dof_c, interior, interior, np.full(len(interior), sa.stiffness),
+        np.full(len(interior), sa.mass), al_c * np.full(len(interior), sa.mass))
+    if not rigid:
+        add(dof_m, interior, interior, np.full(len(interior), design.messenger_support.stiffness))
+
+    # droppers: k (e_m − e_c)(e_m − e_c)ᵀ
+    ddm, ddc = dof_m[dn], dof_c[dn]
+    kd = np.full(len(dn), dr_.stiffness)
+    rows += [ddm, ddc, ddm, ddc]; cols += [ddm, ddc, ddc, ddm]
+    kvals += [kd, kd, -kd, -kd]
+    z = np.zeros(len(dn))
+    mvals += [z] * 4; cvals += [z] * 4
+
+    R = np.concatenate(rows); Cc = np.concatenate(cols)
+    def band(vals):
+        return banded.from_sparse(sp.coo_matrix((np.concatenate(vals), (R, Cc)), shape=(N, N)))
+    Kb, Mb, Cb = band(kvals), band(mvals), band(cvals)
+    b = max(Kb.shape[0], Mb.shape[0], Cb.shape[0]) - 1
+    Kb, Mb, Cb = banded.pad(Kb, b), banded.pad(Mb, b), banded.pad(Cb, b)
+
+    # messenger EA coupling (Irvine's linear cable theory): h = EA/L_e ∫ y' w' dx
+    ym = st.messenger_height
+    slope = np.diff(ym) / np.diff(x)
+    g_node = np.zeros(n)
+    g_node[:-1] -= slope
+    g_node[1:] += slope
+    g = np.zeros(N)
+    free = dof_m >= 0
+    g[dof_m[free]] = g_node[free]
+    Le = float(np.sum(np.diff(x) * (1 + slope ** 2) ** 1.5))
+    c_ea = mw.axial_stiffness / Le if (design.messenger_ea_coupling and mw.axial_stiffness > 0) else 0.0
+
+    return CatenarySystem(
+        design=design, statics=st, M=Mb, C=Cb, K=Kb, ea_coefficient=c_ea, ea_vector=g,
+        dropper_dof_m=ddm, dropper_dof_c=ddc, dropper_k=kd, dropper_R0=st.dropper_force.copy(),
+        dropper_x=st.dropper_x.copy(), wire_x=x.copy(), wire_dof=dof_c.copy(),
+        support_x=x[interior].copy(), support_dof_c=dof_c[interior].copy(),
+        support_dof_m=dof_m[interior].copy(), messenger_dof=dof_m.copy(),
+        contact_tension=cw.tension if design.local_deflection else 0.0)

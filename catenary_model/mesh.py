@@ -1,0 +1,69 @@
+"""Finite-element mesh along the section: one set of nodes shared by both wires.
+
+Nodes sit at every mast and every dropper clamp (where concentrated forces act), and each
+interval between them is split into equal elements no longer than ``element_length``.
+Sharing the abscissae lets the messenger and contact-wire DOFs be interleaved, which keeps
+the assembled matrices banded (half-bandwidth 2, or 4 with contact-wire bending).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .design import CatenaryDesign
+
+
+@dataclass(frozen=True)
+class Mesh:
+    x: np.ndarray                 # node abscissae, ascending
+    support_nodes: np.ndarray     # node index of every mast (section ends included)
+    dropper_nodes: np.ndarray     # node index of every dropper, in order along the section
+    dropper_span: np.ndarray      # span index of every dropper
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.x)
+
+    @property
+    def element_lengths(self) -> np.ndarray:
+        return np.diff(self.x)
+
+
+def build_mesh(design: CatenaryDesign) -> Mesh:
+    supports = design.support_positions()
+    key_points = []          # (x, kind, index)
+    for s, xs in enumerate(supports):
+        key_points.append((xs, "support", s))
+    d = 0
+    dropper_span = []
+    for i, positions in enumerate(design.dropper_positions):
+        for p in positions:
+            key_points.append((supports[i] + p, "dropper", d))
+            dropper_span.append(i)
+            d += 1
+    key_points.sort(key=lambda k: k[0])
+    x = [key_points[0][0]]
+    kinds = [key_points[0]]
+    for xp, kind, idx in key_points[1:]:
+        gap = xp - x[-1]
+        if gap <= 1e-9:
+            raise ValueError(f"two key points coincide at x = {xp:.6g} m (dropper on a support?)")
+        n = max(1, math.ceil(gap / design.element_length - 1e-9))
+        base = x[-1]
+        for k in range(1, n):
+            x.append(base + gap * k / n)
+        x.append(xp)
+        kinds.append((xp, kind, idx))
+    xarr = np.asarray(x, dtype=float)
+    support_nodes = np.zeros(len(supports), dtype=int)
+    dropper_nodes = np.zeros(d, dtype=int)
+    for xp, kind, idx in kinds:
+        node = int(np.argmin(np.abs(xarr - xp)))
+        if kind == "support":
+            support_nodes[idx] = node
+        else:
+            dropper_nodes[idx] = node
+    return Mesh(x=xarr, support_nodes=support_nodes, dropper_nodes=dropper_nodes,
+                dropper_span=np.asarray(dropper_span, dtype=int))

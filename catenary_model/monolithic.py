@@ -1,0 +1,209 @@
+"""Monolithic pantograph–catenary simulation: catenary and pantographs in one Newmark step.
+
+Each step, for the current dropper state (MI or MK iteration, ``solver.solve_step``), the
+catenary response is ``u = u0 + A F`` (A: responses to unit forces at the contact points)
+and each pantograph's head is ``z_J = p_J − w_J F_J``.  The unilateral contact
+``F_J = max(0, F_static + k_s (z_J − N_Jᵀu) + c_s (ż_J − N_Jᵀu̇))`` is then a small linear
+complementarity problem in the P contact forces, solved exactly by an active-set loop.
+So the coupling is exact (no splitting error) and the pantograph DOFs never enter the
+banded catenary matrix.
+
+The simulation starts from the static equilibrium with the pantographs on the section
+pressing (droppers may already be slack there), so the only start-up transient is the
+pantograph beginning to move; a pantograph that is not yet on the section waits in its
+reference equilibrium and enters at the anchored end, where the wire cannot move.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pantograph_model.design import PantographDesign
+from pantograph_model.model import matrices as pantograph_matrices
+
+from .discretise import CatenarySystem
+from .newmark import NewmarkCoefficients, coefficients, static_coefficients, update
+from .solver import CatenaryIntegrator, SolverError, SolverOptions, solve_step
+
+
+@dataclass(frozen=True)
+class PantographRun:
+    """A pantograph on the line: x(t) = x0 + speed·t (x0 < 0: it enters later)."""
+    design: PantographDesign
+    x0: float
+    speed: float
+
+
+@dataclass
+class SimulationResult:
+    t: np.ndarray                  # [s]
+    x: np.ndarray                  # (P, nt) pantograph positions [m]
+    force: np.ndarray              # (P, nt) raw contact force [N]; NaN off the section
+    z_head: np.ndarray             # (P, nt) head displacement from its reference [m]
+    z_wire: np.ndarray             # (P, nt) contact-wire displacement at the head [m]
+    uplift: np.ndarray             # (S, nt) contact-wire displacement at interior supports [m]
+    iterations: np.ndarray         # (nt,) dropper iterations per step (0 at t = 0)
+    slack_count: np.ndarray        # (nt,) slack droppers after the step
+    wall_time: float
+    options: SolverOptions
+    system: CatenarySystem
+    pantographs: tuple[PantographRun, ...]
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def mean_iterations(self) -> float:
+        return float(np.mean(self.iterations[1:])) if len(self.iterations) > 1 else 0.0
+
+
+def _contact_lcp(g0: np.ndarray, Kw: np.ndarray) -> np.ndarray:
+    """F ≥ 0 with F_J = max(0, g_J(F)), g(F) = g0 − Kw F (Kw: contact stiffness × compliance)."""
+    P = len(g0)
+    active = g0 > 0.0
+    for _ in range(2 ** P + 4):
+        F = np.zeros(P)
+        if active.any():
+            idx = np.flatnonzero(active)
+            F[idx] = np.linalg.solve(np.eye(len(idx)) + Kw[np.ix_(idx, idx)], g0[idx])
+        g = g0 - Kw @ F
+        new = np.where(active, F > 0.0, g > 0.0)
+        if np.array_equal(new, active):
+            return np.maximum(F, 0.0)
+        active = new
+    raise SolverError("contact active set did not settle")
+
+
+class _Pantographs:
+    """Newmark state of all pantographs (dense, a few DOFs each)."""
+
+    def __init__(self, runs):
+        self.runs = runs
+        self.mats = [pantograph_matrices(r.design) for r in runs]
+        self.z = [np.zeros(len(r.design.masses)) for r in runs]
+        self.v = [np.zeros_like(z) for z in self.z]
+        self.a = [np.zeros_like(z) for z in self.z]
+        self._inv = {}
+
+    def inverse(self, J, c: NewmarkCoefficients):
+        key = (J, c.a0, c.a1)
+        if key not in self._inv:
+            M, C, K = self.mats[J]
+            self._inv[key] = np.linalg.inv(c.a0 * M + c.a1 * C + K)
+        return self._inv[key]
+
+    def prediction(self, J, c: NewmarkCoefficients):
+        """(z without contact force, z per unit contact force) for the step."""
+        d = self.runs[J].design
+        M, C, K = self.mats[J]
+        r = (M @ (c.a0 * self.z[J] + c.a2 * self.v[J] + c.a3 * self.a[J])
+             + C @ (c.a1 * self.z[J] + c.a4 * self.v[J] + c.a5 * self.a[J]))
+        r[0] += d.static_force + d.aero_coefficient * self.runs[J].speed ** 2
+        Si = self.inverse(J, c)
+        return Si @ r, -Si[:, 0]   # the contact force acts downward on the head (DOF 0)
+
+    def reset(self, J):
+        self.z[J][:] = 0.0; self.v[J][:] = 0.0; self.a[J][:] = 0.0
+
+
+def simulate(system: CatenarySystem, pantographs, options: SolverOptions = SolverOptions(),
+             t_end: float | None = None, extra_time: float = 0.0, progress=None) -> SimulationResult:
+    """Run the pantographs over the section.  Default end: the last pantograph reaches the
+    end of the section; ``extra_time`` adds free vibration after that."""
+    runs = tuple(pantographs)
+    P = len(runs)
+    x_lo, x_hi = float(system.wire_x[0]), float(system.wire_x[-1])
+    if t_end is None:
+        t_end = max((x_hi - r.x0) / r.speed for r in runs) + extra_time
+    h = options.h
+    nt = int(round(t_end / h)) + 1
+    cat = CatenaryIntegrator(system, options)
+    pan = _Pantographs(runs)
+
+    out_F = np.full((P, nt), np.nan)
+    out_zh = np.zeros((P, nt))
+    out_zw = np.full((P, nt), np.nan)
+    out_x = np.zeros((P, nt))
+    uplift = np.zeros((len(system.support_x), nt))
+    iters = np.zeros(nt, int)
+    slack_n = np.zeros(nt, int)
+
+    def coupled(c: NewmarkCoefficients, t: float, rhs: np.ndarray, opts: SolverOptions):
+        xs = np.array([r.x0 + r.speed * t for r in runs])
+        on = [J for J in range(P) if x_lo <= xs[J] < x_hi]
+        for J in range(P):
+            if J not in on:
+                pan.reset(J)
+        if not on:
+            q, info = solve_step(cat.factors(c), opts, rhs)
+            return q, info, xs, on, {}
+        Nmat = np.column_stack([system.wire_vector(xs[J]) for J in on])
+        preds = {J: pan.prediction(J, c) for J in on}
+        ks = np.array([runs[J].design.contact_stiffness for J in on])
+        cs = np.array([runs[J].design.contact_damping for J in on])
+        keff = ks + c.a1 * cs
+        Fs = np.array([runs[J].design.static_force for J in on])
+        p = np.array([preds[J][0][0] for J in on])
+        wp = np.array([-preds[J][1][0] for J in on])       # head compliance (> 0)
+        cb = np.array([system.local_compliance(xs[J]) for J in on])
+        # history part of the relative velocity for contact damping
+        w_n = Nmat.T @ cat.q; wv_n = Nmat.T @ cat.v; wa_n = Nmat.T @ cat.a
+        zh_n = np.array([pan.z[J][0] for J in on]); vh_n = np.array([pan.v[J][0] for J in on])
+        ah_n = np.array([pan.a[J][0] for J in on])
+        hist = -c.a1 * (zh_n - w_n) - c.a4 * (vh_n - wv_n) - c.a5 * (ah_n - wa_n)
+
+        def interface(u0, A):
+            w0 = Nmat.T @ u0
+            G = Nmat.T @ A
+            g0 = Fs + keff * (p - w0) + cs * hist
+            Kw = keff[:, None] * (np.diag(wp + cb) + G)
+            return _contact_lcp(g0, Kw)
+
+        q, info = solve_step(cat.factors(c), opts, rhs, Nmat, interface)
+        return q, info, xs, on, {J: (preds[J], info.forces[i]) for i, J in enumerate(on)}
+
+    def record(n, xs, on, forces):
+        out_x[:, n] = xs
+        for i, J in enumerate(on):
+            out_F[J, n] = forces[i]
+            out_zh[J, n] = pan.z[J][0]
+            out_zw[J, n] = float(system.wire_vector(xs[J]) @ cat.q) + system.local_compliance(xs[J]) * forces[i]
+        uplift[:, n] = cat.q[system.support_dof_c]
+        slack_n[n] = int(cat.slack.sum())
+
+    def advance_pantographs(c, on, parts, static=False):
+        for J in on:
+            (z0, zF), F = parts[J]
+            z_new = z0 + zF * F
+            if static:
+                pan.z[J] = z_new
+            else:
+                pan.v[J], pan.a[J] = update(c, z_new, pan.z[J], pan.v[J], pan.a[J])
+                pan.z[J] = z_new
+
+    wall0 = time.perf_counter()
+    # static equilibrium at t = 0 with the pantographs on the section pressing
+    sc = static_coefficients()
+    q, info, xs, on, parts = coupled(sc, 0.0, np.zeros(system.n_dof), replace(options, algorithm="MK"))
+    cat.q = q; cat.slack = info.slack
+    advance_pantographs(sc, on, parts, static=True)
+    record(0, xs, on, info.forces)
+
+    c = coefficients(h, options.beta, options.gamma)
+    for n in range(1, nt):
+        t = n * h
+        try:
+            q, info, xs, on, parts = coupled(c, t, cat.history(c), options)
+        except SolverError as e:
+            raise SolverError(f"t = {t:.4f} s: {e}") from None
+        cat.advance(c, q)
+        cat.slack = info.slack
+        advance_pantographs(c, on, parts)
+        iters[n] = info.iterations
+        record(n, xs, on, info.forces)
+        if progress is not None and n % 100 == 0:
+            progress(t, t_end, time.perf_counter() - wall0)
+    wall = time.perf_counter() - wall0
+    return SimulationResult(t=np.arange(nt) * h, x=out_x, force=out_F, z_head=out_zh, z_wire=out_zw,
+                            uplift=uplift, iterations=iters, slack_count=slack_n, wall_time=wall,
+                            options=options, system=system, pantographs=runs)

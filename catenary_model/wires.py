@@ -1,0 +1,53 @@
+"""Finite-element matrices of a tensioned wire on the shared mesh.
+
+Linear (two-node) string elements: stiffness T/l [[1,-1],[-1,1]], consistent mass
+m l/6 [[2,1],[1,2]].  Bending stiffness, when given, is added with the rotation-free
+three-node curvature stencil (discrete Kirchhoff): the curvature at node i is the divided
+second difference of the nodal displacements and the energy is ½ Σ EI κ_i² (l_i + l_{i+1})/2.
+It converges to the Euler–Bernoulli beam at O(l²), needs no rotational DOFs and so keeps the
+interleaved DOF numbering banded.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def string_matrices(x: np.ndarray, linear_mass: float, tension: float):
+    """(rows, cols, K values, M values) in node indices for a string over nodes ``x``."""
+    le = np.diff(x)
+    i = np.arange(len(le))
+    rows = np.concatenate([i, i, i + 1, i + 1])
+    cols = np.concatenate([i, i + 1, i, i + 1])
+    k = tension / le
+    m = linear_mass * le / 6.0
+    kv = np.concatenate([k, -k, -k, k])
+    mv = np.concatenate([2 * m, m, m, 2 * m])
+    return rows, cols, kv, mv
+
+
+def bending_matrix(x: np.ndarray, bending_stiffness: float):
+    """(rows, cols, values) of the curvature-stencil bending stiffness (pinned ends)."""
+    if bending_stiffness == 0.0:
+        e = np.zeros(0, dtype=int)
+        return e, e, np.zeros(0)
+    rows, cols, vals = [], [], []
+    le = np.diff(x)
+    for i in range(1, len(x) - 1):
+        l1, l2 = le[i - 1], le[i]
+        c = 2.0 / (l1 + l2) * np.array([1.0 / l1, -1.0 / l1 - 1.0 / l2, 1.0 / l2])
+        w = bending_stiffness * 0.5 * (l1 + l2)
+        idx = (i - 1, i, i + 1)
+        for a in range(3):
+            for b in range(3):
+                rows.append(idx[a]); cols.append(idx[b]); vals.append(w * c[a] * c[b])
+    return np.asarray(rows), np.asarray(cols), np.asarray(vals)
+
+
+def gravity_loads(x: np.ndarray, linear_mass: float, gravity: float) -> np.ndarray:
+    """Consistent nodal weights (downward positive) of the distributed wire mass."""
+    le = np.diff(x)
+    f = np.zeros(len(x))
+    w = linear_mass * gravity * le / 2.0
+    f[:-1] += w
+    f[1:] += w
+    return f
