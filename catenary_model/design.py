@@ -86,7 +86,7 @@ class CatenaryDesign:
     steady_arm: SteadyArm
     messenger_support: MessengerSupport = field(default_factory=MessengerSupport)
     damping: Damping = field(default_factory=Damping)
-    element_length: float = 0.5
+    element_length: float = 0.25
     gravity: float = 9.81
     messenger_ea_coupling: bool = True
     local_deflection: bool = True      # exact string deflection under the contact point

@@ -13,15 +13,21 @@ import numpy as np
 
 
 def string_matrices(x: np.ndarray, linear_mass: float, tension: float):
-    """(rows, cols, K values, M values) in node indices for a string over nodes ``x``."""
+    """(rows, cols, K values, M values) in node indices for a string over nodes ``x``.
+
+    The mass matrix is the mean of the consistent and the lumped one, m l/12 [[5,1],[1,5]]:
+    their O((kl)²) dispersion errors have opposite signs and cancel, leaving O((kl)⁴).  This
+    matters here because the waves ahead of a pantograph running at 0.7 of the wave speed are
+    Doppler-shortened by (c − v)/c ≈ 0.3 (docs/verification.md: mesh convergence).
+    """
     le = np.diff(x)
     i = np.arange(len(le))
     rows = np.concatenate([i, i, i + 1, i + 1])
     cols = np.concatenate([i, i + 1, i, i + 1])
     k = tension / le
-    m = linear_mass * le / 6.0
+    m = linear_mass * le / 12.0
     kv = np.concatenate([k, -k, -k, k])
-    mv = np.concatenate([2 * m, m, m, 2 * m])
+    mv = np.concatenate([5 * m, m, m, 5 * m])
     return rows, cols, kv, mv
 
 

@@ -1,0 +1,57 @@
+"""PNG plots of a run: contact force vs position (window marked), uplift at the supports,
+head displacement — per pantograph."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_run(out_dir: Path, name: str, t, x, force, z_head, uplift, support_x, window,
+             names, cutoff_hz=20.0, filter_kind="butter4-zero-phase", span_edges=None):
+    from catenary_model.evaluation import lowpass
+    plt = _plt()
+    out_dir = Path(out_dir)
+    dt = float(t[1] - t[0])
+    files = []
+    for J, n in enumerate(names):
+        on = np.isfinite(force[J])
+        fig, ax = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True)
+        idx = np.flatnonzero(on)
+        seg = slice(idx[0], idx[-1] + 1)
+        ax[0].plot(x[J][seg], force[J][seg], lw=0.5, color="0.6", label="raw")
+        ax[0].plot(x[J][seg], lowpass(np.nan_to_num(force[J][seg]), dt, cutoff_hz, filter_kind),
+                   lw=1.2, label=f"low-pass {cutoff_hz:g} Hz")
+        ax[0].set_ylabel("contact force [N]")
+        ax[1].plot(x[J][seg], 1e3 * z_head[J][seg], lw=1.0)
+        ax[1].set_ylabel("head displacement [mm]")
+        ax[1].set_xlabel("pantograph position [m]")
+        for a in ax:
+            a.axvspan(window[0], window[1], color="C2", alpha=0.12, label="evaluation window")
+            if span_edges is not None:
+                a.set_xticks(span_edges, minor=False)
+            a.grid(True, alpha=0.5)
+        ax[0].legend(loc="upper right", fontsize=8)
+        ax[0].set_title(f"{name}: {n}")
+        fig.tight_layout()
+        f = out_dir / f"contact_force_{n}.png"
+        fig.savefig(f, dpi=110); plt.close(fig); files.append(f)
+    fig, ax = plt.subplots(figsize=(11, 4))
+    for k in range(uplift.shape[0]):
+        lab = f"support {k + 1} (x = {support_x[k]:g} m)"
+        inwin = window[0] - 1e-9 <= support_x[k] <= window[1] + 1e-9
+        ax.plot(t, 1e3 * uplift[k], lw=1.6 if inwin else 0.7, label=lab if inwin else None)
+    ax.set_xlabel("time [s]"); ax.set_ylabel("contact-wire uplift at steady arm [mm]")
+    ax.set_title(f"{name}: uplift at the supports (bold: inside the window)")
+    ax.grid(True, alpha=0.5); ax.legend(fontsize=8)
+    fig.tight_layout()
+    f = out_dir / "uplift_at_supports.png"
+    fig.savefig(f, dpi=110); plt.close(fig); files.append(f)
+    return files
