@@ -1,0 +1,50 @@
+/*
+ * config.h -- pantograph model: sizes and data.
+ *
+ * The value references (VR_*), the parameter groups and the constants come from the
+ * generated fmu_variables.h, i.e. from the Python variable table in
+ * pantograph_model/fmu_spec.py: the compiled maximum number of masses is the length of the
+ * m_i group there.
+ */
+#ifndef PANTOGRAPH_CONFIG_H
+#define PANTOGRAPH_CONFIG_H
+
+#include "fmu_variables.h"
+
+#define MAX_MASSES FMU_GROUP_m_COUNT
+
+#if FMU_GROUP_k_COUNT != MAX_MASSES || FMU_GROUP_c_COUNT != MAX_MASSES || FMU_GROUP_z_COUNT != MAX_MASSES
+#error "the m_i, k_i, c_i and z outputs groups of the variable table must have the same length"
+#endif
+
+/* Everything that determines the continuation of one instance; it is flat (no pointers)
+ * so that the FMU state is a plain copy of it. */
+typedef struct {
+    /* parameters (fixed: settable until exitInitializationMode) */
+    int n_masses;
+    double m[MAX_MASSES];       /* [kg]    m[0] = head */
+    double k[MAX_MASSES];       /* [N/m]   k[i] joins mass i and i+1, k[n-1] the base */
+    double c[MAX_MASSES];       /* [N s/m] same layout */
+    double static_force;        /* [N] */
+    double aero_coefficient;    /* [N s^2/m^2] */
+    double contact_stiffness;   /* [N/m] */
+    double contact_damping;     /* [N s/m] */
+    double internal_step;       /* [s] */
+    double beta, gamma;         /* Newmark */
+    double x0;                  /* [m] */
+
+    /* inputs, held constant over a communication step */
+    double z_wire, v_wire, z_base, v_base, speed;
+
+    /* state at the current communication point */
+    double z[MAX_MASSES], v[MAX_MASSES], a[MAX_MASSES];
+    double F;                   /* contact force at the end of the last step [N] */
+    double x;                   /* position along the line [m] */
+
+    /* matrices of the validated parameters (built at exitInitializationMode) */
+    double M[MAX_MASSES][MAX_MASSES];
+    double C[MAX_MASSES][MAX_MASSES];
+    double K[MAX_MASSES][MAX_MASSES];
+} PantographData;
+
+#endif /* PANTOGRAPH_CONFIG_H */

@@ -1,0 +1,491 @@
+/*
+ * model.c -- the lumped-mass pantograph of docs/architecture.md ("Pantograph model").
+ *
+ * This is the C twin of pantograph_model/model.py: the same floating-point operations in
+ * the same order (matrix assembly, Newmark coefficients, right-hand side, elimination
+ * without pivoting), so FMU and Python agree to rounding.  Change both or neither.
+ *
+ *   M z'' + C z' + K z = e_0 (F_aero - (F - F_static)) + e_{n-1} (k_{n-1} z_base + c_{n-1} v_base)
+ *   F = max(0, F_static + k_s (z_0 - z_wire) + c_s (z_0' - v_wire))
+ *
+ * Communication step dt not a multiple of internal_step h: if dt is within
+ * SUBSTEP_TOLERANCE*h of k*h, k equal sub-steps of dt/k; otherwise floor(dt/h) sub-steps
+ * of h and one shorter last sub-step (see model_do_step).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "config.h"
+#include "model.h"
+
+#define SUBSTEP_TOLERANCE FMU_CONST_SUBSTEP_TOLERANCE
+
+/* A communication step needing more internal steps than this is refused instead of
+ * blocking the importer for hours. */
+#define MAX_SUBSTEPS 1e9
+
+typedef struct {
+    double h, beta, gamma, a0, a1, a2, a3, a4, a5;
+} Newmark;
+
+static PantographData *data_of(ModelInstance *comp)
+{
+    return (PantographData *)comp->model;
+}
+
+/* ===================================================================== parameters */
+
+static bool in_group(ValueReference vr, ValueReference first, int count)
+{
+    return vr >= first && vr < first + (ValueReference)count;
+}
+
+/* The double behind a parameter or input value reference, NULL for anything else. */
+static double *real_parameter_or_input(PantographData *d, ValueReference vr)
+{
+    if (in_group(vr, FMU_GROUP_m_FIRST, FMU_GROUP_m_COUNT)) return &d->m[vr - FMU_GROUP_m_FIRST];
+    if (in_group(vr, FMU_GROUP_k_FIRST, FMU_GROUP_k_COUNT)) return &d->k[vr - FMU_GROUP_k_FIRST];
+    if (in_group(vr, FMU_GROUP_c_FIRST, FMU_GROUP_c_COUNT)) return &d->c[vr - FMU_GROUP_c_FIRST];
+    switch (vr) {
+    case VR_static_force:      return &d->static_force;
+    case VR_aero_coefficient:  return &d->aero_coefficient;
+    case VR_contact_stiffness: return &d->contact_stiffness;
+    case VR_contact_damping:   return &d->contact_damping;
+    case VR_internal_step:     return &d->internal_step;
+    case VR_beta:              return &d->beta;
+    case VR_gamma:             return &d->gamma;
+    case VR_x0:                return &d->x0;
+    case VR_z_wire:            return &d->z_wire;
+    case VR_v_wire:            return &d->v_wire;
+    case VR_z_base:            return &d->z_base;
+    case VR_v_base:            return &d->v_base;
+    case VR_speed:             return &d->speed;
+    default:                   return NULL;
+    }
+}
+
+/* Same rules as pantograph_model.design.PantographDesign (plus the Newmark and step
+ * parameters, as in catenary_model.newmark.coefficients).  Non-finite values never get
+ * here: the layer rejects them. */
+static Status validate_parameters(ModelInstance *comp, const PantographData *d)
+{
+    int i, n = d->n_masses;
+#define REJECT(vr, value, rule)                                                                 \
+    do {                                                                                        \
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s = %.17g: %s", fmu_variable_name(vr), \
+                (double)(value), rule);                                                         \
+        return StatusError;                                                                     \
+    } while (0)
+
+    if (n < 1 || n > MAX_MASSES) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "n_masses = %d: must be 1 .. %d (compiled maximum)",
+                n, MAX_MASSES);
+        return StatusError;
+    }
+    for (i = 0; i < n; i++) {
+        if (!(d->m[i] > 0.0)) REJECT(FMU_GROUP_m_FIRST + i, d->m[i], "a mass must be > 0 kg");
+        if (!(d->k[i] >= 0.0)) REJECT(FMU_GROUP_k_FIRST + i, d->k[i], "a stiffness must be >= 0 N/m");
+        if (!(d->c[i] >= 0.0)) REJECT(FMU_GROUP_c_FIRST + i, d->c[i], "a damping must be >= 0 N s/m");
+    }
+    if (!(d->k[n - 1] > 0.0)) {
+        REJECT(FMU_GROUP_k_FIRST + n - 1, d->k[n - 1],
+               "the lowest (base) spring must be > 0 N/m, otherwise the stiffness matrix is singular");
+    }
+    if (!(d->static_force >= 0.0)) REJECT(VR_static_force, d->static_force, "must be >= 0 N");
+    if (!(d->contact_stiffness > 0.0)) REJECT(VR_contact_stiffness, d->contact_stiffness, "must be > 0 N/m");
+    if (!(d->contact_damping >= 0.0)) REJECT(VR_contact_damping, d->contact_damping, "must be >= 0 N s/m");
+    if (!(d->internal_step > 0.0)) REJECT(VR_internal_step, d->internal_step, "must be > 0 s");
+    if (!(d->beta > 0.0 && d->beta <= 0.5)) REJECT(VR_beta, d->beta, "Newmark beta must be in (0, 0.5]");
+    if (!(d->gamma >= 0.0 && d->gamma <= 1.0)) REJECT(VR_gamma, d->gamma, "Newmark gamma must be in [0, 1]");
+#undef REJECT
+    return StatusOK;
+}
+
+/* Assembled spring by spring, in the order of model.py's _matrix_lists. */
+static void assemble(PantographData *d)
+{
+    const int n = d->n_masses;
+    int i;
+    memset(d->M, 0, sizeof d->M);
+    memset(d->C, 0, sizeof d->C);
+    memset(d->K, 0, sizeof d->K);
+    for (i = 0; i < n; i++) {
+        d->M[i][i] = d->m[i];
+    }
+    for (i = 0; i < n; i++) {
+        const double k = d->k[i], c = d->c[i];
+        d->K[i][i] += k;
+        d->C[i][i] += c;
+        if (i + 1 < n) { /* spring i joins mass i and i+1; the last one joins the base */
+            d->K[i + 1][i + 1] += k;
+            d->K[i][i + 1] -= k;
+            d->K[i + 1][i] -= k;
+            d->C[i + 1][i + 1] += c;
+            d->C[i][i + 1] -= c;
+            d->C[i + 1][i] -= c;
+        }
+    }
+}
+
+/* ===================================================================== numerics */
+
+/* Gaussian elimination without pivoting (SPD matrix); A and b are overwritten. */
+static void solve(int n, double A[MAX_MASSES][MAX_MASSES], double b[MAX_MASSES], double x[MAX_MASSES])
+{
+    int i, j, k;
+    for (k = 0; k < n; k++) {
+        for (i = k + 1; i < n; i++) {
+            const double f = A[i][k] / A[k][k];
+            for (j = k; j < n; j++) {
+                A[i][j] -= f * A[k][j];
+            }
+            b[i] -= f * b[k];
+        }
+    }
+    for (i = n - 1; i >= 0; i--) {
+        double s = b[i];
+        for (j = i + 1; j < n; j++) {
+            s -= A[i][j] * x[j];
+        }
+        x[i] = s / A[i][i];
+    }
+}
+
+/* e_0 F_aero + e_{n-1} (k_{n-1} z_base + c_{n-1} v_base); the contact term is added later. */
+static void external_load(const PantographData *d, double v_base, double f[MAX_MASSES])
+{
+    const int n = d->n_masses;
+    int i;
+    for (i = 0; i < MAX_MASSES; i++) {
+        f[i] = 0.0;
+    }
+    f[0] += d->aero_coefficient * d->speed * d->speed;
+    f[n - 1] += d->k[n - 1] * d->z_base + d->c[n - 1] * v_base;
+}
+
+/* Active-set static solve for the current inputs: contact first, free if F < 0. */
+static void static_equilibrium(PantographData *d, double z[MAX_MASSES], double *F)
+{
+    const int n = d->n_masses;
+    const double k_s = d->contact_stiffness;
+    double f[MAX_MASSES], A[MAX_MASSES][MAX_MASSES], b[MAX_MASSES];
+    double force;
+
+    external_load(d, 0.0, f);
+    memcpy(A, d->K, sizeof A);
+    memcpy(b, f, sizeof b);
+    A[0][0] += k_s;
+    b[0] += k_s * d->z_wire;
+    solve(n, A, b, z);
+    force = d->static_force + k_s * (z[0] - d->z_wire);
+    if (force < 0.0) {
+        memcpy(A, d->K, sizeof A);
+        memcpy(b, f, sizeof b);
+        b[0] += d->static_force;
+        solve(n, A, b, z);
+        force = 0.0;
+    }
+    *F = force;
+}
+
+/* Same expressions as catenary_model.newmark.coefficients. */
+static Newmark coefficients(double h, double beta, double gamma)
+{
+    Newmark c;
+    c.h = h;
+    c.beta = beta;
+    c.gamma = gamma;
+    c.a0 = 1.0 / (beta * h * h);
+    c.a1 = gamma / (beta * h);
+    c.a2 = 1.0 / (beta * h);
+    c.a3 = 1.0 / (2.0 * beta) - 1.0;
+    c.a4 = gamma / beta - 1.0;
+    c.a5 = h * (gamma / (2.0 * beta) - 1.0);
+    return c;
+}
+
+static void newmark_update(const Newmark *c, int n, const double z_new[], const double z[], const double v[],
+                           const double a[], double v_new[], double a_new[])
+{
+    int i;
+    for (i = 0; i < n; i++) {
+        a_new[i] = c->a0 * (z_new[i] - z[i]) - c->a2 * v[i] - c->a3 * a[i];
+    }
+    for (i = 0; i < n; i++) {
+        v_new[i] = v[i] + c->h * ((1.0 - c->gamma) * a[i] + c->gamma * a_new[i]);
+    }
+}
+
+/* One Newmark step of size c->h with implicit unilateral contact (model.py _substep). */
+static void substep(PantographData *d, const Newmark *c, const double f[MAX_MASSES])
+{
+    const int n = d->n_masses;
+    const double k_s = d->contact_stiffness, c_s = d->contact_damping;
+    double S[MAX_MASSES][MAX_MASSES], A[MAX_MASSES][MAX_MASSES];
+    double u[MAX_MASSES], w[MAX_MASSES], rhs[MAX_MASSES], b[MAX_MASSES];
+    double z_new[MAX_MASSES], v_new[MAX_MASSES], a_new[MAX_MASSES];
+    double F;
+    int i, j;
+
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) {
+            S[i][j] = c->a0 * d->M[i][j] + c->a1 * d->C[i][j] + d->K[i][j];
+        }
+    }
+    for (i = 0; i < n; i++) {
+        u[i] = c->a0 * d->z[i] + c->a2 * d->v[i] + c->a3 * d->a[i];
+    }
+    for (i = 0; i < n; i++) {
+        w[i] = c->a1 * d->z[i] + c->a4 * d->v[i] + c->a5 * d->a[i];
+    }
+    for (i = 0; i < n; i++) {
+        double r = f[i];
+        for (j = 0; j < n; j++) {
+            r += d->M[i][j] * u[j];
+        }
+        for (j = 0; j < n; j++) {
+            r += d->C[i][j] * w[j];
+        }
+        rhs[i] = r;
+    }
+
+    /* Try "in contact": the contact spring and damper act on the head, implicitly. */
+    memcpy(A, S, sizeof A);
+    memcpy(b, rhs, sizeof b);
+    A[0][0] += k_s + c->a1 * c_s;
+    b[0] += k_s * d->z_wire + c_s * d->v_wire + c_s * w[0];
+    solve(n, A, b, z_new);
+    newmark_update(c, n, z_new, d->z, d->v, d->a, v_new, a_new);
+    F = d->static_force + k_s * (z_new[0] - d->z_wire) + c_s * (v_new[0] - d->v_wire);
+    if (F < 0.0) {
+        /* The head would pull the wire down: lift-off, the preload acts alone. */
+        memcpy(A, S, sizeof A);
+        memcpy(b, rhs, sizeof b);
+        b[0] += d->static_force;
+        solve(n, A, b, z_new);
+        newmark_update(c, n, z_new, d->z, d->v, d->a, v_new, a_new);
+        F = 0.0;
+    }
+    memcpy(d->z, z_new, sizeof(double) * (size_t)n);
+    memcpy(d->v, v_new, sizeof(double) * (size_t)n);
+    memcpy(d->a, a_new, sizeof(double) * (size_t)n);
+    d->F = F;
+}
+
+/* Static equilibrium for the current parameters and inputs becomes the state (v = a = 0). */
+static Status initialize_state(ModelInstance *comp)
+{
+    PantographData *d = data_of(comp);
+    Status status = validate_parameters(comp, d);
+    if (status > StatusWarning) {
+        return status;
+    }
+    assemble(d);
+    memset(d->z, 0, sizeof d->z);
+    memset(d->v, 0, sizeof d->v);
+    memset(d->a, 0, sizeof d->a);
+    static_equilibrium(d, d->z, &d->F);
+    d->x = d->x0;
+    return StatusOK;
+}
+
+/* ===================================================================== model interface */
+
+Status model_instantiate(ModelInstance *comp)
+{
+    comp->model = fmu_calloc(comp, 1, sizeof(PantographData));
+    return comp->model != NULL ? StatusOK : StatusError;
+}
+
+void model_free(ModelInstance *comp)
+{
+    fmu_free(comp, comp->model);
+    comp->model = NULL;
+}
+
+Status model_reset(ModelInstance *comp)
+{
+    memset(comp->model, 0, sizeof(PantographData));
+    return StatusOK;
+}
+
+Status model_enter_initialization(ModelInstance *comp)
+{
+    (void)comp;
+    return StatusOK;
+}
+
+Status model_exit_initialization(ModelInstance *comp)
+{
+    const PantographData *d = data_of(comp);
+    Status status = initialize_state(comp);
+    if (status <= StatusWarning) {
+        fmu_log(comp, StatusOK, FMU_LOG_EVENTS, "static equilibrium: F = %.17g N, z_head = %.17g m", d->F, d->z[0]);
+    }
+    return status;
+}
+
+Status model_terminate(ModelInstance *comp)
+{
+    (void)comp;
+    return StatusOK;
+}
+
+Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
+{
+    PantographData *d = data_of(comp);
+    double *field;
+
+    /* In initialization mode the outputs follow the inputs: an importer may iterate the
+     * initial equilibrium with the catenary. */
+    if (comp->mode == ModeInitialization && fmu_variables[vr].causality == CausalityOutput) {
+        Status status = initialize_state(comp);
+        if (status > StatusWarning) {
+            return status;
+        }
+    }
+    if (in_group(vr, FMU_GROUP_z_FIRST, FMU_GROUP_z_COUNT)) {
+        const int i = (int)(vr - FMU_GROUP_z_FIRST);
+        *value = i < d->n_masses ? d->z[i] : 0.0;
+        return StatusOK;
+    }
+    switch (vr) {
+    case VR_F_contact: *value = d->F; return StatusOK;
+    case VR_v_head:    *value = d->v[0]; return StatusOK;
+    case VR_x:         *value = d->x; return StatusOK;
+    default:           break;
+    }
+    field = real_parameter_or_input(d, vr);
+    if (field == NULL) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Real variable with value reference %u", (unsigned)vr);
+        return StatusError;
+    }
+    *value = *field;
+    return StatusOK;
+}
+
+Status model_set_real(ModelInstance *comp, ValueReference vr, double value)
+{
+    double *field = real_parameter_or_input(data_of(comp), vr);
+    if (field == NULL) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "'%s' (value reference %u) cannot be set",
+                fmu_variable_name(vr), (unsigned)vr);
+        return StatusError;
+    }
+    *field = value;
+    return StatusOK;
+}
+
+Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
+{
+    if (vr == VR_n_masses) {
+        *value = data_of(comp)->n_masses;
+        return StatusOK;
+    }
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Integer variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_set_integer(ModelInstance *comp, ValueReference vr, int value)
+{
+    if (vr == VR_n_masses) {
+        data_of(comp)->n_masses = value; /* range checked at exitInitializationMode */
+        return StatusOK;
+    }
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Integer variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_get_boolean(ModelInstance *comp, ValueReference vr, bool *value)
+{
+    if (vr == VR_in_contact) {
+        if (comp->mode == ModeInitialization) {
+            Status status = initialize_state(comp);
+            if (status > StatusWarning) {
+                return status;
+            }
+        }
+        *value = data_of(comp)->F > 0.0;
+        return StatusOK;
+    }
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Boolean variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_set_boolean(ModelInstance *comp, ValueReference vr, bool value)
+{
+    (void)value;
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no settable Boolean variable with value reference %u",
+            (unsigned)vr);
+    return StatusError;
+}
+
+Status model_get_string(ModelInstance *comp, ValueReference vr, const char **value)
+{
+    (void)value;
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_set_string(ModelInstance *comp, ValueReference vr, const char *value)
+{
+    (void)value;
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_do_step(ModelInstance *comp, double dt)
+{
+    PantographData *d = data_of(comp);
+    const double h = d->internal_step;
+    const double k = floor(dt / h + 0.5);
+    double n_full, h_full, h_last, f[MAX_MASSES];
+    long long i;
+
+    /* Partition as pantograph_model.model.substep_partition. */
+    if (k >= 1.0 && fabs(dt - k * h) <= SUBSTEP_TOLERANCE * h) {
+        n_full = k;
+        h_full = dt / k;
+        h_last = 0.0;
+    } else {
+        n_full = floor(dt / h);
+        h_full = h;
+        h_last = dt - n_full * h;
+    }
+    if (n_full > MAX_SUBSTEPS) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                "doStep: a step of %.17g s needs %.3g internal steps of %.17g s (more than %.0e)", dt, n_full, h,
+                MAX_SUBSTEPS);
+        return StatusError;
+    }
+    external_load(d, d->v_base, f);
+    if (n_full > 0.0) {
+        const Newmark c = coefficients(h_full, d->beta, d->gamma);
+        for (i = 0; i < (long long)n_full; i++) {
+            substep(d, &c, f);
+        }
+    }
+    if (h_last > 0.0) {
+        const Newmark c = coefficients(h_last, d->beta, d->gamma);
+        substep(d, &c, f);
+    }
+    d->x += d->speed * dt;
+    return StatusOK;
+}
+
+size_t model_state_size(const ModelInstance *comp)
+{
+    (void)comp;
+    return sizeof(PantographData);
+}
+
+void model_state_save(const ModelInstance *comp, void *buffer)
+{
+    memcpy(buffer, comp->model, sizeof(PantographData));
+}
+
+Status model_state_restore(ModelInstance *comp, const void *buffer)
+{
+    memcpy(comp->model, buffer, sizeof(PantographData));
+    return StatusOK;
+}
