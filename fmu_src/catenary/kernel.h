@@ -1,0 +1,131 @@
+/*
+ * Catenary kernel: the C fast path of catenary_model.solver (docs/architecture.md,
+ * "Catenary system resource format", "Step algorithm" and "C kernel").
+ *
+ * C99, no global or static mutable state: everything lives in a cat_system (the loaded,
+ * immutable resource) or a cat_integrator (state, workspaces, factorisations), so any
+ * number of FMU instances can share one loaded library.
+ *
+ * Conventions: displacements upward positive from the design state, forces upward on the
+ * contact wire, SI units.  Every function returning int returns CAT_OK (0) on success.
+ */
+#ifndef CATENARY_KERNEL_H
+#define CATENARY_KERNEL_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+enum cat_status {
+    CAT_OK = 0,
+    CAT_ERR_IO = 1,         /* file cannot be opened / read */
+    CAT_ERR_FORMAT = 2,     /* resource file malformed (message names the line) */
+    CAT_ERR_ARG = 3,        /* bad argument: parameter out of range, position off the wire, NaN input */
+    CAT_ERR_NOMEM = 4,
+    CAT_ERR_NOCONV = 5,     /* MK/MI not converged within max_iter solves */
+    CAT_ERR_NONFINITE = 6,  /* a solution became NaN/Inf */
+    CAT_ERR_SINGULAR = 7,   /* effective matrix not positive definite */
+    CAT_ERR_STATE = 8       /* state buffer does not belong to this integrator */
+};
+
+enum cat_law { CAT_LAW_CONTINUOUS = 0, CAT_LAW_PAPER = 1 };
+enum cat_algorithm { CAT_ALG_MK = 0, CAT_ALG_MI = 1 };
+
+typedef struct cat_system cat_system;
+typedef struct cat_integrator cat_integrator;
+
+typedef struct {
+    double kappa;      /* residual compressive stiffness fraction, [0, 1] */
+    int law;           /* enum cat_law */
+    int algorithm;     /* enum cat_algorithm */
+    double h;          /* internal Newmark step [s], > 0 */
+    double beta;       /* Newmark beta, (0, 0.5] */
+    double gamma;      /* Newmark gamma, [0, 1] */
+    double tol;        /* MI: max |q^i - q^(i-1)| [m], > 0 */
+    int max_iter;      /* solves per (sub-)step before failing, >= 1 */
+    int n_loads;       /* number of point loads F_J at x_J, >= 0 */
+} cat_params;
+
+/* ---- system (resource file) ---------------------------------------------------------- */
+
+/* Load a version-1 catenary_system.txt.  On failure *out = NULL, err holds
+ * "line L: what was wrong" (err may be NULL). */
+int cat_load(const char *path, cat_system **out, char *err, size_t errlen);
+/* Same, from text in memory (need not be NUL-terminated). */
+int cat_parse(const char *text, size_t len, cat_system **out, char *err, size_t errlen);
+void cat_system_free(cat_system *sys);
+
+int cat_system_n_dof(const cat_system *sys);
+int cat_system_bandwidth(const cat_system *sys);
+int cat_system_n_droppers(const cat_system *sys);
+int cat_system_n_supports(const cat_system *sys);
+double cat_system_support_x(const cat_system *sys, int i);
+/* Contact-wire extent [x_first, x_last] (loads and outputs must lie inside). */
+void cat_system_wire_range(const cat_system *sys, double *x_first, double *x_last);
+/* The file's `defaults` line, with n_loads = 1. */
+void cat_system_defaults(const cat_system *sys, cat_params *p);
+
+/* ---- integrator ---------------------------------------------------------------------- */
+
+/* Allocates every workspace and factorises S_lin(h).  sys must outlive the integrator.
+ * State starts at rest (q = v = a = 0, t = 0). */
+int cat_integrator_new(const cat_system *sys, const cat_params *p, cat_integrator **out,
+                       char *err, size_t errlen);
+void cat_integrator_free(cat_integrator *integ);
+
+/* Message of the last failed call on this integrator ("" if none). */
+const char *cat_error(const cat_integrator *integ);
+
+/* q = v = a = 0, t = t0, counters and slack set cleared. */
+void cat_reset(cat_integrator *integ, double t0);
+
+/* Static equilibrium under loads F[J] at x[J] (J < n_loads): the MK iteration with
+ * a0 = a1 = 0; then v = a = 0.  Time is not changed.  On failure the state is unchanged. */
+int cat_static(cat_integrator *integ, const double *F, const double *x);
+
+/* Advance by dt with the loads held constant: floor(dt/h + 1e-9) sub-steps of h, plus one
+ * shorter sub-step of the rest if rest > 1e-9 h (that one needs its own factorisations,
+ * cached by their Newmark coefficients).  On failure the state is exactly as before the
+ * call (retry / roll back is safe). */
+int cat_step(cat_integrator *integ, double dt, const double *F, const double *x);
+
+/* Contact-wire displacement and velocity at x: linear interpolation of q and v on the
+ * element holding x, plus, for z, F * a b / (T (a + b)), the string element's own
+ * deflection under a point load F applied at x (a, b: distances to its nodes,
+ * T = contact_tension; pass F = 0 where no load acts).  x outside [x_first, x_last] or
+ * NaN: CAT_ERR_ARG. */
+int cat_wire_displacement(cat_integrator *integ, double x, double F, double *z, double *v);
+
+int cat_n_supports(const cat_integrator *integ);
+/* out[i] = displacement of the contact-wire DOF at interior support i (0 if fixed). */
+void cat_support_uplifts(const cat_integrator *integ, double *out);
+/* Droppers slack in the last converged (static or dynamic) step. */
+int cat_n_slack(const cat_integrator *integ);
+/* 1 if dropper j was slack in the last converged step, else 0. */
+int cat_dropper_slack(const cat_integrator *integ, int j);
+/* Solves in the last cat_step (max over its sub-steps) or cat_static. */
+int cat_last_iterations(const cat_integrator *integ);
+/* Solves summed over all successful cat_step/cat_static calls since creation/reset. */
+long long cat_total_iterations(const cat_integrator *integ);
+long long cat_total_substeps(const cat_integrator *integ);
+/* Factorisations computed so far (cache misses); diagnostic only, not part of the state. */
+long long cat_n_factorisations(const cat_integrator *integ);
+double cat_time(const cat_integrator *integ);
+/* Read-only views of the state vectors (length n_dof). */
+const double *cat_q(const cat_integrator *integ);
+const double *cat_v(const cat_integrator *integ);
+const double *cat_a(const cat_integrator *integ);
+
+/* State (q, v, a, t, slack set, counters) as a flat byte buffer.  Restoring it into an
+ * integrator made from the same system and parameters continues bit-identically. */
+size_t cat_state_size(const cat_integrator *integ);
+int cat_state_save(const cat_integrator *integ, void *buf, size_t len);
+int cat_state_restore(cat_integrator *integ, const void *buf, size_t len);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* CATENARY_KERNEL_H */

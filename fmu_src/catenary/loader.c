@@ -1,0 +1,532 @@
+/*
+ * Loader of catenary_system.txt, version 1 (docs/architecture.md, "Catenary system
+ * resource format").
+ *
+ * Robustness: the whole file is read into memory and parsed with explicit end pointers, so
+ * truncated or corrupt input (NUL bytes, binary garbage, absurd counts) can only produce
+ * an error message naming the line, never a crash or a huge allocation: every count is
+ * checked against the number of bytes that could possibly hold it before anything is
+ * allocated.
+ *
+ * Numbers: decimal only, [+-]digits[.digits][(e|E)[+-]digits]; no inf/nan/hex (a writer
+ * using %.17g never produces them, and rejecting them makes finiteness a syntax matter).
+ * Conversion goes through strtod, made locale-independent by substituting the current
+ * locale's decimal point (an FMU may be loaded into a host that called setlocale).
+ * Integer fields (counts, dofs, max_iter, the version) must be integer literals.
+ *
+ * CHECKSUM DEFINITION (the Python writer must do the same):
+ *   s = 0.0 (IEEE double), then for every numeric token of the file, in file order, from
+ *   the token after the version number on the CATENARY_SYSTEM line up to (excluding) the
+ *   `checksum` line:  s = s + fabs(value).
+ *   Included: n_dof, bandwidth, every matrix value of M, C, K, ea_coefficient, every
+ *   ea_vector value, n_droppers, the 5 numbers of each dropper line (dofs as integers),
+ *   n_wire_nodes, both numbers of each wire_node line (dof -1 counts 1), contact_tension,
+ *   n_supports, the 3
+ *   numbers of each support line, and the 6 numbers of the defaults line (kappa, h, beta,
+ *   gamma, tol, max_iter).  Excluded: the version, all words (keywords, the matrix names,
+ *   the law and algorithm words of `defaults`).  Plain sequential summation (Python:
+ *   `s = 0.0; for v in numbers: s += abs(float(v))`; NOT numpy.sum or math.fsum, whose
+ *   different rounding would not reproduce the sum bit for bit).
+ *   Check: |s - checksum| <= 1e-12 * s.  The tolerance only absorbs an accurate but
+ *   differently ordered summation; it is no licence to use one.
+ */
+#include "internal.h"
+
+#include <ctype.h>
+#include <float.h>
+#include <limits.h>
+#include <locale.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define CAT_MAX_FILE_BYTES ((size_t)2000000000u)
+#define MAX_TOKEN 64
+
+void cat_fmt_err(char *err, size_t errlen, const char *fmt, ...)
+{
+    va_list ap;
+    if (!err || errlen == 0) return;
+    va_start(ap, fmt);
+    vsnprintf(err, errlen, fmt, ap);
+    va_end(ap);
+}
+
+typedef struct {
+    const char *p, *end;        /* cursor in the whole text */
+    long line;                  /* number of the current line (1-based) */
+    const char *tp, *le;        /* token cursor and end of the current line */
+    double sum;                 /* running checksum */
+    char *err;
+    size_t errlen;
+    const char *dp;             /* locale decimal point */
+    size_t dplen;
+} parser;
+
+/* Printable excerpt of a token for messages (fuzzed files contain control bytes). */
+static void excerpt(const char *s, size_t n, char *out, size_t outlen)
+{
+    size_t i, k = 0;
+    size_t lim = n > 24 ? 24 : n;
+    for (i = 0; i < lim && k + 1 < outlen; i++) {
+        unsigned char c = (unsigned char)s[i];
+        out[k++] = (c >= 32 && c < 127) ? (char)c : '?';
+    }
+    if (n > lim && k + 4 < outlen) { out[k++] = '.'; out[k++] = '.'; out[k++] = '.'; }
+    out[k] = '\0';
+}
+
+static int is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
+
+/* Advance to the next line holding a token.  '#' starts a comment up to the end of line
+ * (full-line comments as specified; trailing ones are tolerated).  Returns 0 at EOF. */
+static int next_line(parser *P)
+{
+    while (P->p < P->end) {
+        const char *ls = P->p, *le = memchr(ls, '\n', (size_t)(P->end - ls));
+        const char *hash, *q;
+        if (!le) le = P->end;
+        P->p = le < P->end ? le + 1 : P->end;
+        P->line++;
+        hash = memchr(ls, '#', (size_t)(le - ls));
+        if (hash) le = hash;
+        for (q = ls; q < le && is_space(*q); q++) {}
+        if (q < le) { P->tp = q; P->le = le; return 1; }
+    }
+    P->tp = P->le = P->end;
+    return 0;
+}
+
+/* Next token of the current line: returns its length (0 = none left). */
+static size_t next_token(parser *P, const char **tok)
+{
+    const char *s = P->tp, *e;
+    while (s < P->le && is_space(*s)) s++;
+    e = s;
+    while (e < P->le && !is_space(*e)) e++;
+    P->tp = e;
+    *tok = s;
+    return (size_t)(e - s);
+}
+
+static int fail(parser *P, const char *what)
+{
+    cat_fmt_err(P->err, P->errlen, "line %ld: %s", P->line, what);
+    return CAT_ERR_FORMAT;
+}
+
+static int token_eq(const char *t, size_t n, const char *word)
+{
+    return strlen(word) == n && memcmp(t, word, n) == 0;
+}
+
+/* Next line must start with `word`. */
+static int expect_line(parser *P, const char *word)
+{
+    const char *t;
+    size_t n;
+    char ex[40];
+    if (!next_line(P)) {
+        cat_fmt_err(P->err, P->errlen, "line %ld: unexpected end of file, expected '%s'", P->line, word);
+        return CAT_ERR_FORMAT;
+    }
+    n = next_token(P, &t);
+    if (!token_eq(t, n, word)) {
+        excerpt(t, n, ex, sizeof ex);
+        cat_fmt_err(P->err, P->errlen, "line %ld: expected '%s', found '%s'", P->line, word, ex);
+        return CAT_ERR_FORMAT;
+    }
+    return CAT_OK;
+}
+
+static int expect_eol(parser *P, const char *what)
+{
+    const char *t;
+    size_t n = next_token(P, &t);
+    char ex[40];
+    if (n) {
+        excerpt(t, n, ex, sizeof ex);
+        cat_fmt_err(P->err, P->errlen, "line %ld: unexpected extra token '%s' after %s", P->line, ex, what);
+        return CAT_ERR_FORMAT;
+    }
+    return CAT_OK;
+}
+
+static int valid_decimal(const char *s, size_t n)
+{
+    size_t i = 0, digits = 0;
+    if (i < n && (s[i] == '+' || s[i] == '-')) i++;
+    while (i < n && isdigit((unsigned char)s[i])) { i++; digits++; }
+    if (i < n && s[i] == '.') {
+        i++;
+        while (i < n && isdigit((unsigned char)s[i])) { i++; digits++; }
+    }
+    if (!digits) return 0;
+    if (i < n && (s[i] == 'e' || s[i] == 'E')) {
+        size_t ed = 0;
+        i++;
+        if (i < n && (s[i] == '+' || s[i] == '-')) i++;
+        while (i < n && isdigit((unsigned char)s[i])) { i++; ed++; }
+        if (!ed) return 0;
+    }
+    return i == n;
+}
+
+/* Read a real number token; it counts towards the checksum unless nosum. */
+static int read_real(parser *P, const char *what, double *out, int nosum)
+{
+    const char *t;
+    size_t n = next_token(P, &t), i, k = 0;
+    char buf[MAX_TOKEN + 8], ex[40], msg[160];
+    char *endp;
+    double v;
+    if (!n) {
+        snprintf(msg, sizeof msg, "missing %s", what);
+        return fail(P, msg);
+    }
+    if (n > MAX_TOKEN || !valid_decimal(t, n)) {
+        excerpt(t, n, ex, sizeof ex);
+        snprintf(msg, sizeof msg, "%s: '%s' is not a decimal number", what, ex);
+        return fail(P, msg);
+    }
+    for (i = 0; i < n; i++) {
+        if (t[i] == '.') { memcpy(buf + k, P->dp, P->dplen); k += P->dplen; }
+        else buf[k++] = t[i];
+    }
+    buf[k] = '\0';
+    v = strtod(buf, &endp);
+    if (*endp != '\0' || !isfinite(v)) {
+        excerpt(t, n, ex, sizeof ex);
+        snprintf(msg, sizeof msg, "%s: '%s' is not a finite number", what, ex);
+        return fail(P, msg);
+    }
+    if (!nosum) P->sum += fabs(v);
+    *out = v;
+    return CAT_OK;
+}
+
+static int read_int(parser *P, const char *what, long lo, long hi, int *out)
+{
+    const char *t;
+    size_t n = next_token(P, &t), i = 0;
+    char ex[40], msg[200];
+    long v = 0;
+    int neg = 0;
+    if (!n) {
+        snprintf(msg, sizeof msg, "missing %s", what);
+        return fail(P, msg);
+    }
+    if (t[0] == '+' || t[0] == '-') { neg = t[0] == '-'; i = 1; }
+    if (i == n) goto bad;
+    for (; i < n; i++) {
+        if (!isdigit((unsigned char)t[i])) goto bad;
+        if (v > (LONG_MAX - 9) / 10) { v = LONG_MAX; continue; }   /* saturate, caught below */
+        v = v * 10 + (t[i] - '0');
+    }
+    if (neg) v = -v;
+    if (v < lo || v > hi) {
+        excerpt(t, n, ex, sizeof ex);
+        snprintf(msg, sizeof msg, "%s = %s out of range [%ld, %ld]", what, ex, lo, hi);
+        return fail(P, msg);
+    }
+    P->sum += fabs((double)v);
+    *out = (int)v;
+    return CAT_OK;
+bad:
+    excerpt(t, n, ex, sizeof ex);
+    snprintf(msg, sizeof msg, "%s: '%s' is not an integer", what, ex);
+    return fail(P, msg);
+}
+
+static int read_word(parser *P, const char *what, const char *a, const char *b, int *which)
+{
+    const char *t;
+    size_t n = next_token(P, &t);
+    char ex[40], msg[200];
+    if (n && token_eq(t, n, a)) { *which = 0; return CAT_OK; }
+    if (n && token_eq(t, n, b)) { *which = 1; return CAT_OK; }
+    excerpt(t, n, ex, sizeof ex);
+    snprintf(msg, sizeof msg, "%s must be '%s' or '%s', found '%s'", what, a, b, n ? ex : "");
+    return fail(P, msg);
+}
+
+void cat_system_free(cat_system *s)
+{
+    if (!s) return;
+    free(s->M); free(s->C); free(s->K); free(s->g);
+    free(s->drop_m); free(s->drop_c); free(s->drop_k); free(s->drop_R0); free(s->drop_x);
+    free(s->wire_x); free(s->wire_dof);
+    free(s->sup_x); free(s->sup_dc); free(s->sup_dm);
+    free(s);
+}
+
+/* `count` records of `per` tokens need at least 2*count*per bytes ("0 0 ...\n"). */
+static int fits(parser *P, double count, double per, const char *what)
+{
+    double avail = (double)(P->end - P->p) + 2.0;
+    char msg[200];
+    if (count * per * 2.0 > avail) {
+        snprintf(msg, sizeof msg, "%s = %.0f cannot fit in the remaining %.0f bytes of the file",
+                 what, count, avail);
+        return fail(P, msg);
+    }
+    return CAT_OK;
+}
+
+static size_t nonzero(size_t n) { return n ? n : 1u; }   /* calloc(0) may return NULL */
+
+#define TRY(x) do { rc = (x); if (rc) goto out; } while (0)
+#define NEW(ptr, cnt) do { (ptr) = calloc(nonzero((size_t)(cnt)), sizeof *(ptr)); \
+        if (!(ptr)) { rc = CAT_ERR_NOMEM; cat_fmt_err(err, errlen, "out of memory"); goto out; } } while (0)
+
+static int read_matrix(parser *P, const char *name, int n, int b, double *A)
+{
+    int rc, d, j;
+    char what[64];
+    rc = expect_line(P, "matrix");
+    if (rc) return rc;
+    {
+        const char *t;
+        size_t len = next_token(P, &t);
+        char ex[40], msg[120];
+        if (!token_eq(t, len, name)) {
+            excerpt(t, len, ex, sizeof ex);
+            snprintf(msg, sizeof msg, "expected 'matrix %s', found 'matrix %s'", name, ex);
+            return fail(P, msg);
+        }
+        if ((rc = expect_eol(P, "the matrix name")) != 0) return rc;
+    }
+    for (d = 0; d <= b; d++) {
+        if (!next_line(P)) {
+            cat_fmt_err(P->err, P->errlen, "line %ld: unexpected end of file in matrix %s (diagonal %d of 0..%d)",
+                        P->line, name, d, b);
+            return CAT_ERR_FORMAT;
+        }
+        for (j = 0; j < n - d; j++) {
+            const char *save = P->tp;
+            const char *t;
+            if (next_token(P, &t) == 0) {
+                char msg[160];
+                snprintf(msg, sizeof msg, "matrix %s diagonal %d: expected %d values, found %d", name, d, n - d, j);
+                return fail(P, msg);
+            }
+            P->tp = save;
+            snprintf(what, sizeof what, "matrix %s diagonal %d value %d", name, d, j);
+            if ((rc = read_real(P, what, &A[(size_t)d * (size_t)n + (size_t)j], 0)) != 0) return rc;
+        }
+        snprintf(what, sizeof what, "the %d values of matrix %s diagonal %d", n - d, name, d);
+        if ((rc = expect_eol(P, what)) != 0) return rc;
+    }
+    return CAT_OK;
+}
+
+int cat_parse(const char *text, size_t len, cat_system **out, char *err, size_t errlen)
+{
+    parser P;
+    cat_system *s = NULL;
+    int rc = CAT_OK, i, n, b, version, which;
+    double ck;
+    char msg[256];
+    struct lconv *lc = localeconv();
+
+    if (out) *out = NULL;
+    if (err && errlen) err[0] = '\0';
+    if (!text || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
+    memset(&P, 0, sizeof P);
+    P.p = text; P.end = text + len; P.err = err; P.errlen = errlen;
+    P.dp = (lc && lc->decimal_point && lc->decimal_point[0]) ? lc->decimal_point : ".";
+    P.dplen = strlen(P.dp);
+    if (P.dplen > 4) { P.dp = "."; P.dplen = 1; }
+
+    s = calloc(1, sizeof *s);
+    if (!s) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+
+    TRY(expect_line(&P, "CATENARY_SYSTEM"));
+    TRY(read_int(&P, "format version", 0, 1000000, &version));
+    P.sum = 0.0;                       /* the version is not part of the checksum */
+    if (version != 1) {
+        snprintf(msg, sizeof msg, "format version %d not supported (this loader reads version 1)", version);
+        TRY(fail(&P, msg));
+    }
+    TRY(expect_eol(&P, "the version"));
+
+    TRY(expect_line(&P, "n_dof"));
+    TRY(read_int(&P, "n_dof", 1, 100000000L, &s->n));
+    TRY(expect_eol(&P, "n_dof"));
+    n = s->n;
+    TRY(expect_line(&P, "bandwidth"));
+    TRY(read_int(&P, "bandwidth", 0, n - 1, &s->b));
+    TRY(expect_eol(&P, "bandwidth"));
+    b = s->b;
+    /* three matrices of (b+1)n - b(b+1)/2 values, plus g */
+    TRY(fits(&P, 3.0 * ((double)(b + 1) * n - 0.5 * b * (b + 1.0)) + n, 1.0, "matrix values for n_dof/bandwidth"));
+
+    NEW(s->M, (size_t)(b + 1) * (size_t)n);
+    NEW(s->C, (size_t)(b + 1) * (size_t)n);
+    NEW(s->K, (size_t)(b + 1) * (size_t)n);
+    TRY(read_matrix(&P, "M", n, b, s->M));
+    TRY(read_matrix(&P, "C", n, b, s->C));
+    TRY(read_matrix(&P, "K", n, b, s->K));
+
+    TRY(expect_line(&P, "ea_coefficient"));
+    TRY(read_real(&P, "ea_coefficient", &s->ea_c, 0));
+    if (s->ea_c < 0.0) TRY(fail(&P, "ea_coefficient must be >= 0"));
+    TRY(expect_eol(&P, "ea_coefficient"));
+    TRY(expect_line(&P, "ea_vector"));
+    NEW(s->g, n);
+    for (i = 0; i < n; i++) {
+        snprintf(msg, sizeof msg, "ea_vector value %d of %d", i, n);
+        TRY(read_real(&P, msg, &s->g[i], 0));
+    }
+    TRY(expect_eol(&P, "the ea_vector values"));
+
+    TRY(expect_line(&P, "n_droppers"));
+    TRY(read_int(&P, "n_droppers", 0, 100000000L, &s->n_drop));
+    TRY(expect_eol(&P, "n_droppers"));
+    TRY(fits(&P, s->n_drop, 6.0, "n_droppers"));
+    NEW(s->drop_m, s->n_drop); NEW(s->drop_c, s->n_drop);
+    NEW(s->drop_k, s->n_drop); NEW(s->drop_R0, s->n_drop); NEW(s->drop_x, s->n_drop);
+    for (i = 0; i < s->n_drop; i++) {
+        TRY(expect_line(&P, "dropper"));
+        TRY(read_int(&P, "dropper dof_m", 0, n - 1, &s->drop_m[i]));
+        TRY(read_int(&P, "dropper dof_c", 0, n - 1, &s->drop_c[i]));
+        TRY(read_real(&P, "dropper k", &s->drop_k[i], 0));
+        TRY(read_real(&P, "dropper R0", &s->drop_R0[i], 0));
+        TRY(read_real(&P, "dropper x", &s->drop_x[i], 0));
+        TRY(expect_eol(&P, "the dropper record"));
+        if (s->drop_m[i] == s->drop_c[i]) TRY(fail(&P, "dropper dof_m equals dof_c"));
+        if (abs(s->drop_m[i] - s->drop_c[i]) > b) {
+            snprintf(msg, sizeof msg, "dropper dofs %d and %d are farther apart than the bandwidth %d",
+                     s->drop_m[i], s->drop_c[i], b);
+            TRY(fail(&P, msg));
+        }
+        if (!(s->drop_k[i] > 0.0)) TRY(fail(&P, "dropper k must be > 0"));
+        if (!(s->drop_R0[i] > 0.0)) TRY(fail(&P, "dropper R0 must be > 0 (static tension)"));
+    }
+
+    TRY(expect_line(&P, "n_wire_nodes"));
+    TRY(read_int(&P, "n_wire_nodes", 2, 100000000L, &s->n_wire));
+    TRY(expect_eol(&P, "n_wire_nodes"));
+    TRY(fits(&P, s->n_wire, 3.0, "n_wire_nodes"));
+    NEW(s->wire_x, s->n_wire); NEW(s->wire_dof, s->n_wire);
+    for (i = 0; i < s->n_wire; i++) {
+        TRY(expect_line(&P, "wire_node"));
+        TRY(read_real(&P, "wire_node x", &s->wire_x[i], 0));
+        TRY(read_int(&P, "wire_node dof", -1, n - 1, &s->wire_dof[i]));
+        TRY(expect_eol(&P, "the wire_node record"));
+        if (i > 0 && !(s->wire_x[i] > s->wire_x[i - 1])) TRY(fail(&P, "wire_node x not strictly ascending"));
+    }
+
+    TRY(expect_line(&P, "contact_tension"));
+    TRY(read_real(&P, "contact_tension", &s->contact_T, 0));
+    if (s->contact_T < 0.0) TRY(fail(&P, "contact_tension must be >= 0 (0 disables the local deflection)"));
+    TRY(expect_eol(&P, "contact_tension"));
+
+    TRY(expect_line(&P, "n_supports"));
+    TRY(read_int(&P, "n_supports", 0, 100000000L, &s->n_sup));
+    TRY(expect_eol(&P, "n_supports"));
+    TRY(fits(&P, s->n_sup, 4.0, "n_supports"));
+    NEW(s->sup_x, s->n_sup); NEW(s->sup_dc, s->n_sup); NEW(s->sup_dm, s->n_sup);
+    for (i = 0; i < s->n_sup; i++) {
+        TRY(expect_line(&P, "support"));
+        TRY(read_real(&P, "support x", &s->sup_x[i], 0));
+        TRY(read_int(&P, "support dof_contact", -1, n - 1, &s->sup_dc[i]));
+        TRY(read_int(&P, "support dof_messenger", -1, n - 1, &s->sup_dm[i]));
+        TRY(expect_eol(&P, "the support record"));
+    }
+
+    TRY(expect_line(&P, "defaults"));
+    {
+        cat_params *d = &s->defaults;
+        TRY(read_real(&P, "defaults kappa", &d->kappa, 0));
+        if (!(d->kappa >= 0.0 && d->kappa <= 1.0)) TRY(fail(&P, "defaults kappa must be in [0, 1]"));
+        TRY(read_word(&P, "defaults law", "continuous", "paper", &which));
+        d->law = which ? CAT_LAW_PAPER : CAT_LAW_CONTINUOUS;
+        TRY(read_word(&P, "defaults algorithm", "MK", "MI", &which));
+        d->algorithm = which ? CAT_ALG_MI : CAT_ALG_MK;
+        TRY(read_real(&P, "defaults h", &d->h, 0));
+        if (!(d->h > 0.0)) TRY(fail(&P, "defaults h must be > 0"));
+        TRY(read_real(&P, "defaults beta", &d->beta, 0));
+        if (!(d->beta > 0.0 && d->beta <= 0.5)) TRY(fail(&P, "defaults beta must be in (0, 0.5]"));
+        TRY(read_real(&P, "defaults gamma", &d->gamma, 0));
+        if (!(d->gamma >= 0.0 && d->gamma <= 1.0)) TRY(fail(&P, "defaults gamma must be in [0, 1]"));
+        TRY(read_real(&P, "defaults tol", &d->tol, 0));
+        if (!(d->tol > 0.0)) TRY(fail(&P, "defaults tol must be > 0"));
+        TRY(read_int(&P, "defaults max_iter", 1, 1000000L, &d->max_iter));
+        TRY(expect_eol(&P, "the defaults record"));
+        d->n_loads = 1;
+    }
+
+    ck = P.sum;
+    TRY(expect_line(&P, "checksum"));
+    TRY(read_real(&P, "checksum", &s->checksum, 1));
+    TRY(expect_eol(&P, "the checksum"));
+    if (!(fabs(ck - s->checksum) <= 1e-12 * ck)) {
+        snprintf(msg, sizeof msg, "checksum mismatch: file says %.17g, the numbers above sum to %.17g "
+                 "(file corrupt or written with another summation, see loader.c)", s->checksum, ck);
+        TRY(fail(&P, msg));
+    }
+    TRY(expect_line(&P, "END"));
+    TRY(expect_eol(&P, "END"));
+    if (next_line(&P)) TRY(fail(&P, "content after END"));
+
+out:
+    if (rc) { cat_system_free(s); return rc; }
+    *out = s;
+    return CAT_OK;
+}
+
+int cat_load(const char *path, cat_system **out, char *err, size_t errlen)
+{
+    FILE *f;
+    char *buf = NULL, *nb;
+    size_t len = 0, cap = 0, got;
+    int rc;
+    if (out) *out = NULL;
+    if (err && errlen) err[0] = '\0';
+    if (!path || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
+    f = fopen(path, "rb");
+    if (!f) { cat_fmt_err(err, errlen, "cannot open '%s'", path); return CAT_ERR_IO; }
+    /* read in growing chunks: works for pipes too, and never trusts a reported size */
+    for (;;) {
+        if (len == cap) {
+            size_t ncap = cap ? cap * 2 : 65536;
+            if (ncap > CAT_MAX_FILE_BYTES) ncap = CAT_MAX_FILE_BYTES;
+            if (ncap <= cap) {
+                fclose(f); free(buf);
+                cat_fmt_err(err, errlen, "'%s' is larger than %lu bytes", path, (unsigned long)CAT_MAX_FILE_BYTES);
+                return CAT_ERR_IO;
+            }
+            nb = realloc(buf, ncap);
+            if (!nb) { fclose(f); free(buf); cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+            buf = nb; cap = ncap;
+        }
+        got = fread(buf + len, 1, cap - len, f);
+        len += got;
+        if (got == 0) break;
+    }
+    if (ferror(f)) {
+        fclose(f); free(buf);
+        cat_fmt_err(err, errlen, "read error on '%s'", path);
+        return CAT_ERR_IO;
+    }
+    fclose(f);
+    rc = cat_parse(buf ? buf : "", len, out, err, errlen);
+    free(buf);
+    return rc;
+}
+
+/* ---- system queries ---- */
+int cat_system_n_dof(const cat_system *s) { return s->n; }
+int cat_system_bandwidth(const cat_system *s) { return s->b; }
+int cat_system_n_droppers(const cat_system *s) { return s->n_drop; }
+int cat_system_n_supports(const cat_system *s) { return s->n_sup; }
+double cat_system_support_x(const cat_system *s, int i) { return (i >= 0 && i < s->n_sup) ? s->sup_x[i] : NAN; }
+void cat_system_wire_range(const cat_system *s, double *x0, double *x1)
+{
+    if (x0) *x0 = s->wire_x[0];
+    if (x1) *x1 = s->wire_x[s->n_wire - 1];
+}
+void cat_system_defaults(const cat_system *s, cat_params *p) { *p = s->defaults; }

@@ -1,0 +1,325 @@
+/*
+ * catenary_kernel_driver: run a prescribed load history through the C catenary kernel.
+ *
+ *   catenary_kernel_driver system.txt loads.txt out.txt [options]
+ *
+ * loads.txt: one line per time point, "t F_1 x_1 ... F_P x_P" (P = number of loads, from
+ * the first line; '#' comments and blank lines skipped).  The first line initialises:
+ * reset to t_0, then (unless --no-static) the static solve under its loads.  Each later
+ * line k is one cat_step(t_k - t_{k-1}, F_k, x_k) (loads held over the step).
+ *
+ * out.txt: one row per loads line, "%.17g" separated by spaces:
+ *   t  z_1..z_P  v_1..v_P  uplift_1..uplift_S  iterations  n_slack
+ * (z, v: contact-wire displacement (with the local deflection under F_J) and velocity at
+ * x_J after the step; uplift: contact DOF at
+ * each interior support; iterations: solves of the step, max over its sub-steps).
+ *
+ * Options (defaults from the system file's `defaults` line):
+ *   --kappa K  --law continuous|paper  --algorithm MK|MI  --h H  --beta B  --gamma G
+ *   --tol T  --max-iter N  --no-static
+ *   --repeat R        run the history R times (timing; output from the first run)
+ *   --check-restore   after the run, restore the state saved at the middle line, re-run the
+ *                     second half and require bit-identical rows (exit 4 otherwise)
+ *   --check-rollback  before each step, try it on a second integrator with max_iter = 1
+ *                     (fails whenever a step needs > 1 solve) and require that a failed step
+ *                     leaves that integrator's state buffer bit-identical (exit 5 otherwise)
+ * Timing (compute only, excluding I/O) and counters are printed on stderr.
+ * Exit codes: 0 ok, 1 usage, 2 load/parse error, 3 step failed, 4/5 self-check failed.
+ */
+#define _POSIX_C_SOURCE 199309L
+#include "../catenary/kernel.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int usage(void)
+{
+    fprintf(stderr, "usage: catenary_kernel_driver system.txt loads.txt out.txt [--kappa K] [--law continuous|paper]\n"
+                    "       [--algorithm MK|MI] [--h H] [--beta B] [--gamma G] [--tol T] [--max-iter N]\n"
+                    "       [--no-static] [--repeat R] [--check-restore] [--check-rollback]\n");
+    return 1;
+}
+
+typedef struct {
+    int rows, cols;      /* cols = 1 + 2P */
+    double *v;
+} table;
+
+/* Append v to a growing array. */
+static int push(double **arr, size_t *n, size_t *cap, double v)
+{
+    if (*n == *cap) {
+        size_t nc = *cap ? 2 * *cap : 1024;
+        double *na = realloc(*arr, nc * sizeof *na);
+        if (!na) return 1;
+        *arr = na; *cap = nc;
+    }
+    (*arr)[(*n)++] = v;
+    return 0;
+}
+
+static int read_loads(const char *path, table *T, char *err, size_t errlen)
+{
+    FILE *f = fopen(path, "r");
+    char *line = NULL, *p, *e;
+    size_t cap = 0, len, nv = 0, vcap = 0, lineno = 0, ncol;
+    int c = 0;
+    T->rows = 0; T->cols = -1; T->v = NULL;
+    if (!f) { snprintf(err, errlen, "cannot open %s", path); return 1; }
+    while (c != EOF) {
+        len = 0;
+        while ((c = fgetc(f)) != EOF && c != '\n') {
+            if (len + 2 > cap) {
+                char *nl = realloc(line, cap = cap ? 2 * cap : 4096);
+                if (!nl) goto nomem;
+                line = nl;
+            }
+            line[len++] = (char)c;
+        }
+        lineno++;
+        if (!line) { line = malloc(cap = 4096); if (!line) goto nomem; }
+        line[len] = '\0';
+        if ((p = strchr(line, '#')) != NULL) *p = '\0';
+        ncol = 0;
+        for (p = line;; p = e) {
+            double x = strtod(p, &e);
+            if (e == p) break;
+            if (push(&T->v, &nv, &vcap, x)) goto nomem;
+            ncol++;
+        }
+        while (*p == ' ' || *p == '\t' || *p == '\r') p++;
+        if (*p) { snprintf(err, errlen, "%s:%lu: not a number: %.20s", path, (unsigned long)lineno, p); goto bad; }
+        if (ncol == 0) continue;
+        if (T->cols < 0) {
+            if (ncol % 2 != 1) {
+                snprintf(err, errlen, "%s:%lu: expected t followed by (F, x) pairs", path, (unsigned long)lineno);
+                goto bad;
+            }
+            T->cols = (int)ncol;
+        } else if ((int)ncol != T->cols) {
+            snprintf(err, errlen, "%s:%lu: %d columns, first line had %d", path, (unsigned long)lineno, (int)ncol, T->cols);
+            goto bad;
+        }
+        T->rows++;
+    }
+    free(line);
+    fclose(f);
+    if (T->rows == 0) { snprintf(err, errlen, "%s: no data", path); return 1; }
+    return 0;
+nomem:
+    snprintf(err, errlen, "out of memory reading %s", path);
+bad:
+    free(line);
+    fclose(f);
+    return 1;
+}
+
+typedef struct {
+    cat_integrator *I;
+    int P, S;
+    int ncol_out;
+} runner;
+
+static int output_row(runner *R, const double *row, double *out)
+{
+    int J, k = 0;
+    double z, v;
+    out[k++] = row[0];
+    for (J = 0; J < R->P; J++) {
+        if (cat_wire_displacement(R->I, row[2 + 2 * J], row[1 + 2 * J], &z, &v)) return 1;
+        out[k + J] = z;
+        out[k + R->P + J] = v;
+    }
+    k += 2 * R->P;
+    cat_support_uplifts(R->I, out + k);
+    k += R->S;
+    out[k++] = cat_last_iterations(R->I);
+    out[k++] = cat_n_slack(R->I);
+    return 0;
+}
+
+/* The load arrays of a row: F at odd columns, x at even ones. */
+static void split(const double *row, int P, double *F, double *x)
+{
+    int J;
+    for (J = 0; J < P; J++) { F[J] = row[1 + 2 * J]; x[J] = row[2 + 2 * J]; }
+}
+
+int main(int argc, char **argv)
+{
+    cat_system *sys = NULL;
+    cat_integrator *I = NULL, *B = NULL;
+    cat_params p;
+    char err[512];
+    table T;
+    int i, rc, repeat = 1, no_static = 0, check_restore = 0, check_rollback = 0, rep, r;
+    runner R;
+    double *out = NULL, *F = NULL, *x = NULL, t_comp = 0.0;
+    FILE *fo;
+    unsigned char *mid_state = NULL, *sb1 = NULL, *sb2 = NULL;
+    size_t ssz;
+    int mid = 0, n_rollback_fail = 0;
+
+    if (argc < 4) return usage();
+    if ((rc = cat_load(argv[1], &sys, err, sizeof err)) != 0) {
+        fprintf(stderr, "%s: %s\n", argv[1], err);
+        return 2;
+    }
+    cat_system_defaults(sys, &p);
+    for (i = 4; i < argc; i++) {
+        const char *o = argv[i];
+        const char *val = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(o, "--no-static")) { no_static = 1; continue; }
+        if (!strcmp(o, "--check-restore")) { check_restore = 1; continue; }
+        if (!strcmp(o, "--check-rollback")) { check_rollback = 1; continue; }
+        if (!val) return usage();
+        i++;
+        if (!strcmp(o, "--kappa")) p.kappa = atof(val);
+        else if (!strcmp(o, "--law")) {
+            if (!strcmp(val, "continuous")) p.law = CAT_LAW_CONTINUOUS;
+            else if (!strcmp(val, "paper")) p.law = CAT_LAW_PAPER;
+            else return usage();
+        } else if (!strcmp(o, "--algorithm")) {
+            if (!strcmp(val, "MK")) p.algorithm = CAT_ALG_MK;
+            else if (!strcmp(val, "MI")) p.algorithm = CAT_ALG_MI;
+            else return usage();
+        } else if (!strcmp(o, "--h")) p.h = atof(val);
+        else if (!strcmp(o, "--beta")) p.beta = atof(val);
+        else if (!strcmp(o, "--gamma")) p.gamma = atof(val);
+        else if (!strcmp(o, "--tol")) p.tol = atof(val);
+        else if (!strcmp(o, "--max-iter")) p.max_iter = atoi(val);
+        else if (!strcmp(o, "--repeat")) repeat = atoi(val) > 0 ? atoi(val) : 1;
+        else return usage();
+    }
+    if (read_loads(argv[2], &T, err, sizeof err)) {
+        fprintf(stderr, "%s\n", err);
+        cat_system_free(sys);
+        return 2;
+    }
+    p.n_loads = (T.cols - 1) / 2;
+    if ((rc = cat_integrator_new(sys, &p, &I, err, sizeof err)) != 0) {
+        fprintf(stderr, "integrator: %s\n", err);
+        cat_system_free(sys);
+        free(T.v);
+        return 2;
+    }
+    if (check_rollback) {
+        cat_params pb = p;
+        pb.max_iter = 1;
+        if (cat_integrator_new(sys, &pb, &B, err, sizeof err)) { fprintf(stderr, "integrator B: %s\n", err); return 2; }
+    }
+    R.I = I;
+    R.P = p.n_loads;
+    R.S = cat_n_supports(I);
+    R.ncol_out = 1 + 2 * R.P + R.S + 2;
+    out = calloc((size_t)T.rows * (size_t)R.ncol_out, sizeof *out);
+    F = calloc((size_t)R.P + 1, sizeof *F);
+    x = calloc((size_t)R.P + 1, sizeof *x);
+    ssz = cat_state_size(I);
+    mid_state = malloc(ssz); sb1 = malloc(ssz); sb2 = malloc(ssz);
+    if (!out || !F || !x || !mid_state || !sb1 || !sb2) { fprintf(stderr, "out of memory\n"); return 2; }
+    mid = T.rows / 2;
+
+    for (rep = 0; rep < repeat; rep++) {
+        double t0;
+        cat_reset(I, T.v[0]);
+        split(T.v, R.P, F, x);
+        t0 = now();
+        rc = no_static ? 0 : cat_static(I, F, x);
+        t_comp += now() - t0;
+        if (rc) { fprintf(stderr, "static: %s\n", cat_error(I)); return 3; }
+        if (rep == 0 && output_row(&R, T.v, out)) { fprintf(stderr, "output: %s\n", cat_error(I)); return 3; }
+        for (r = 1; r < T.rows; r++) {
+            const double *row = T.v + (size_t)r * (size_t)T.cols;
+            const double dt = row[0] - row[-T.cols];
+            if (rep == 0 && check_restore && r == mid) cat_state_save(I, mid_state, ssz);
+            split(row, R.P, F, x);
+            if (rep == 0 && check_rollback) {
+                cat_state_save(I, sb1, ssz);
+                if (cat_state_restore(B, sb1, ssz)) { fprintf(stderr, "rollback check: %s\n", cat_error(B)); return 5; }
+                if (cat_step(B, dt, F, x) != 0) {
+                    cat_state_save(B, sb2, ssz);
+                    if (memcmp(sb1, sb2, ssz) != 0) {
+                        fprintf(stderr, "rollback check: state changed by a failed step at line %d\n", r + 1);
+                        return 5;
+                    }
+                    n_rollback_fail++;
+                }
+            }
+            t0 = now();
+            rc = cat_step(I, dt, F, x);
+            t_comp += now() - t0;
+            if (rc) {
+                fprintf(stderr, "step at loads line %d: %s\n", r + 1, cat_error(I));
+                if (rep == 0) {
+                    /* write what we have, for diagnosis */
+                    T.rows = r;
+                    break;
+                }
+                return 3;
+            }
+            if (rep == 0 && output_row(&R, row, out + (size_t)r * (size_t)R.ncol_out)) {
+                fprintf(stderr, "output: %s\n", cat_error(I));
+                return 3;
+            }
+        }
+        if (rc) break;
+    }
+
+    fo = fopen(argv[3], "w");
+    if (!fo) { fprintf(stderr, "cannot write %s\n", argv[3]); return 2; }
+    fprintf(fo, "# t z_1..z_%d v_1..v_%d uplift_1..uplift_%d iterations n_slack\n", R.P, R.P, R.S);
+    for (r = 0; r < T.rows; r++) {
+        int k;
+        for (k = 0; k < R.ncol_out; k++)
+            fprintf(fo, k ? " %.17g" : "%.17g", out[(size_t)r * (size_t)R.ncol_out + k]);
+        fputc('\n', fo);
+    }
+    fclose(fo);
+    if (rc) return 3;
+
+    {
+        const double sim = T.v[(size_t)(T.rows - 1) * (size_t)T.cols] - T.v[0];
+        fprintf(stderr, "n_dof %d, %d steps x %d runs, simulated %.6g s, compute %.6g s, %.1fx real time, "
+                "%.3f us/step, total iterations %lld, sub-steps %lld, factorisations %lld\n",
+                cat_system_n_dof(sys), T.rows - 1, repeat, sim * repeat, t_comp,
+                t_comp > 0 ? sim * repeat / t_comp : 0.0, 1e6 * t_comp / ((double)(T.rows - 1) * repeat),
+                cat_total_iterations(I), cat_total_substeps(I), cat_n_factorisations(I));
+    }
+
+    if (check_restore && T.rows > 2) {
+        double *row_out = calloc((size_t)R.ncol_out, sizeof *row_out);
+        int bad = 0;
+        if (cat_state_restore(I, mid_state, ssz)) { fprintf(stderr, "restore: %s\n", cat_error(I)); return 4; }
+        for (r = mid; r < T.rows && !bad; r++) {
+            const double *row = T.v + (size_t)r * (size_t)T.cols;
+            split(row, R.P, F, x);
+            if (cat_step(I, row[0] - row[-T.cols], F, x)) { fprintf(stderr, "restore re-run: %s\n", cat_error(I)); return 4; }
+            output_row(&R, row, row_out);
+            if (memcmp(row_out, out + (size_t)r * (size_t)R.ncol_out, (size_t)R.ncol_out * sizeof(double)) != 0) {
+                fprintf(stderr, "restore check: row %d differs after restore\n", r + 1);
+                bad = 1;
+            }
+        }
+        free(row_out);
+        if (bad) return 4;
+        fprintf(stderr, "restore check: %d rows bit-identical after restoring line %d\n", T.rows - mid, mid + 1);
+    }
+    if (check_rollback) fprintf(stderr, "rollback check: %d failed steps left the state unchanged\n", n_rollback_fail);
+
+    cat_integrator_free(B);
+    cat_integrator_free(I);
+    cat_system_free(sys);
+    free(T.v); free(out); free(F); free(x); free(mid_state); free(sb1); free(sb2);
+    return 0;
+}

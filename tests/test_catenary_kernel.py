@@ -1,0 +1,353 @@
+"""C catenary kernel (fmu_src/catenary) against the Python reference solver, and its loader.
+
+The driver fmu_src/tests/catenary_kernel_driver.c is compiled with the product's warning
+flags into a temporary directory; a 3-span design is discretised and exported with
+catenary_model.export, a moving-force history is run through the C kernel and through
+catenary_model.solver.CatenaryIntegrator, and the contact-wire displacements must agree to
+1e-9 m (MK and MI, both dropper laws, kappa in {1, 0.01, 0}).
+"""
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catenary_model.design import (CatenaryDesign, Droppers, SteadyArm, Wire)
+from catenary_model.discretise import discretise
+from catenary_model.export import system_text
+from catenary_model.solver import CatenaryIntegrator, SolverOptions
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = [ROOT / "fmu_src/tests/catenary_kernel_driver.c"] + sorted((ROOT / "fmu_src/catenary").glob("*.c"))
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-fPIC", "-O2"]
+GCC = shutil.which("gcc")
+
+pytestmark = pytest.mark.skipif(GCC is None, reason="gcc not available")
+
+
+def _compile(out: Path, extra=()):
+    cmd = [GCC, *CFLAGS, *extra, "-o", str(out), *map(str, SRC), "-lm"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0, f"compile failed:\n{' '.join(cmd)}\n{p.stderr}"
+    assert p.stderr == "", p.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def build(tmp_path_factory):
+    d = tmp_path_factory.mktemp("catenary_kernel")
+    return d, _compile(d / "driver")
+
+
+@pytest.fixture(scope="module")
+def asan_driver(build):
+    d, _ = build
+    try:
+        return _compile(d / "driver_asan", ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"])
+    except AssertionError:
+        pytest.skip("sanitizer runtime not available")
+
+
+def design(n_spans: int = 3, **kw) -> CatenaryDesign:
+    pos = tuple(4.5 + 6.375 * i for i in range(9))
+    return CatenaryDesign(
+        span_lengths=(60.0,) * n_spans, encumbrance=1.2,
+        dropper_positions=(pos,) * n_spans, contact_presag=((0.0,) * 9,) * n_spans,
+        messenger=Wire(1.07, 16000.0, 12e6), contact_wire=Wire(1.35, 20000.0),
+        droppers=Droppers(mass=0.1, clamp_mass_messenger=0.1, clamp_mass_contact=0.1),
+        steady_arm=SteadyArm(1.0, 2000.0), **kw)
+
+
+@pytest.fixture(scope="module")
+def system():
+    return discretise(design(3))
+
+
+@pytest.fixture(scope="module")
+def system_file(build, system):
+    d, _ = build
+    p = d / "system.txt"
+    p.write_text(system_text(system))
+    return p
+
+
+def moving_history(t_end=0.4, dt=1e-3, times=None):
+    """Two loads: a 'pantograph' at 300 km/h with an oscillating force (slackens droppers
+    around it) and a second one moving back slowly."""
+    ts = np.arange(0.0, t_end + 1e-12, dt) if times is None else np.asarray(times)
+    rows = [(t, 120.0 + 60.0 * np.sin(2 * np.pi * 6.0 * t), 50.0 + 83.3 * t,
+             90.0, 130.0 - 20.0 * t) for t in ts]
+    return rows
+
+
+def write_loads(path: Path, rows):
+    path.write_text("".join(" ".join("%.17g" % v for v in r) + "\n" for r in rows))
+
+
+def run_driver(driver, system_file, rows, tmp: Path, *opts, expect=0):
+    loads = tmp / "loads.txt"
+    out = tmp / "out.txt"
+    write_loads(loads, rows)
+    p = subprocess.run([str(driver), str(system_file), str(loads), str(out), *opts],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == expect, p.stderr
+    return (np.loadtxt(out, ndmin=2) if expect == 0 else None), p.stderr
+
+
+def run_python(system, rows, **opts):
+    ci = CatenaryIntegrator(system, SolverOptions(**opts))
+    P = (len(rows[0]) - 1) // 2
+
+    def record(r):
+        zs, vs = zip(*(ci.wire_displacement(r[2 + 2 * J], r[1 + 2 * J]) for J in range(P)))
+        return [r[0], *zs, *vs, *ci.support_uplift(), ci.last_iterations, int(np.sum(ci.slack))]
+
+    F = [rows[0][1 + 2 * J] for J in range(P)]
+    X = [rows[0][2 + 2 * J] for J in range(P)]
+    ci.static(F, X)
+    out = [record(rows[0])]
+    for k in range(1, len(rows)):
+        r = rows[k]
+        ci.step(r[0] - rows[k - 1][0], [r[1 + 2 * J] for J in range(P)], [r[2 + 2 * J] for J in range(P)])
+        out.append(record(r))
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------------------
+# C kernel == Python solver
+
+@pytest.mark.parametrize("algorithm", ["MK", "MI"])
+@pytest.mark.parametrize("law", ["continuous", "paper"])
+@pytest.mark.parametrize("kappa", [1.0, 0.01, 0.0])
+def test_moving_force_matches_python(build, system, system_file, tmp_path, algorithm, law, kappa):
+    _, driver = build
+    rows = moving_history()
+    c, _ = run_driver(driver, system_file, rows, tmp_path, "--kappa", repr(kappa), "--law", law,
+                      "--algorithm", algorithm)
+    py = run_python(system, rows, kappa=kappa, law=law, algorithm=algorithm)
+    P = 2
+    S = len(system.support_x)
+    assert c.shape == py.shape
+    dz = np.max(np.abs(c[:, 1:1 + P] - py[:, 1:1 + P]))
+    assert dz <= 1e-9, f"max |dz| = {dz:.3e} m"
+    dv = np.max(np.abs(c[:, 1 + P:1 + 2 * P] - py[:, 1 + P:1 + 2 * P]))
+    assert dv <= 1e-6, f"max |dv| = {dv:.3e} m/s"
+    du = np.max(np.abs(c[:, 1 + 2 * P:1 + 2 * P + S] - py[:, 1 + 2 * P:1 + 2 * P + S]))
+    assert du <= 1e-9, f"support uplift max diff {du:.3e} m"
+    # same iteration counts and slack counts, except where a near-tie slack decision differs
+    assert np.mean(c[:, -2] == py[:, -2]) >= 0.99
+    assert np.mean(c[:, -1] == py[:, -1]) >= 0.99
+    if kappa < 1.0:
+        assert np.max(py[:, -1]) > 0, "history should slacken droppers"
+
+
+def test_substeps_and_short_last_step_match_python(build, system, system_file, tmp_path):
+    """Communication steps of 3h (multiple) and 2.5h (shorter last sub-step)."""
+    _, driver = build
+    times = np.concatenate([np.arange(0, 0.06, 3e-3), 0.06 + np.arange(1, 25) * 2.5e-3])
+    rows = moving_history(times=times)
+    for alg in ("MK", "MI"):
+        c, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0.01", "--algorithm", alg)
+        py = run_python(system, rows, kappa=0.01, algorithm=alg)
+        assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9
+        h = 1e-3
+        expected = 0
+        for dt in np.diff(times):
+            n_full = int(np.floor(dt / h + 1e-9))
+            expected += n_full + (dt - n_full * h > 1e-9 * h)
+        assert expected > 2 * (len(times) - 1)
+        assert f"sub-steps {expected}," in err, err
+
+
+def test_restore_is_bit_identical_and_failed_steps_roll_back(build, system_file, tmp_path):
+    _, driver = build
+    rows = moving_history(t_end=0.2)
+    _, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0.0", "--check-restore",
+                        "--check-rollback")
+    assert "bit-identical" in err
+    n_failed = int(err.split("rollback check: ")[1].split()[0])
+    assert n_failed > 0, err      # max_iter = 1 must fail whenever droppers slacken
+
+
+def test_rollback_over_substeps(build, system_file, tmp_path):
+    _, driver = build
+    times = np.arange(0, 0.1, 5e-3)           # 5 sub-steps per call
+    rows = moving_history(times=times)
+    _, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0.0", "--check-rollback")
+    assert int(err.split("rollback check: ")[1].split()[0]) > 0
+
+
+def test_nonconvergence_reports_error(build, system_file, tmp_path):
+    _, driver = build
+    rows = moving_history(t_end=0.1)
+    _, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0", "--max-iter", "1", expect=3)
+    assert "not settled after 1 iterations" in err
+
+
+def test_position_outside_wire_is_an_error(build, system, system_file, tmp_path):
+    _, driver = build
+    L = float(system.wire_x[-1])
+    rows = [(0.0, 100.0, 10.0, 0.0, 20.0), (1e-3, 100.0, L + 1.0, 0.0, 20.0)]
+    _, err = run_driver(driver, system_file, rows, tmp_path, expect=3)
+    assert "outside the contact wire" in err
+
+
+# --------------------------------------------------------------------------------------
+# loader
+
+def tiny_system_text(checksum=None, **override) -> str:
+    """A hand-written 4-DOF system (two nodes per wire, interleaved m, c, m, c)."""
+    f = dict(
+        n_dof="4", bandwidth="2",
+        M=["1 2 1 2", "0 0 0", "0.5 0.5"], C=["0.1 0.1 0.1 0.1", "0 0 0", "0 0"],
+        K=["300 300 300 300", "-100 0 -100", "-50 -50"],
+        ea_coefficient="10", ea_vector="0.5 0 -0.5 0",
+        droppers=["0 1 100 50 1", "2 3 100 50 2"],
+        wire=["0 -1", "1 1", "2 3", "3 -1"], contact_tension="1000",
+        supports=["1.5 -1 -1"],
+        defaults="0.01 continuous MK 0.001 0.25 0.5 1e-9 50",
+    )
+    f.update(override)
+    lines = ["CATENARY_SYSTEM 1", "# tiny hand-written system", f"n_dof {f['n_dof']}",
+             f"bandwidth {f['bandwidth']}"]
+    for name in "MCK":
+        lines.append(f"matrix {name}")
+        lines += f[name]
+    lines += [f"ea_coefficient {f['ea_coefficient']}", f"ea_vector {f['ea_vector']}",
+              f"n_droppers {len(f['droppers'])}"] + [f"dropper {d}" for d in f["droppers"]]
+    lines += [f"n_wire_nodes {len(f['wire'])}"] + [f"wire_node {w}" for w in f["wire"]]
+    lines += [f"contact_tension {f['contact_tension']}"]
+    lines += [f"n_supports {len(f['supports'])}"] + [f"support {s}" for s in f["supports"]]
+    lines += [f"defaults {f['defaults']}"]
+    if checksum is None:
+        total = 0.0
+        for ln in lines[2:]:
+            for tok in ln.split():
+                try:
+                    total += abs(float(tok))
+                except ValueError:
+                    pass
+        checksum = "%.17g" % total
+    lines += [f"checksum {checksum}", "END"]
+    return "\n".join(lines) + "\n"
+
+
+def load(driver, tmp: Path, text: str | bytes):
+    sysf = tmp / "s.txt"
+    (sysf.write_bytes if isinstance(text, bytes) else sysf.write_text)(text)
+    loads = tmp / "l.txt"
+    loads.write_text("0 10 1.5\n0.001 10 1.5\n")
+    p = subprocess.run([str(driver), str(sysf), str(loads), str(tmp / "o.txt")],
+                       capture_output=True, text=True, timeout=30)
+    return p.returncode, p.stderr
+
+
+def test_tiny_system_loads_and_runs(build, tmp_path):
+    _, driver = build
+    rc, err = load(driver, tmp_path, tiny_system_text())
+    assert rc == 0, err
+    out = np.loadtxt(tmp_path / "o.txt", ndmin=2)
+    assert out.shape == (2, 1 + 2 + 1 + 2) and np.all(np.isfinite(out))
+    assert out[0, 1] > 0.0           # upward load lifts the wire
+
+
+BAD = [
+    (dict(n_dof="0"), 3, "n_dof"),
+    (dict(bandwidth="4"), 4, "bandwidth"),
+    (dict(M=["1 2 1 2", "0 0", "0.5 0.5"]), 7, "diagonal 1: expected 3 values"),
+    (dict(M=["1 2 1 2", "0 0 0 0", "0.5 0.5"]), 7, "extra token"),
+    (dict(C=["0.1 nan 0.1 0.1", "0 0 0", "0 0"]), 10, "not a decimal number"),
+    (dict(K=["300 1e999 300 300", "-100 0 -100", "-50 -50"]), 14, "not a finite number"),
+    (dict(ea_vector="0.5 0 -0.5"), 18, "missing ea_vector value 3"),
+    (dict(droppers=["0 7 100 50 1", "2 3 100 50 2"]), 20, "dropper dof_c"),
+    (dict(droppers=["0 1 100 -50 1", "2 3 100 50 2"]), 20, "R0 must be > 0"),
+    (dict(droppers=["0 1 100 50 1", "0 3 100 50 2"]), 21, "farther apart than the bandwidth"),
+    (dict(wire=["0 -1", "1 1", "1 3", "3 -1"]), 25, "not strictly ascending"),
+    (dict(wire=["0 -1", "1 1.5", "2 3", "3 -1"]), 24, "not an integer"),
+    (dict(contact_tension="-1"), 27, "contact_tension"),
+    (dict(supports=["1.5 -2 -1"]), 29, "support dof_contact"),
+    (dict(defaults="0.01 linear MK 0.001 0.25 0.5 1e-9 50"), 30, "law must be"),
+    (dict(defaults="0.01 paper MK 0.001 0.75 0.5 1e-9 50"), 30, "beta"),
+    (dict(defaults="0.01 paper MK 0.001 0.25 0.5 1e-9"), 30, "missing defaults max_iter"),
+]
+
+
+@pytest.mark.parametrize("override,line,what", BAD)
+def test_loader_reports_line_and_reason(build, tmp_path, override, line, what):
+    _, driver = build
+    rc, err = load(driver, tmp_path, tiny_system_text(**override))
+    assert rc == 2, err
+    assert f"line {line}:" in err and what in err, err
+
+
+def test_loader_checksum_version_and_trailer(build, tmp_path):
+    _, driver = build
+    rc, err = load(driver, tmp_path, tiny_system_text(checksum="1234.5"))
+    assert rc == 2 and "line 31:" in err and "checksum mismatch" in err, err
+    rc, err = load(driver, tmp_path, tiny_system_text().replace("CATENARY_SYSTEM 1", "CATENARY_SYSTEM 2"))
+    assert rc == 2 and "line 1:" in err and "version 2 not supported" in err, err
+    rc, err = load(driver, tmp_path, tiny_system_text() + "garbage\n")
+    assert rc == 2 and "after END" in err, err
+    rc, err = load(driver, tmp_path, tiny_system_text().replace("END\n", ""))
+    assert rc == 2 and "expected 'END'" in err, err
+    # comments, blank lines and CRLF are fine
+    txt = tiny_system_text().replace("\nmatrix C", "\n\n# comment\nmatrix C").replace("\n", "\r\n")
+    rc, err = load(driver, tmp_path, txt)
+    assert rc == 0, err
+
+
+def test_exported_system_checksum_is_accepted(build, system_file, tmp_path):
+    _, driver = build
+    text = system_file.read_text()
+    rc, err = load(driver, tmp_path, text.replace("\n", "\n", 1))
+    assert rc == 0, err
+    # one changed digit in a matrix value is caught by the checksum
+    lines = text.splitlines(keepends=True)
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("matrix K")) + 1
+    toks = lines[i].split(" ")
+    toks[5] = toks[5].replace(toks[5][0], "9" if toks[5][0] != "9" else "8", 1)
+    lines[i] = " ".join(toks)
+    rc, err = load(driver, tmp_path, "".join(lines))
+    assert rc == 2 and "checksum mismatch" in err and f"line {len(lines) - 1}:" in err, err
+
+
+def test_loader_survives_truncation_and_corruption(asan_driver, tmp_path):
+    """Truncate at many points and flip bytes: the loader must fail cleanly (exit 2 with a
+    line number) or succeed, never crash; run under ASan/UBSan."""
+    text = tiny_system_text().encode()
+    rng = random.Random(1234)
+    cuts = sorted(set(list(range(0, len(text) - 2, 7)) + [len(text) - 2]))   # len-1: only the final newline gone
+    for cut in cuts:
+        rc, err = load(asan_driver, tmp_path, text[:cut])
+        assert rc == 2 and "line" in err, (cut, rc, err)
+    for trial in range(150):
+        b = bytearray(text)
+        for _ in range(rng.randint(1, 3)):
+            b[rng.randrange(len(b))] = rng.randrange(256)
+        rc, err = load(asan_driver, tmp_path, bytes(b))
+        assert rc in (0, 2, 3), (trial, rc, err)
+        assert "Sanitizer" not in err and "runtime error" not in err, err
+        if rc == 2:
+            assert "line" in err or "integrator" in err, err
+
+
+def test_kernel_under_sanitizers(asan_driver, system_file, tmp_path):
+    rows = moving_history(t_end=0.05)
+    for alg in ("MK", "MI"):
+        _, err = run_driver(asan_driver, system_file, rows, tmp_path, "--kappa", "0.0", "--algorithm", alg,
+                            "--check-restore", "--check-rollback")
+        assert "runtime error" not in err, err
+
+
+def test_compiles_clean_with_clang_if_present(tmp_path):
+    clang = shutil.which("clang")
+    if clang is None:
+        pytest.skip("clang not installed")
+    cmd = [clang, *CFLAGS, "-o", str(tmp_path / "d"), *map(str, SRC), "-lm"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0 and p.stderr == "", p.stderr
