@@ -1,0 +1,381 @@
+"""Co-simulation master on fmpy's low-level API: one catenary FMU, N pantograph FMUs.
+
+Per communication step of size H, pantograph J exchanges ``z_wire_J``/``v_wire_J`` (catenary
+→ pantograph) and ``F_contact_J`` (pantograph → catenary) and the catenary gets the head
+position ``x_J``.  Coupling schemes:
+
+* ``jacobi``: every connection delayed one step (all FMUs step from the outputs at t_n) —
+  the transfer order of libcosim's fixed-step algorithm, so the two compare exactly;
+* ``gauss-seidel``: pantographs first (wire state at t_n), then the catenary with their new
+  forces and positions at t_{n+1};
+* ``iterative``: per step, roll both back with get/setFMUstate and iterate on the contact
+  forces, F ↦ Pan(Cat(F)), with a quasi-Newton (Broyden) update of the interface Jacobian
+  (first estimated by finite differences) until |F_out − F| ≤ tolerance.  With H equal to
+  the FMUs' internal step this is the monolithic Newmark solution.
+
+A pantograph outside the section gets z_wire = v_wire = 0 (the anchored wire end) and the
+catenary gets no force from it.  FMU instances and unzip folders are released on every exit
+path; an FMU error becomes a ``CosimError`` with the FMU's log and the simulation time.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+
+
+class CosimError(RuntimeError):
+    pass
+
+
+class FmuInstance:
+    """One FMU instance behind a version-independent, name-based interface."""
+
+    def __init__(self, fmu_path: Path, instance_name: str, unzip_root: Path):
+        self.name = instance_name
+        self.path = Path(fmu_path)
+        self.md = read_model_description(str(self.path))
+        self.version = 3 if self.md.fmiVersion.startswith("3") else 2
+        self.unzipdir = extract(str(self.path), unzipdir=str(unzip_root / instance_name))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.log: list[str] = []
+        self._cb = None
+        self._slave = None
+        common = dict(unzipDirectory=self.unzipdir, modelIdentifier=self.md.coSimulation.modelIdentifier,
+                      instanceName=instance_name)
+        if self.version == 2:
+            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+            from fmpy.fmi2 import calloc, free
+            self._slave = FMU2Slave(guid=self.md.guid, **common)
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            try:
+                from fmpy.logging import addLoggerProxy
+                from ctypes import byref
+                addLoggerProxy(byref(cb))
+            except Exception:  # pragma: no cover - fmpy without the proxy: raw messages
+                pass
+            self._cb = cb
+            self._call("instantiate", lambda: self._slave.instantiate(callbacks=cb, loggingOn=True))
+        else:
+            from fmpy.fmi3 import FMU3Slave
+            self._slave = FMU3Slave(instantiationToken=self.md.instantiationToken, **common)
+            self._call("instantiate", lambda: self._slave.instantiate(loggingOn=True, logMessage=self._log3))
+
+    # -- logging -----------------------------------------------------------------------
+    def _log2(self, env, instance, status, category, message):
+        self.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
+                        f"{message.decode(errors='replace') if message else ''}")
+
+    def _log3(self, env, status, category, message):
+        self.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
+                        f"{message.decode(errors='replace') if message else ''}")
+
+    def _call(self, what: str, fn, t: float | None = None):
+        try:
+            return fn()
+        except Exception as e:
+            tail = "\n    ".join(self.log[-8:]) or "(no log message)"
+            when = f" at t = {t:.6g} s" if t is not None else ""
+            raise CosimError(f"FMU '{self.name}' ({self.path.name}) failed in {what}{when}: {e}\n"
+                             f"  FMU log:\n    {tail}") from None
+
+    # -- values by name ------------------------------------------------------------------
+    def vr(self, names):
+        try:
+            return [self.vars[n].valueReference for n in names]
+        except KeyError as e:
+            raise CosimError(f"FMU '{self.name}' has no variable {e.args[0]!r}") from None
+
+    def set(self, values: dict, t=None):
+        """Set variables of any type by name."""
+        groups: dict[str, tuple[list, list]] = {}
+        for n, v in values.items():
+            typ = self.vars[n].type if n in self.vars else None
+            if typ is None:
+                raise CosimError(f"FMU '{self.name}' has no variable {n!r}")
+            groups.setdefault(typ, ([], []))
+            groups[typ][0].append(self.vars[n].valueReference)
+            groups[typ][1].append(v)
+        s = self._slave
+        for typ, (vrs, vals) in groups.items():
+            if self.version == 2:
+                fn = {"Real": s.setReal, "Integer": s.setInteger, "Enumeration": s.setInteger,
+                      "Boolean": s.setBoolean, "String": s.setString}[typ]
+            else:
+                fn = {"Float64": s.setFloat64, "Int32": s.setInt32, "Enumeration": s.setInt64,
+                      "Boolean": s.setBoolean, "String": s.setString}[typ]
+            if typ == "String":
+                vals = [v.encode() if isinstance(v, str) else v for v in vals]
+            self._call(f"set {[n for n in values]}", lambda: fn(vrs, vals), t)
+
+    def set_real(self, vrs, values, t=None):
+        s = self._slave
+        fn = s.setReal if self.version == 2 else s.setFloat64
+        self._call("set inputs", lambda: fn(vrs, list(values)), t)
+
+    def get_real(self, vrs, t=None) -> list[float]:
+        s = self._slave
+        fn = s.getReal if self.version == 2 else s.getFloat64
+        return self._call("get outputs", lambda: fn(vrs), t)
+
+    # -- life cycle ------------------------------------------------------------------------
+    def enter_initialization(self, t0: float):
+        s = self._slave
+        if self.version == 2:
+            self._call("setupExperiment", lambda: s.setupExperiment(startTime=t0))
+            self._call("enterInitializationMode", s.enterInitializationMode)
+        else:
+            self._call("enterInitializationMode", lambda: s.enterInitializationMode(startTime=t0))
+
+    def exit_initialization(self):
+        self._call("exitInitializationMode", self._slave.exitInitializationMode)
+
+    def do_step(self, t: float, H: float):
+        self._call("doStep", lambda: self._slave.doStep(currentCommunicationPoint=t,
+                                                        communicationStepSize=H), t)
+
+    def get_state(self, t=None):
+        s = self._slave
+        return self._call("getFMUstate", s.getFMUstate if self.version == 2 else s.getFMUState, t)
+
+    def set_state(self, state, t=None):
+        s = self._slave
+        fn = s.setFMUstate if self.version == 2 else s.setFMUState
+        self._call("setFMUstate", lambda: fn(state), t)
+
+    def free_state(self, state):
+        s = self._slave
+        fn = s.freeFMUstate if self.version == 2 else s.freeFMUState
+        self._call("freeFMUstate", lambda: fn(state))
+
+    def close(self):
+        """Terminate and free, whatever state the instance is in."""
+        s, self._slave = self._slave, None
+        if s is not None:
+            try:
+                s.terminate()
+            except Exception:
+                pass
+            try:
+                s.freeInstance()
+            except Exception:
+                pass
+
+
+@dataclass
+class CosimResult:
+    t: np.ndarray
+    x: np.ndarray            # (P, nt)
+    force: np.ndarray        # (P, nt) NaN off the section
+    z_head: np.ndarray
+    z_wire: np.ndarray
+    uplift: np.ndarray       # (S, nt)
+    support_x: np.ndarray
+    coupling_iterations: np.ndarray
+    catenary_iterations: np.ndarray
+    wall_time: float
+    fmu_time: float          # wall time spent inside FMU calls that step (doStep)
+    coupling: str
+    communication_step: float
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class PantographSpec:
+    name: str
+    x0: float
+    speed: float
+    parameters: dict         # FMU parameter name → value
+
+
+def _positions(pans, t):
+    return np.array([p.x0 + p.speed * t for p in pans])
+
+
+def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[PantographSpec],
+                   catenary_parameters: dict, t_end: float, communication_step: float,
+                   coupling: str = "iterative", section: tuple[float, float] | None = None,
+                   support_x=None, tolerance: float = 1e-10, max_iterations: int = 20,
+                   initial_equilibrium: bool = True, progress=None) -> CosimResult:
+    """Run the coupled FMUs from t = 0 to t_end with communication step H."""
+    if coupling not in ("jacobi", "gauss-seidel", "iterative"):
+        raise ValueError(f"coupling must be jacobi, gauss-seidel or iterative, got {coupling!r}")
+    H = float(communication_step)
+    nt = int(round(t_end / H)) + 1
+    P = len(pantographs)
+    root = Path(tempfile.mkdtemp(prefix="catenary-cosim-"))
+    instances: list[FmuInstance] = []
+    wall0 = time.perf_counter()
+    try:
+        cat = FmuInstance(catenary_fmu, "catenary", root)
+        instances.append(cat)
+        pans = []
+        for J, p in enumerate(pantographs):
+            pans.append(FmuInstance(pantograph_fmu, f"pantograph_{J + 1}_{p.name}", root))
+            instances.append(pans[-1])
+        cat.set({"n_pantographs": P, **catenary_parameters})
+        for inst, p in zip(pans, pantographs):
+            inst.set(p.parameters)
+        lo, hi = section if section is not None else (-np.inf, np.inf)
+        n_sup = len(support_x) if support_x is not None else 0
+
+        vr_F = cat.vr([f"F_contact_{J + 1}" for J in range(P)])
+        vr_x = cat.vr([f"x_{J + 1}" for J in range(P)])
+        vr_zw = cat.vr([f"z_wire_{J + 1}" for J in range(P)] + [f"v_wire_{J + 1}" for J in range(P)])
+        vr_up = cat.vr([f"uplift_support_{K + 1}" for K in range(n_sup)])
+        vr_it = cat.vr(["iterations"])
+        pvr_in = [pi.vr(["z_wire", "v_wire"]) for pi in pans]
+        pvr_out = [pi.vr(["F_contact", "z_head"]) for pi in pans]
+        for pi, p in zip(pans, pantographs):
+            pi.set({"speed": p.speed})
+
+        def on_section(xs):
+            return (xs >= lo) & (xs < hi)
+
+        def set_cat_inputs(F, xs, t):
+            on = on_section(xs)
+            cat.set_real(vr_F + vr_x, list(np.where(on, F, 0.0)) + list(np.clip(xs, lo, np.nextafter(hi, lo))), t)
+
+        def wire(t):
+            v = cat.get_real(vr_zw, t)
+            return np.array(v[:P]), np.array(v[P:])
+
+        def set_pan_inputs(z, v, xs, t):
+            on = on_section(xs)
+            for J, pi in enumerate(pans):
+                pi.set_real(pvr_in[J], [z[J] if on[J] else 0.0, v[J] if on[J] else 0.0], t)
+
+        def pan_outputs(t):
+            out = np.array([pi.get_real(pvr_out[J], t) for J, pi in enumerate(pans)])
+            return out[:, 0], out[:, 1]
+
+        # ---- initialisation: static equilibrium of the coupled system ------------------
+        for inst in instances:
+            inst.enter_initialization(0.0)
+        xs0 = _positions(pantographs, 0.0)
+        F = np.array([p.parameters.get("static_force", 0.0) for p in pantographs], float)
+        for it in range(100 if initial_equilibrium else 1):
+            set_cat_inputs(F, xs0, 0.0)
+            z, v = wire(0.0)
+            set_pan_inputs(z, v, xs0, 0.0)
+            F_new, _ = pan_outputs(0.0)
+            if np.max(np.abs(F_new - F), initial=0.0) <= tolerance:
+                F = F_new
+                break
+            F = F_new
+        set_cat_inputs(F, xs0, 0.0)
+        for inst in instances:
+            inst.exit_initialization()
+
+        out_F = np.full((P, nt), np.nan)
+        out_zh = np.zeros((P, nt)); out_zw = np.full((P, nt), np.nan); out_x = np.zeros((P, nt))
+        uplift = np.zeros((n_sup, nt)); c_it = np.zeros(nt, int); cat_it = np.zeros(nt, int)
+        fmu_time = 0.0
+
+        def record(n, t, xs):
+            z, _ = wire(t)
+            F_o, zh = pan_outputs(t)
+            on = on_section(xs)
+            out_x[:, n] = xs
+            out_F[:, n] = np.where(on, F_o, np.nan)
+            out_zh[:, n] = zh
+            out_zw[:, n] = np.where(on, z, np.nan)
+            if n_sup:
+                uplift[:, n] = cat.get_real(vr_up, t)
+            cat_it[n] = int(cat.get_real(vr_it, t)[0]) if n else 0
+            return F_o
+
+        F_now = record(0, 0.0, xs0)
+        jac = None                      # interface Jacobian dR/dF for the iterative scheme
+        for n in range(1, nt):
+            t0 = (n - 1) * H
+            t1 = n * H
+            x0s, x1s = _positions(pantographs, t0), _positions(pantographs, t1)
+            ts = time.perf_counter()
+            if coupling == "jacobi":
+                z, v = wire(t0)
+                set_cat_inputs(F_now, x0s, t0)
+                set_pan_inputs(z, v, x0s, t0)
+                cat.do_step(t0, H)
+                for pi in pans:
+                    pi.do_step(t0, H)
+                iters = 1
+            elif coupling == "gauss-seidel":
+                z, v = wire(t0)
+                set_pan_inputs(z, v, x0s, t0)
+                for pi in pans:
+                    pi.do_step(t0, H)
+                F_new, _ = pan_outputs(t1)
+                set_cat_inputs(F_new, x1s, t0)
+                cat.do_step(t0, H)
+                iters = 1
+            else:
+                states = [inst.get_state(t0) for inst in instances]
+                on = on_section(x1s)
+
+                def G(Fg):
+                    """One coupled step from the saved states with contact forces Fg."""
+                    for inst, s in zip(instances, states):
+                        inst.set_state(s, t0)
+                    set_cat_inputs(Fg, x1s, t0)
+                    cat.do_step(t0, H)
+                    z, v = wire(t1)
+                    set_pan_inputs(z, v, x1s, t0)
+                    for pi in pans:
+                        pi.do_step(t0, H)
+                    return np.where(on, pan_outputs(t1)[0], 0.0)
+
+                Fg = np.where(on, F_now, 0.0)
+                R = G(Fg) - Fg
+                iters = 1
+                while np.max(np.abs(R), initial=0.0) > tolerance:
+                    if iters >= max_iterations:
+                        raise CosimError(f"iterative coupling did not converge at t = {t1:.6g} s: "
+                                         f"|F_out − F| = {np.max(np.abs(R)):.3g} N after {iters} iterations")
+                    if jac is None or iters > 4:
+                        # finite-difference interface Jacobian (re-estimated when Broyden stalls)
+                        jac = -np.eye(P)
+                        for J in np.flatnonzero(on):
+                            d = 1e-3 * max(1.0, abs(Fg[J]))
+                            e = np.zeros(P); e[J] = d
+                            jac[:, J] = (G(Fg + e) - (Fg + e) - R) / d
+                            iters += 1
+                    step = -np.linalg.solve(jac, R)
+                    F_try = Fg + step
+                    R_try = G(F_try) - F_try
+                    iters += 1
+                    dR = R_try - R
+                    jac = jac + np.outer(dR - jac @ step, step) / max(float(step @ step), 1e-300)
+                    Fg, R = F_try, R_try
+                for s, inst in zip(states, instances):
+                    inst.free_state(s)
+            fmu_time += time.perf_counter() - ts
+            c_it[n] = iters
+            F_now = record(n, t1, x1s)
+            if progress is not None and n % 100 == 0:
+                progress(t1, t_end, time.perf_counter() - wall0)
+        for inst in instances:
+            inst._call("terminate", inst._slave.terminate)
+        wall = time.perf_counter() - wall0
+        return CosimResult(t=np.arange(nt) * H, x=out_x, force=out_F, z_head=out_zh, z_wire=out_zw,
+                           uplift=uplift, support_x=np.asarray(support_x if support_x is not None else []),
+                           coupling_iterations=c_it, catenary_iterations=cat_it, wall_time=wall,
+                           fmu_time=fmu_time, coupling=coupling, communication_step=H)
+    finally:
+        for inst in instances:
+            if inst._slave is not None:
+                try:
+                    inst._slave.freeInstance()
+                except Exception:
+                    pass
+                inst._slave = None
+        shutil.rmtree(root, ignore_errors=True)
