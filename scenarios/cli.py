@@ -85,11 +85,15 @@ def _schedule(args) -> int:
 
 
 def _build(args) -> int:
+    from catenary_model.discretise import discretise
     from catenary_model.export import build_fmus
+    from .runner import solver_options
     sc = load_scenario(_scenario_path(args.scenario))
+    system = discretise(sc.catenary)
     versions = [args.fmi] if args.fmi else [2, 3]
     for v in versions:
-        for p in build_fmus(sc, Path(args.out), v):
+        out = Path(args.out) if args.fmi else Path(args.out) / f"fmi{v}"
+        for p in build_fmus(system, solver_options(sc), out, v):
             print(p)
     return 0
 
