@@ -270,7 +270,14 @@ def load_scenario(path: str | Path) -> Scenario:
         try:
             pans.append(PantographEntry(PantographDesign(**d), start))
         except ValueError as e:
-            raise ScenarioError(path, f"pantographs[{i}]", p.get("masses"), str(e)) from None
+            # PantographDesign messages start with "<field>[index] = value: ..." — report that
+            # field and its value (not the masses) so the error points at what is wrong
+            msg = str(e)
+            fname = msg.split(" = ", 1)[0].strip() if " = " in msg else ""
+            base = fname.split("[", 1)[0]
+            if base in p:
+                raise ScenarioError(path, f"pantographs[{i}].{fname}", p[base], msg) from None
+            raise ScenarioError(path, f"pantographs[{i}]", p, msg) from None
     run = _table(path, raw.get("run", {}), "run")
     speed = run.pop("speed_kmh") / 3.6
     ev = _table(path, raw.get("evaluation", {}), "evaluation")
