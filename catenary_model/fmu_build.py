@@ -352,6 +352,7 @@ def generate_c_table(spec: ModelSpec, table: Sequence[Variable], token: str,
          "/* Sources compiled without -DFMI_VERSION (an FMI 2 source FMU) get the built version. */",
          "#ifndef FMI_VERSION", f"#define FMI_VERSION {fmi_version}", "#endif", "",
          f"#define FMU_MODEL_IDENTIFIER {_c_string(spec.name)}",
+         f"#define FMU_INSTANTIATION_TOKEN {_c_string(token)}",
          f"#define FMU_VARIABLE_COUNT {len(table)}", ""]
     for vr, v in enumerate(table):
         h.append(f"#define VR_{v.name} {vr}u")
@@ -376,8 +377,8 @@ def generate_c_table(spec: ModelSpec, table: Sequence[Variable], token: str,
     h += ["", "#endif /* FMU_VARIABLES_H */", ""]
 
     c = [banner, '#include "model.h"', '#include "fmu_variables.h"', "",
-         f"const char fmu_model_identifier[] = {_c_string(spec.name)};",
-         f"const char fmu_instantiation_token[] = {_c_string(token)};", "",
+         "const char fmu_model_identifier[] = FMU_MODEL_IDENTIFIER;",
+         "const char fmu_instantiation_token[] = FMU_INSTANTIATION_TOKEN;", "",
          "const VariableInfo fmu_variables[] = {"]
     for vr, v in enumerate(table):
         has_start = v.start is not None
