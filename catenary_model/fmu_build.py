@@ -660,3 +660,36 @@ def build_fmu(model: str | ModelSpec, out_dir: str | os.PathLike, fmi_version: i
 def build_pantograph_fmu(out_dir: str | os.PathLike, fmi_version: int = 2, **kwargs) -> Path:
     """The pantograph FMU (pantograph_model.fmu_spec) for FMI 2 or 3."""
     return build_fmu("pantograph", out_dir, fmi_version, **kwargs)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """python -m catenary_model.fmu_build pantograph --fmi 2 3 --out build [--resource NAME=PATH] [--sanitize]"""
+    import argparse
+    parser = argparse.ArgumentParser(prog="python -m catenary_model.fmu_build", description=main.__doc__)
+    parser.add_argument("model", help="model name (e.g. pantograph, catenary)")
+    parser.add_argument("--fmi", type=int, nargs="+", choices=(2, 3), default=[2, 3])
+    parser.add_argument("--out", default="build")
+    parser.add_argument("--resource", action="append", default=[], metavar="NAME=PATH",
+                        help="file to put into resources/ (repeatable)")
+    parser.add_argument("--sanitize", action="store_true", help="AddressSanitizer + UBSan build (tests only)")
+    args = parser.parse_args(argv)
+    resources = {}
+    for item in args.resource:
+        name, sep, path = item.partition("=")
+        if not sep:
+            parser.error(f"--resource {item!r}: expected NAME=PATH")
+        resources[name] = Path(path)
+    try:
+        for version in args.fmi:
+            print(build_fmu(args.model, args.out, version, resources=resources, sanitize=args.sanitize))
+    except BuildError as exc:
+        print(f"error: {exc}")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    # Run the imported module's main: under "python -m" this file is __main__, and its
+    # classes would not be the ones the model specs import.
+    from catenary_model.fmu_build import main as _main
+    raise SystemExit(_main())

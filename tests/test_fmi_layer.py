@@ -146,9 +146,10 @@ def test_resource_location_with_special_characters(fmus, tmp_path):
             inst.free()
 
 
-def test_two_instances_share_nothing(fmus):
+def test_two_instances_share_nothing(fmus, tmp_path):
     for v in VERSIONS:
-        with FmuInstance(fmus[v], "a") as a, FmuInstance(fmus[v], "b") as b:
+        unzipped = tmp_path / f"shared{v}"       # one loaded library for both instances
+        with FmuInstance(fmus[v], "a", unzip_dir=unzipped) as a, FmuInstance(fmus[v], "b", unzip_dir=unzipped) as b:
             a.initialize(parameters={"static_force": 90.0})
             b.initialize()
             assert a.get("F_contact") == [90.0] and b.get("F_contact") == [120.0]

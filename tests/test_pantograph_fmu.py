@@ -201,8 +201,9 @@ def test_get_set_state_bit_identical(fmu):
     assert first == again
 
 
-def test_serialize_into_other_instance(fmu):
-    with FmuInstance(fmu, "a") as a, FmuInstance(fmu, "b") as b:
+def test_serialize_into_other_instance(fmu, tmp_path):
+    unzipped = tmp_path / "shared"
+    with FmuInstance(fmu, "a", unzip_dir=unzipped) as a, FmuInstance(fmu, "b", unzip_dir=unzipped) as b:
         a.initialize(inputs={"speed": 80.0})
         drive(a, 250, 1e-3)
         data = a.serialize(a.get_state())
@@ -211,6 +212,19 @@ def test_serialize_into_other_instance(fmu):
         b.set_state(b.deserialize(data))
         assert b.get("x") == [pytest.approx(0.25 * 80.0)]
         assert drive(b, 300, 1e-3, first=250) == reference
+
+
+def test_restore_state_after_error(fmu):
+    """fmi2Error/fmi3Error: a state saved before the error can be restored and continued."""
+    with FmuInstance(fmu) as inst:
+        inst.initialize(inputs={"speed": 80.0})
+        drive(inst, 100, 1e-3)
+        state = inst.get_state()
+        reference = drive(inst, 100, 1e-3, first=100)
+        with pytest.raises(FMICallException):
+            inst.set({"z_wire": float("nan")})
+        inst.set_state(state)
+        assert drive(inst, 100, 1e-3, first=100) == reference
 
 
 def test_corrupt_serialized_state_is_rejected(fmu):
@@ -229,8 +243,10 @@ def test_corrupt_serialized_state_is_rejected(fmu):
 
 # ------------------------------------------------------------------- robustness
 
-def test_two_instances_are_independent(fmu):
-    with FmuInstance(fmu, "one") as a, FmuInstance(fmu, "two") as b:
+def test_two_instances_are_independent(fmu, tmp_path):
+    # One unzip directory: both instances live in the same loaded library.
+    unzipped = tmp_path / "shared"
+    with FmuInstance(fmu, "one", unzip_dir=unzipped) as a, FmuInstance(fmu, "two", unzip_dir=unzipped) as b:
         a.initialize(inputs={"speed": 80.0})
         b.initialize(parameters={"m_1": 9.0, "static_force": 100.0}, inputs={"speed": 50.0})
         pa = PantographIntegrator(en50318_pantograph(), 1e-3)

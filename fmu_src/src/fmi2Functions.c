@@ -56,7 +56,7 @@ static void early_error(const fmi2CallbackFunctions *functions, fmi2String insta
 {
     if (functions != NULL && functions->logger != NULL) {
         functions->logger(functions->componentEnvironment, instance_name ? instance_name : "", fmi2Error,
-                          "logStatusError", "%s", message);
+                          fmu_log_category_names[FMU_LOG_STATUS_ERROR], "%s", message);
     }
 }
 

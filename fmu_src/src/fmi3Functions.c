@@ -74,7 +74,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
 static void early_error(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage, const char *message)
 {
     if (logMessage != NULL) {
-        logMessage(environment, fmi3Error, "logStatusError", message);
+        logMessage(environment, fmi3Error, fmu_log_category_names[FMU_LOG_STATUS_ERROR], message);
     }
 }
 
