@@ -53,6 +53,7 @@ __all__ = [
     "model_variables",
     "build_fmu",
     "build_pantograph_fmu",
+    "fmu_token",
     "generate_c_table",
     "model_description_xml",
     "FMU_SRC",
@@ -575,6 +576,16 @@ def _token(spec: ModelSpec, fmi_version: int, table: Sequence[Variable], sources
     for name in sorted(resources):
         h.update(b"resource\0" + name.encode() + b"\0" + hashlib.sha256(resources[name]).digest())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
+
+
+def fmu_token(model: str | ModelSpec, fmi_version: int, resources: Mapping[str, ResourceValue] | None = None,
+              model_description_vars: Sequence[Variable] | Callable | None = None,
+              sanitize: bool = False) -> str:
+    """The GUID / instantiationToken build_fmu would give this build (without building)."""
+    spec = model_spec(model)
+    res = _read_resources(resources or {})
+    table = model_variables(spec, res, model_description_vars)
+    return _token(spec, fmi_version, table, _collect_sources(spec, fmi_version), res, sanitize)
 
 
 def _platform_dir(fmi_version: int) -> str:

@@ -28,8 +28,10 @@ VERSIONS = (2, 3)
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("layer_fmu")
-    return {v: build_pantograph_fmu(out, v) for v in VERSIONS}
+    # Same directory as tests/test_pantograph_fmu.py: the session builds each FMU once.
+    out = tmp_path_factory.getbasetemp() / "pantograph_fmus"
+    return {v: (out / f"pantograph_fmi{v}.fmu") if (out / f"pantograph_fmi{v}.fmu").exists()
+            else build_pantograph_fmu(out, v) for v in VERSIONS}
 
 
 def unzip(fmu: Path, target: Path) -> Path:
@@ -83,20 +85,19 @@ def test_generated_header_agrees_with_model_description(fmus, version, tmp_path)
 
 
 def test_tokens_differ_per_version_and_resource(tmp_path):
-    def token(path):
-        md = read_model_description(str(path))
-        return md.guid or md.instantiationToken
-
-    a = build_pantograph_fmu(tmp_path / "a", 2, resources={"data.txt": b"one"})
-    b = build_pantograph_fmu(tmp_path / "b", 2, resources={"data.txt": b"two"})
-    c = build_pantograph_fmu(tmp_path / "c", 2, resources={"data.txt": b"one"})
-    d = build_pantograph_fmu(tmp_path / "d", 3, resources={"data.txt": b"one"})
-    assert token(a) != token(b)
-    assert token(a) == token(c)                 # deterministic
-    assert token(a) != token(d)
-    assert zipfile.ZipFile(a).read("resources/data.txt") == b"one"
-    e = build_pantograph_fmu(tmp_path / "e", 2, guid="{12345678-1234-5678-1234-567812345678}")
-    assert token(e) == "{12345678-1234-5678-1234-567812345678}"
+    from catenary_model.fmu_build import fmu_token
+    one = fmu_token("pantograph", 2, {"data.txt": b"one"})
+    assert one != fmu_token("pantograph", 2, {"data.txt": b"two"})
+    assert one == fmu_token("pantograph", 2, {"data.txt": b"one"})      # deterministic
+    assert one != fmu_token("pantograph", 3, {"data.txt": b"one"})
+    assert one != fmu_token("pantograph", 2, {"data.txt": b"one"}, sanitize=True)
+    assert fmu_token("pantograph", 2) != fmu_token(resource_model_spec(), 2, {"table.txt": b"1 2"})
+    fmu = build_pantograph_fmu(tmp_path, 2, resources={"data.txt": b"one"})
+    assert read_model_description(str(fmu)).guid == one
+    assert zipfile.ZipFile(fmu).read("resources/data.txt") == b"one"
+    explicit = build_pantograph_fmu(tmp_path, 2, guid="{12345678-1234-5678-1234-567812345678}",
+                                    file_name="explicit.fmu")
+    assert read_model_description(str(explicit)).guid == "{12345678-1234-5678-1234-567812345678}"
 
 
 @pytest.mark.parametrize("bad, words", [

@@ -19,8 +19,10 @@ VERSIONS = (2, 3)
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("pantograph_fmu")
-    return {v: build_pantograph_fmu(out, v) for v in VERSIONS}
+    # Same directory as tests/test_fmi_layer.py: the session builds each FMU once.
+    out = tmp_path_factory.getbasetemp() / "pantograph_fmus"
+    return {v: (out / f"pantograph_fmi{v}.fmu") if (out / f"pantograph_fmi{v}.fmu").exists()
+            else build_pantograph_fmu(out, v) for v in VERSIONS}
 
 
 @pytest.fixture(params=VERSIONS, ids=lambda v: f"fmi{v}")
