@@ -1,0 +1,411 @@
+"""SSP 1.0 export of a scenario's co-simulation system (``catenary-cosim export-ssp``).
+
+The package (a zip, written with pyssp-standard) holds
+
+* ``SystemStructure.ssd`` — one ``System`` named after the scenario with a component
+  ``catenary`` and one component per pantograph, every input, output and parameter of each
+  FMU as a connector (type and unit from its modelDescription.xml), the connections
+
+      <pantograph>.x         → catenary.x_J
+      <pantograph>.F_contact → catenary.F_contact_J
+      catenary.z_wire_J      → <pantograph>.z_wire
+      catenary.v_wire_J      → <pantograph>.v_wire
+
+  and the ``DefaultExperiment`` (start and stop time of the scenario run, with the OSP
+  fixed-step annotation giving the communication step, read by libcosim);
+* ``resources/catenary.fmu``, ``resources/pantograph.fmu`` — the FMUs built for this
+  scenario (the catenary design is the catenary FMU's resource);
+* ``resources/<component>.ssv`` — one parameter set per component, bound to it with a
+  ``ParameterBinding``: the scenario's solver and pantograph parameters, and the start
+  values of the inputs no connection drives (the pantograph's running ``speed``).  The
+  vehicle inputs ``z_base`` / ``v_base`` stay unconnected at their start value 0: a
+  vehicle model connects to them (docs/using-the-fmus.md).
+
+Every XML file is checked against the SSP 1.0 schemas shipped with pyssp-standard
+(`validate_ssp`); the export refuses to write an invalid package.
+"""
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["SspComponent", "SspSystem", "OSP_NAMESPACE", "scenario_system", "write_ssp", "validate_ssp",
+           "read_parameter_sets", "export_ssp", "add_parser", "component_names"]
+
+OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OSP_ANNOTATION = "com.opensimulationplatform"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+_SSP_TYPES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
+              "Boolean": "Boolean", "String": "String"}
+
+
+@dataclass
+class SspComponent:
+    """One FMU instance of the system.
+
+    parameters: FMU variable name → value for its parameter set (.ssv): parameters, and
+                start values of inputs no connection drives.
+    """
+    name: str
+    fmu: Path
+    parameters: dict = field(default_factory=dict)
+    source: str | None = None        # path inside the package; default resources/<fmu name>
+
+
+@dataclass
+class SspSystem:
+    name: str
+    components: list[SspComponent]
+    connections: list[tuple[str, str, str, str]]   # (start element, connector, end element, connector)
+    start_time: float
+    stop_time: float
+    step_size: float                               # communication step of the fixed-step master
+    description: str = ""
+
+
+# ============================================================================ scenario → system
+
+def component_names(sc) -> list[str]:
+    """SSP component names of the scenario's pantographs: their scenario names made into
+    identifiers, ``pantograph_J`` where that is empty, taken or clashes with ``catenary``."""
+    names: list[str] = []
+    for J, p in enumerate(sc.pantographs):
+        name = re.sub(r"[^A-Za-z0-9_]", "_", p.design.name.strip()) or f"pantograph_{J + 1}"
+        if not re.match(r"[A-Za-z_]", name):
+            name = "p_" + name
+        if name in names or name == "catenary":
+            name = f"pantograph_{J + 1}"
+        names.append(name)
+    return names
+
+
+def scenario_t_end(sc) -> float:
+    """End time of the scenario run (as scenarios.cosim_runner): the last pantograph
+    leaves the section, plus the scenario's extra time."""
+    return max((sc.catenary.length - p.start_position) / sc.run.speed for p in sc.pantographs) + sc.run.extra_time
+
+
+def scenario_system(sc, catenary_fmu: Path, pantograph_fmu: Path, t_end: float | None = None,
+                    communication_step: float | None = None) -> SspSystem:
+    """The scenario's co-simulation system: components, connections, parameter values."""
+    from .cosim_runner import catenary_parameters, pantograph_parameters
+    names = component_names(sc)
+    P = len(names)
+    cat = SspComponent("catenary", Path(catenary_fmu), {"n_pantographs": P, **catenary_parameters(sc)})
+    comps = [cat]
+    connections = []
+    for J, (name, entry) in enumerate(zip(names, sc.pantographs), start=1):
+        params = dict(pantograph_parameters(sc, entry))
+        params["speed"] = sc.run.speed          # input, held constant: not connected
+        comps.append(SspComponent(name, Path(pantograph_fmu), params))
+        connections += [(name, "x", "catenary", f"x_{J}"),
+                        (name, "F_contact", "catenary", f"F_contact_{J}"),
+                        ("catenary", f"z_wire_{J}", name, "z_wire"),
+                        ("catenary", f"v_wire_{J}", name, "v_wire")]
+    return SspSystem(sc.name, comps, connections, 0.0,
+                     float(t_end if t_end is not None else scenario_t_end(sc)),
+                     float(communication_step or sc.cosim.communication_step),
+                     sc.description)
+
+
+# ============================================================================ writing
+
+def _fmu_variables(fmu: Path):
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu), validate=False)
+    return md, {v.name: v for v in md.modelVariables}
+
+
+def _ssd_class():
+    """pyssp's SSD, with two fixes of what it writes: Units before DefaultExperiment (the
+    SSP 1.0 sequence), and the ``osp`` namespace declared on the root element — libcosim
+    reads the children of ``osp:Algorithm`` and takes an ``xmlns:osp`` attribute there for an
+    unknown algorithm."""
+    from lxml import etree as ET
+    from pyssp_standard.ssd import SSD
+
+    class _SSD(SSD):
+        def __write__(self):
+            super().__write__()
+            old = self.root
+            root = ET.Element(old.tag, attrib=dict(old.attrib), nsmap={**old.nsmap, "osp": OSP_NAMESPACE})
+            children = {child.tag.rsplit("}", 1)[-1]: child for child in old}
+            for tag in ("System", "Enumerations", "Units", "DefaultExperiment", "Annotations"):
+                if tag in children:
+                    root.append(children[tag])
+            ET.cleanup_namespaces(root, keep_ns_prefixes=["osp"])
+            self.root = root
+    return _SSD
+
+
+def _value_text(typ: str, value) -> str:
+    if typ == "Real":
+        v = float(value)
+        if not math.isfinite(v):
+            raise ValueError(f"parameter value {value!r} is not finite")
+        return repr(v)
+    if typ == "Integer":
+        if isinstance(value, bool) or int(value) != value:
+            raise ValueError(f"Integer parameter value {value!r} is not an integer")
+        return str(int(value))
+    if typ == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def _unit_base(unit: str) -> dict:
+    from catenary_model.fmu_build import UNITS
+    return dict(UNITS.get(unit, {}))
+
+
+def write_ssp(system: SspSystem, path: str | Path) -> Path:
+    """Write `system` as an SSP 1.0 package at `path` (schema-checked; replaced if it exists)."""
+    from lxml import etree as ET
+    from pyssp_standard import SSP, SSV
+    from pyssp_standard.common_content_ssc import Annotation, TypeBoolean, TypeInteger, TypeReal, TypeString
+    from pyssp_standard.ssd import Component, Connection, Connector, DefaultExperiment, ParameterBinding, System
+    from pyssp_standard.unit import BaseUnit, Unit
+
+    SSD = _ssd_class()
+    path = Path(path)
+    names = [c.name for c in system.components]
+    if len(set(names)) != len(names):
+        raise ValueError(f"component names must be unique: {names}")
+    if not (system.stop_time > system.start_time and system.step_size > 0):
+        raise ValueError(f"bad experiment: start {system.start_time}, stop {system.stop_time}, "
+                         f"step {system.step_size}")
+    infos = {c.name: _fmu_variables(c.fmu) for c in system.components}
+
+    # Check the system against the FMUs before writing anything.
+    problems = []
+    for c in system.components:
+        md, variables = infos[c.name]
+        if md.coSimulation is None:
+            problems.append(f"{c.name}: {c.fmu.name} is not a co-simulation FMU")
+        for n in c.parameters:
+            if n not in variables:
+                problems.append(f"{c.name}: {c.fmu.name} has no variable {n!r}")
+            elif variables[n].causality not in ("parameter", "input"):
+                problems.append(f"{c.name}: {n!r} is a{'n' if variables[n].causality[0] in 'aeiou' else ''} "
+                                f"{variables[n].causality}, not a parameter or input")
+    driven = set()
+    for se, sc_, ee, ec in system.connections:
+        for el, con, want in ((se, sc_, "output"), (ee, ec, "input")):
+            if el not in infos:
+                problems.append(f"connection {se}.{sc_} -> {ee}.{ec}: no component {el!r}")
+            elif con not in infos[el][1]:
+                problems.append(f"connection {se}.{sc_} -> {ee}.{ec}: {el} has no variable {con!r}")
+            elif infos[el][1][con].causality != want:
+                problems.append(f"connection {se}.{sc_} -> {ee}.{ec}: {el}.{con} is not an {want}")
+        if (ee, ec) in driven:
+            problems.append(f"input {ee}.{ec} is driven by more than one connection")
+        driven.add((ee, ec))
+    if problems:
+        raise ValueError("cannot export the system:\n  " + "\n  ".join(problems))
+
+    with tempfile.TemporaryDirectory(prefix="ssp_export_") as tmp:
+        tmp = Path(tmp)
+        package = tmp / "package.ssp"
+        ssv_files = {}
+        for c in system.components:
+            variables = infos[c.name][1]
+            ssv_path = tmp / f"{c.name}.ssv"
+            with SSV(ssv_path, mode="w") as ssv:
+                ssv.ssv_elem.name = f"{c.name}_parameters"   # (pyssp's property setter does not set it)
+                units = set()
+                for n, value in c.parameters.items():
+                    typ = _SSP_TYPES[variables[n].type]
+                    unit = variables[n].unit if typ == "Real" else None
+                    ssv.add_parameter(n, typ, value=_value_text(typ, value), unit=unit)
+                    if unit:
+                        units.add(unit)
+                for unit in sorted(units):
+                    ssv.add_unit(unit, base_unit=_unit_base(unit))
+            ssv_files[c.name] = ssv_path
+
+        with SSP(package, mode="w") as ssp:
+            fmus_added = {}
+            for c in system.components:
+                source = c.source or f"resources/{c.fmu.name}"
+                if source in fmus_added and fmus_added[source] != c.fmu.resolve():
+                    raise ValueError(f"two different FMUs would both be {source}")
+                if source not in fmus_added:
+                    target = Path(source)
+                    if target.name == c.fmu.name:
+                        ssp.add_file(c.fmu, str(target.parent), overwrite=True)
+                    else:
+                        ssp.add_file_contents(c.fmu.read_bytes(), target, overwrite=True)
+                    fmus_added[source] = c.fmu.resolve()
+                ssp.add_resource(ssv_files[c.name], overwrite=True)
+
+            ssp.mark_changed()
+            with SSD(ssp.get_file_temp_path("SystemStructure.ssd"), mode="w") as ssd:
+                ssd.name = system.name
+                ssd.version = "1.0"
+                if system.description:
+                    ssd.base_element.description = system.description
+                ssd.top_level_metadata.generationTool = "catenary-cosim (scenarios/ssp_export.py, pyssp-standard)"
+                sys_ = System(name=system.name)
+                all_units = set()
+                for c in system.components:
+                    md, variables = infos[c.name]
+                    comp = Component()
+                    comp.name = c.name
+                    comp.component_type = FMU_TYPE
+                    comp.source = c.source or f"resources/{c.fmu.name}"
+                    for v in md.modelVariables:
+                        if v.causality not in ("input", "output", "parameter", "calculatedParameter"):
+                            continue
+                        typ = _SSP_TYPES.get(v.type)
+                        if typ is None:
+                            continue
+                        unit = v.unit if typ == "Real" else None
+                        if unit:
+                            all_units.add(unit)
+                        type_ = {"Real": lambda: TypeReal(unit), "Integer": lambda: TypeInteger(),
+                                 "Boolean": lambda: TypeBoolean(), "String": lambda: TypeString()}[typ]()
+                        comp.connectors.append(Connector(name=v.name, kind=v.causality, type_=type_))
+                    if c.parameters:
+                        comp.parameter_bindings = [ParameterBinding(source=f"resources/{c.name}.ssv")]
+                    sys_.elements.append(comp)
+                for se, sc_, ee, ec in system.connections:
+                    sys_.connections.append(Connection(start_element=se, start_connector=sc_,
+                                                       end_element=ee, end_connector=ec))
+                ssd.system = sys_
+                for unit in sorted(all_units):
+                    ssd.units.add_unit(Unit(unit, base_unit=BaseUnit(_unit_base(unit))))
+                de = DefaultExperiment()
+                de.start_time = repr(float(system.start_time))
+                de.stop_time = repr(float(system.stop_time))
+                ann = Annotation(OSP_ANNOTATION)
+                algorithm = ET.Element(f"{{{OSP_NAMESPACE}}}Algorithm")
+                ET.SubElement(algorithm, f"{{{OSP_NAMESPACE}}}FixedStepAlgorithm",
+                              baseStepSize=repr(float(system.step_size)))
+                ann.add_element(algorithm)
+                de.annotations.add_annotation(ann)
+                ssd.default_experiment = de
+
+        problems = validate_ssp(package)
+        if problems:
+            raise ValueError(f"the SSP written for {system.name!r} is not valid:\n  " + "\n  ".join(problems))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(package, path)
+    return path
+
+
+# ============================================================================ reading / checking
+
+def validate_ssp(path: str | Path) -> list[str]:
+    """Problems of the package against SSP 1.0 (empty = valid): the zip layout, every .ssd
+    against SystemStructureDescription.xsd and every .ssv against
+    SystemStructureParameterValues.xsd (pyssp-standard's copies), component sources and
+    parameter-binding sources present in the package, connections naming declared connectors."""
+    import xmlschema
+    from lxml import etree as ET
+    from pyssp_standard.standard import ModelicaStandard
+
+    ns = ModelicaStandard.namespaces
+    problems: list[str] = []
+    path = Path(path)
+    try:
+        zf = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as e:
+        return [f"{path}: not a zip archive ({e})"]
+    with zf, tempfile.TemporaryDirectory(prefix="ssp_check_") as tmp:
+        names = set(zf.namelist())
+        if "SystemStructure.ssd" not in names:
+            problems.append("SystemStructure.ssd missing at the package root")
+        zf.extractall(tmp)
+        schemas = {"ssd": xmlschema.XMLSchema11(str(ModelicaStandard.schemas["ssd11"])),
+                   "ssv": xmlschema.XMLSchema10(str(ModelicaStandard.schemas["ssv"]))}
+        for name in sorted(names):
+            kind = Path(name).suffix[1:]
+            if kind not in schemas:
+                continue
+            file = Path(tmp) / name
+            for error in schemas[kind].iter_errors(str(file)):
+                problems.append(f"{name}: {error.reason} (at {error.path})")
+            if kind != "ssd":
+                continue
+            root = ET.parse(str(file)).getroot()
+            connectors = {}
+            for comp in root.iterfind(".//ssd:Component", ns):
+                cname = comp.get("name")
+                source = comp.get("source", "")
+                if source not in names:
+                    problems.append(f"{name}: component {cname!r} source {source!r} not in the package")
+                connectors[cname] = {c.get("name"): c.get("kind") for c in comp.iterfind("ssd:Connectors/ssd:Connector", ns)}
+                for binding in comp.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", ns):
+                    src = binding.get("source")
+                    if src is not None and (Path(name).parent / src).as_posix() not in names:
+                        problems.append(f"{name}: component {cname!r} parameter binding {src!r} not in the package")
+            for con in root.iterfind(".//ssd:Connection", ns):
+                for el, c in ((con.get("startElement"), con.get("startConnector")),
+                              (con.get("endElement"), con.get("endConnector"))):
+                    if el is not None and c not in connectors.get(el, {}):
+                        problems.append(f"{name}: connection names {el}.{c}, which is not a declared connector")
+    return problems
+
+
+def read_parameter_sets(path: str | Path) -> dict[str, dict[str, tuple[str, str]]]:
+    """component → {variable: (SSP type, value text)} from the parameter bindings of the
+    package's SystemStructure.ssd (files in the package or inline values)."""
+    from lxml import etree as ET
+    from pyssp_standard.standard import ModelicaStandard
+    ns = ModelicaStandard.namespaces
+    out: dict[str, dict[str, tuple[str, str]]] = {}
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+        for comp in root.iterfind(".//ssd:Component", ns):
+            values = out.setdefault(comp.get("name"), {})
+            for binding in comp.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", ns):
+                if binding.get("source"):
+                    pset = ET.fromstring(zf.read(binding.get("source")))
+                else:
+                    pset = binding.find("ssd:ParameterValues/ssv:ParameterSet", ns)
+                    if pset is None:
+                        continue
+                for p in pset.iterfind("ssv:Parameters/ssv:Parameter", ns):
+                    typed = p[0]
+                    values[p.get("name")] = (ET.QName(typed).localname, typed.get("value"))
+    return out
+
+
+# ============================================================================ scenario export / CLI
+
+def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = None,
+               communication_step: float | None = None, fmus: tuple[Path, Path] | None = None) -> Path:
+    """The scenario's system as an SSP package at `out` (FMUs built/cached on first use)."""
+    if fmus is None:
+        from catenary_model.discretise import discretise
+        from catenary_model.export import cached_fmus
+        from .runner import solver_options
+        fmus = cached_fmus(discretise(sc.catenary), solver_options(sc), fmi_version)
+    cat, pan = fmus
+    return write_ssp(scenario_system(sc, cat, pan, t_end, communication_step), out)
+
+
+def _export(args) -> int:
+    from .cli import _scenario_path
+    from .scenario import load_scenario
+    sc = load_scenario(_scenario_path(args.scenario))
+    out = export_ssp(sc, args.output, args.fmi, args.t_end, args.communication_step)
+    print(out)
+    return 0
+
+
+def add_parser(sub) -> None:
+    """Register ``export-ssp`` on the CLI's sub-parsers."""
+    p = sub.add_parser("export-ssp", help="write the scenario's co-simulation system as an SSP 1.0 package")
+    p.add_argument("scenario")
+    p.add_argument("-o", "--output", default="system.ssp", help="package to write (default: system.ssp)")
+    p.add_argument("--fmi", type=int, choices=[2, 3], default=2,
+                   help="FMI version of the packaged FMUs (default 2; libcosim runs FMI 2 only)")
+    p.add_argument("--t-end", type=float, default=None, help="stop time of the default experiment [s]")
+    p.add_argument("--communication-step", type=float, default=None, help="fixed communication step [s]")
+    p.set_defaults(func=_export)
