@@ -128,7 +128,8 @@ def main(argv=None) -> int:
     b.add_argument("--fmi", type=int, choices=[2, 3], default=None)
     b.add_argument("--out", default="build/fmus")
     b.set_defaults(func=_build)
-    from . import studies
+    from . import ssp_export, studies
+    ssp_export.add_parser(sub)
     studies.add_parsers(sub)
     args = ap.parse_args(argv)
     try:
