@@ -30,27 +30,40 @@ GCC = shutil.which("gcc")
 pytestmark = pytest.mark.skipif(GCC is None, reason="gcc not available")
 
 
-def _compile(out: Path, extra=()):
-    cmd = [GCC, *CFLAGS, *extra, "-o", str(out), *map(str, SRC), "-lm"]
-    p = subprocess.run(cmd, capture_output=True, text=True)
+ASAN = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"]
+
+
+def _cmd(out: Path, flags):
+    return [GCC, *flags, "-o", str(out), *map(str, SRC), "-lm"]
+
+
+def _check(p, cmd):
     assert p.returncode == 0, f"compile failed:\n{' '.join(cmd)}\n{p.stderr}"
-    assert p.stderr == "", p.stderr
-    return out
+    assert not p.stderr, p.stderr
 
 
 @pytest.fixture(scope="module")
 def build(tmp_path_factory):
+    """The driver with the product flags; the sanitizer build starts in the background."""
     d = tmp_path_factory.mktemp("catenary_kernel")
-    return d, _compile(d / "driver")
+    # -O1 for the sanitizer build: it only has to catch memory/UB errors, and compiles fast
+    asan_cmd = _cmd(d / "driver_asan", CFLAGS[:-1] + ["-O1"] + ASAN)
+    asan = subprocess.Popen(asan_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cmd = _cmd(d / "driver", CFLAGS)
+    _check(subprocess.run(cmd, capture_output=True, text=True), cmd)
+    yield d, d / "driver", (asan, asan_cmd)
+    if asan.poll() is None:
+        asan.kill()
 
 
 @pytest.fixture(scope="module")
 def asan_driver(build):
-    d, _ = build
-    try:
-        return _compile(d / "driver_asan", ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"])
-    except AssertionError:
+    d, _, (proc, cmd) = build
+    _, err = proc.communicate()
+    if proc.returncode != 0 and "asan" in err.lower():
         pytest.skip("sanitizer runtime not available")
+    _check(subprocess.CompletedProcess(cmd, proc.returncode, "", err), cmd)
+    return d / "driver_asan"
 
 
 def design(n_spans: int = 3, **kw) -> CatenaryDesign:
@@ -70,7 +83,7 @@ def system():
 
 @pytest.fixture(scope="module")
 def system_file(build, system):
-    d, _ = build
+    d = build[0]
     p = d / "system.txt"
     p.write_text(system_text(system))
     return p
@@ -125,7 +138,7 @@ def run_python(system, rows, **opts):
 @pytest.mark.parametrize("law", ["continuous", "paper"])
 @pytest.mark.parametrize("kappa", [1.0, 0.01, 0.0])
 def test_moving_force_matches_python(build, system, system_file, tmp_path, algorithm, law, kappa):
-    _, driver = build
+    driver = build[1]
     rows = moving_history()
     c, _ = run_driver(driver, system_file, rows, tmp_path, "--kappa", repr(kappa), "--law", law,
                       "--algorithm", algorithm)
@@ -148,7 +161,7 @@ def test_moving_force_matches_python(build, system, system_file, tmp_path, algor
 
 def test_substeps_and_short_last_step_match_python(build, system, system_file, tmp_path):
     """Communication steps of 3h (multiple) and 2.5h (shorter last sub-step)."""
-    _, driver = build
+    driver = build[1]
     times = np.concatenate([np.arange(0, 0.06, 3e-3), 0.06 + np.arange(1, 25) * 2.5e-3])
     rows = moving_history(times=times)
     for alg in ("MK", "MI"):
@@ -165,7 +178,7 @@ def test_substeps_and_short_last_step_match_python(build, system, system_file, t
 
 
 def test_restore_is_bit_identical_and_failed_steps_roll_back(build, system_file, tmp_path):
-    _, driver = build
+    driver = build[1]
     rows = moving_history(t_end=0.2)
     _, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0.0", "--check-restore",
                         "--check-rollback")
@@ -175,7 +188,7 @@ def test_restore_is_bit_identical_and_failed_steps_roll_back(build, system_file,
 
 
 def test_rollback_over_substeps(build, system_file, tmp_path):
-    _, driver = build
+    driver = build[1]
     times = np.arange(0, 0.1, 5e-3)           # 5 sub-steps per call
     rows = moving_history(times=times)
     _, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0.0", "--check-rollback")
@@ -183,14 +196,14 @@ def test_rollback_over_substeps(build, system_file, tmp_path):
 
 
 def test_nonconvergence_reports_error(build, system_file, tmp_path):
-    _, driver = build
+    driver = build[1]
     rows = moving_history(t_end=0.1)
     _, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0", "--max-iter", "1", expect=3)
     assert "not settled after 1 iterations" in err
 
 
 def test_position_outside_wire_is_an_error(build, system, system_file, tmp_path):
-    _, driver = build
+    driver = build[1]
     L = float(system.wire_x[-1])
     rows = [(0.0, 100.0, 10.0, 0.0, 20.0), (1e-3, 100.0, L + 1.0, 0.0, 20.0)]
     _, err = run_driver(driver, system_file, rows, tmp_path, expect=3)
@@ -248,7 +261,7 @@ def load(driver, tmp: Path, text: str | bytes):
 
 
 def test_tiny_system_loads_and_runs(build, tmp_path):
-    _, driver = build
+    driver = build[1]
     rc, err = load(driver, tmp_path, tiny_system_text())
     assert rc == 0, err
     out = np.loadtxt(tmp_path / "o.txt", ndmin=2)
@@ -279,14 +292,14 @@ BAD = [
 
 @pytest.mark.parametrize("override,line,what", BAD)
 def test_loader_reports_line_and_reason(build, tmp_path, override, line, what):
-    _, driver = build
+    driver = build[1]
     rc, err = load(driver, tmp_path, tiny_system_text(**override))
     assert rc == 2, err
     assert f"line {line}:" in err and what in err, err
 
 
 def test_loader_checksum_version_and_trailer(build, tmp_path):
-    _, driver = build
+    driver = build[1]
     rc, err = load(driver, tmp_path, tiny_system_text(checksum="1234.5"))
     assert rc == 2 and "line 31:" in err and "checksum mismatch" in err, err
     rc, err = load(driver, tmp_path, tiny_system_text().replace("CATENARY_SYSTEM 1", "CATENARY_SYSTEM 2"))
@@ -302,7 +315,7 @@ def test_loader_checksum_version_and_trailer(build, tmp_path):
 
 
 def test_exported_system_checksum_is_accepted(build, system_file, tmp_path):
-    _, driver = build
+    driver = build[1]
     text = system_file.read_text()
     rc, err = load(driver, tmp_path, text.replace("\n", "\n", 1))
     assert rc == 0, err
@@ -317,23 +330,34 @@ def test_exported_system_checksum_is_accepted(build, system_file, tmp_path):
 
 
 def test_loader_survives_truncation_and_corruption(asan_driver, tmp_path):
-    """Truncate at many points and flip bytes: the loader must fail cleanly (exit 2 with a
-    line number) or succeed, never crash; run under ASan/UBSan."""
+    """Truncate at every few bytes and flip random bytes: the loader must fail cleanly
+    (an error naming the line) or succeed, never crash; all under ASan/UBSan."""
     text = tiny_system_text().encode()
     rng = random.Random(1234)
-    cuts = sorted(set(list(range(0, len(text) - 2, 7)) + [len(text) - 2]))   # len-1: only the final newline gone
+    cuts = sorted(set(list(range(0, len(text) - 2, 3)) + [len(text) - 2]))   # len-1: only the final newline gone
+    files = []
     for cut in cuts:
-        rc, err = load(asan_driver, tmp_path, text[:cut])
-        assert rc == 2 and "line" in err, (cut, rc, err)
-    for trial in range(150):
+        f = tmp_path / f"cut{cut}.txt"
+        f.write_bytes(text[:cut])
+        files.append(f)
+    for trial in range(300):
         b = bytearray(text)
         for _ in range(rng.randint(1, 3)):
             b[rng.randrange(len(b))] = rng.randrange(256)
-        rc, err = load(asan_driver, tmp_path, bytes(b))
-        assert rc in (0, 2, 3), (trial, rc, err)
-        assert "Sanitizer" not in err and "runtime error" not in err, err
-        if rc == 2:
-            assert "line" in err or "integrator" in err, err
+        f = tmp_path / f"flip{trial}.txt"
+        f.write_bytes(bytes(b))
+        files.append(f)
+    p = subprocess.run([str(asan_driver), "--check-load", *map(str, files)], capture_output=True,
+                       text=True, errors="replace", timeout=120)
+    assert p.returncode == 0 and "runtime error" not in p.stderr and "Sanitizer" not in p.stderr, p.stderr[-2000:]
+    lines = p.stdout.splitlines()
+    assert len(lines) == len(files)
+    for f, ln in zip(files, lines):
+        if f.name.startswith("cut"):
+            assert ln.startswith("error 2: line "), (f.name, ln)
+        else:
+            assert ln == "ok" or ln.startswith("error 2: line ") or ln.startswith("error 7:"), (f.name, ln)
+    assert sum(ln == "ok" for ln in lines) < len(files) / 4      # corruption is mostly caught
 
 
 def test_kernel_under_sanitizers(asan_driver, system_file, tmp_path):

@@ -110,13 +110,18 @@ int cat_last_iterations(const cat_integrator *integ);
 /* Solves summed over all successful cat_step/cat_static calls since creation/reset. */
 long long cat_total_iterations(const cat_integrator *integ);
 long long cat_total_substeps(const cat_integrator *integ);
-/* Factorisations computed so far (cache misses); diagnostic only, not part of the state. */
+/* Diagnostics (not part of the state): factorisations computed (cache misses); whether
+ * the dropper-space path is available for the regular step; regular steps that fell back
+ * from it to the factorising path (slack set > 64 droppers or ill-conditioned). */
 long long cat_n_factorisations(const cat_integrator *integ);
+int cat_fast_path(const cat_integrator *integ);
+long long cat_n_fallbacks(const cat_integrator *integ);
 double cat_time(const cat_integrator *integ);
-/* Read-only views of the state vectors (length n_dof). */
+/* Read-only views of the state vectors (length n_dof).  v and a are formed on demand into
+ * internal buffers (valid until the next call on the integrator). */
 const double *cat_q(const cat_integrator *integ);
-const double *cat_v(const cat_integrator *integ);
-const double *cat_a(const cat_integrator *integ);
+const double *cat_v(cat_integrator *integ);
+const double *cat_a(cat_integrator *integ);
 
 /* State (q, v, a, t, slack set, counters) as a flat byte buffer.  Restoring it into an
  * integrator made from the same system and parameters continues bit-identically. */

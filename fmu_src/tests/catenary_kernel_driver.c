@@ -24,6 +24,11 @@
  *                     (fails whenever a step needs > 1 solve) and require that a failed step
  *                     leaves that integrator's state buffer bit-identical (exit 5 otherwise)
  * Timing (compute only, excluding I/O) and counters are printed on stderr.
+ *
+ *   catenary_kernel_driver --check-load file...
+ * loads each file (and builds an integrator with its defaults) and prints one line per
+ * file, "ok" or "error <code>: <message>": the loader fuzz test runs many files in one
+ * process.
  * Exit codes: 0 ok, 1 usage, 2 load/parse error, 3 step failed, 4/5 self-check failed.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -170,6 +175,22 @@ int main(int argc, char **argv)
     size_t ssz;
     int mid = 0, n_rollback_fail = 0;
 
+    if (argc >= 2 && !strcmp(argv[1], "--check-load")) {
+        for (i = 2; i < argc; i++) {
+            rc = cat_load(argv[i], &sys, err, sizeof err);
+            if (!rc) {
+                cat_system_defaults(sys, &p);
+                rc = cat_integrator_new(sys, &p, &I, err, sizeof err);
+                cat_integrator_free(I);
+                I = NULL;
+                cat_system_free(sys);
+                sys = NULL;
+            }
+            if (rc) printf("error %d: %s\n", rc, err);
+            else printf("ok\n");
+        }
+        return 0;
+    }
     if (argc < 4) return usage();
     if ((rc = cat_load(argv[1], &sys, err, sizeof err)) != 0) {
         fprintf(stderr, "%s: %s\n", argv[1], err);
@@ -291,10 +312,12 @@ int main(int argc, char **argv)
     {
         const double sim = T.v[(size_t)(T.rows - 1) * (size_t)T.cols] - T.v[0];
         fprintf(stderr, "n_dof %d, %d steps x %d runs, simulated %.6g s, compute %.6g s, %.1fx real time, "
-                "%.3f us/step, total iterations %lld, sub-steps %lld, factorisations %lld\n",
+                "%.3f us/step, total iterations %lld, sub-steps %lld, factorisations %lld, dropper-space %s, "
+                "fallbacks %lld\n",
                 cat_system_n_dof(sys), T.rows - 1, repeat, sim * repeat, t_comp,
                 t_comp > 0 ? sim * repeat / t_comp : 0.0, 1e6 * t_comp / ((double)(T.rows - 1) * repeat),
-                cat_total_iterations(I), cat_total_substeps(I), cat_n_factorisations(I));
+                cat_total_iterations(I), cat_total_substeps(I), cat_n_factorisations(I),
+                cat_fast_path(I) ? "on" : "off", cat_n_fallbacks(I));
     }
 
     if (check_restore && T.rows > 2) {
