@@ -23,7 +23,9 @@ from catenary_model.export import system_text
 from catenary_model.solver import CatenaryIntegrator, SolverOptions
 
 ROOT = Path(__file__).resolve().parents[1]
-SRC = [ROOT / "fmu_src/tests/catenary_kernel_driver.c"] + sorted((ROOT / "fmu_src/catenary").glob("*.c"))
+# the kernel alone (model.c is the FMU adapter, built by catenary_model.fmu_build)
+SRC = [ROOT / "fmu_src/tests/catenary_kernel_driver.c"] + sorted(
+    p for p in (ROOT / "fmu_src/catenary").glob("*.c") if p.name != "model.c")
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-fPIC", "-O2"]
 GCC = shutil.which("gcc")
 

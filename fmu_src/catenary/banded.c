@@ -1,5 +1,6 @@
 /* Twisted banded LDL^T (see banded.h). */
 #include "banded.h"
+#include "internal.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -11,18 +12,23 @@
 
 void cat_tw_free(cat_tw *f)
 {
-    if (!f) return;
-    free(f->L); free(f->dinv); free(f->fw); free(f->bw);
-    free(f->cT); free(f->cB); free(f->Lm); free(f->ym); free(f->pipe); free(f->yp); free(f->gp);
+    const cat_allocator a = f->alloc;
+    double **ptrs[11];
+    int i;
+    ptrs[0] = &f->L; ptrs[1] = &f->dinv; ptrs[2] = &f->fw; ptrs[3] = &f->bw; ptrs[4] = &f->cT;
+    ptrs[5] = &f->cB; ptrs[6] = &f->Lm; ptrs[7] = &f->ym; ptrs[8] = &f->pipe; ptrs[9] = &f->yp;
+    ptrs[10] = &f->gp;
+    for (i = 0; i < 11; i++) cat_mem_free(&a, *ptrs[i]);
     memset(f, 0, sizeof *f);
+    f->alloc = a;
 }
 
-static void *zalloc(size_t count, size_t size) { return calloc(count ? count : 1u, size); }
-
-int cat_tw_alloc(cat_tw *f, int n, int b)
+int cat_tw_alloc(cat_tw *f, int n, int b, const cat_allocator *alloc)
 {
     int p, m;
     memset(f, 0, sizeof *f);
+    if (alloc) f->alloc = *alloc;
+#define zalloc(count, size) cat_mem_calloc(&f->alloc, (count), (size))
     p = (n - b) / 2;
     if (p < 0) p = 0;
     m = n - 2 * p;
@@ -43,6 +49,7 @@ int cat_tw_alloc(cat_tw *f, int n, int b)
         return 1;
     }
     return 0;
+#undef zalloc
 }
 
 /* A-entry seen by a chain: (chain index c, column j < c), k = c - j.  Lane 0 is the matrix

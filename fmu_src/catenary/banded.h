@@ -24,6 +24,8 @@
 
 #include <stddef.h>
 
+#include "kernel.h"
+
 typedef struct {
     int n, b, p, m;
     double *L;      /* (p+1) rows x b pairs: L(i, i-k) at L[2*(i*b + k-1) + lane]; row p zero */
@@ -38,10 +40,12 @@ typedef struct {
     double *yp;     /* 2p: forward result in pair order (read back as one load per row pair) */
     double *gp;     /* 2p: g in pair order, packed on first use for gsrc */
     const double *gsrc;
+    cat_allocator alloc;
 } cat_tw;
 
-/* Allocate for size n, bandwidth b (0 <= b < n).  Returns 0 on success. */
-int cat_tw_alloc(cat_tw *f, int n, int b);
+/* Allocate for size n, bandwidth b (0 <= b < n) through alloc (NULL: calloc).  Returns 0
+ * on success. */
+int cat_tw_alloc(cat_tw *f, int n, int b, const cat_allocator *alloc);
 void cat_tw_free(cat_tw *f);
 
 /* Factorise the row-wise band a (not modified).  Returns -1 on success, else the natural

@@ -23,7 +23,15 @@ struct cat_system {
     int *sup_dc, *sup_dm;        /* -1: fixed */
     cat_params defaults;         /* n_loads = 1 */
     double checksum;
+    cat_allocator alloc;
 };
+
+/* Allocation through an allocator (NULL members: calloc/free).  cat_mem_calloc returns
+ * zeroed memory, never NULL for a zero count, NULL on failure or size overflow;
+ * cat_mem_grow is realloc for allocators without one. */
+void *cat_mem_calloc(const cat_allocator *a, size_t count, size_t size);
+void cat_mem_free(const cat_allocator *a, void *p);
+void *cat_mem_grow(const cat_allocator *a, void *p, size_t old_bytes, size_t new_bytes);
 
 /* snprintf into err (if non-NULL) */
 void cat_fmt_err(char *err, size_t errlen, const char *fmt, ...)

@@ -73,6 +73,7 @@ typedef struct { int i, j; double v; } entry_t;     /* A(i, j) = A(j, i) = v, i 
 
 struct cat_integrator {
     const cat_system *sys;
+    cat_allocator alloc;
     cat_params p;
     int n, b, nd, has_ea;
     size_t stride;                 /* n + 2b: a padded vector / diagonal */
@@ -162,17 +163,15 @@ static nm_coef coef_of(double h, double beta, double gamma)
     return c;
 }
 
-static size_t nonzero(size_t n) { return n ? n : 1u; }   /* calloc(0) may return NULL */
-
-static double *new_padded(size_t stride, int b)
+static double *new_padded(const cat_integrator *I, size_t stride, int b)
 {
-    double *p = calloc(stride, sizeof *p);
+    double *p = cat_mem_calloc(&I->alloc, stride, sizeof *p);
     return p ? p + b : NULL;
 }
 
-static void free_padded(double *p, int b)
+static void free_padded(const cat_integrator *I, double *p, int b)
 {
-    if (p) free(p - b);
+    if (p) cat_mem_free(&I->alloc, p - b);
 }
 
 /* ---- patches: exact in-place additions to a right-hand side ----------------------- */
@@ -575,10 +574,10 @@ static int iterate_mi(cat_integrator *I, factor_slot *lin, double *R, double **x
 
 static void fast_free(cat_integrator *I)
 {
-    free(I->zc); free(I->zpool); free(I->gpool); free(I->ey);
-    free(I->d1); free(I->dall); free(I->phi); free(I->fa); free(I->fb); free(I->sm); free(I->srhs);
-    free(I->piv); free(I->ivl); free(I->acc); free(I->yblk);
-    free(I->sA); free(I->sB); free(I->sP); free(I->sU);
+    cat_mem_free(&I->alloc, I->zc); cat_mem_free(&I->alloc, I->zpool); cat_mem_free(&I->alloc, I->gpool); cat_mem_free(&I->alloc, I->ey);
+    cat_mem_free(&I->alloc, I->d1); cat_mem_free(&I->alloc, I->dall); cat_mem_free(&I->alloc, I->phi); cat_mem_free(&I->alloc, I->fa); cat_mem_free(&I->alloc, I->fb); cat_mem_free(&I->alloc, I->sm); cat_mem_free(&I->alloc, I->srhs);
+    cat_mem_free(&I->alloc, I->piv); cat_mem_free(&I->alloc, I->ivl); cat_mem_free(&I->alloc, I->acc); cat_mem_free(&I->alloc, I->yblk);
+    cat_mem_free(&I->alloc, I->sA); cat_mem_free(&I->alloc, I->sB); cat_mem_free(&I->alloc, I->sP); cat_mem_free(&I->alloc, I->sU);
     I->zc = NULL; I->zpool = I->gpool = I->ey = NULL;
     I->fast = 0;
 }
@@ -593,18 +592,18 @@ static int fast_setup(cat_integrator *I)
     int k, i, j;
     I->fast = 0;
     if (nd == 0 || I->omk == 0.0) return 0;      /* nothing to correct */
-    I->zc = calloc((size_t)nd, sizeof *I->zc);
-    I->ey = calloc((size_t)nd, sizeof *I->ey);
-    I->d1 = calloc((size_t)nd, sizeof(double)); I->dall = calloc((size_t)nd, sizeof(double));
-    I->phi = calloc((size_t)nd, sizeof(double));
-    I->fa = calloc((size_t)nd, sizeof(double)); I->fb = calloc((size_t)nd, sizeof(double));
-    I->sm = calloc((size_t)FAST_CAP * FAST_CAP, sizeof(double)); I->srhs = calloc(FAST_CAP, sizeof(double));
-    I->piv = calloc(FAST_CAP, sizeof(int)); I->ivl = calloc(2 * (size_t)nd, sizeof(int));
-    I->acc = calloc((size_t)n, sizeof(double));
-    I->sA = calloc((size_t)nd, sizeof(int)); I->sB = calloc((size_t)nd, sizeof(int));
-    I->sP = calloc((size_t)nd, sizeof(int)); I->sU = calloc((size_t)nd, sizeof(int));
+    I->zc = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof *I->zc);
+    I->ey = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof *I->ey);
+    I->d1 = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double)); I->dall = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double));
+    I->phi = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double));
+    I->fa = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double)); I->fb = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double));
+    I->sm = cat_mem_calloc(&I->alloc, (size_t)FAST_CAP * FAST_CAP, sizeof(double)); I->srhs = cat_mem_calloc(&I->alloc, FAST_CAP, sizeof(double));
+    I->piv = cat_mem_calloc(&I->alloc, FAST_CAP, sizeof(int)); I->ivl = cat_mem_calloc(&I->alloc, 2 * (size_t)nd, sizeof(int));
+    I->acc = cat_mem_calloc(&I->alloc, (size_t)n, sizeof(double));
+    I->sA = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int)); I->sB = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int));
+    I->sP = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int)); I->sU = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int));
     I->nyblk = (n + YBLK - 1) / YBLK;
-    I->yblk = calloc((size_t)I->nyblk, sizeof(double));
+    I->yblk = cat_mem_calloc(&I->alloc, (size_t)I->nyblk, sizeof(double));
     if (!I->zc || !I->ey || !I->d1 || !I->dall || !I->phi || !I->fa || !I->fb || !I->sm || !I->srhs
         || !I->piv || !I->ivl || !I->acc || !I->yblk || !I->sA || !I->sB || !I->sP || !I->sU) return 1;
     memset(r, 0, (size_t)n * sizeof *r);
@@ -623,7 +622,7 @@ static int fast_setup(cat_integrator *I)
         if (zlen + (size_t)(hi - lo) > zcap) {
             double *np;
             zcap = 2 * (zlen + (size_t)(hi - lo)) + 1024;
-            np = realloc(I->zpool, zcap * sizeof *np);
+            np = cat_mem_grow(&I->alloc, I->zpool, zlen * sizeof *np, zcap * sizeof *np);
             if (!np) return 1;
             I->zpool = np;
         }
@@ -646,7 +645,7 @@ static int fast_setup(cat_integrator *I)
             if (glen + (size_t)c->jlen > gcap) {
                 double *np;
                 gcap = 2 * (glen + (size_t)c->jlen) + 1024;
-                np = realloc(I->gpool, gcap * sizeof *np);
+                np = cat_mem_grow(&I->alloc, I->gpool, glen * sizeof *np, gcap * sizeof *np);
                 if (!np) return 1;
                 I->gpool = np;
             }
@@ -1052,24 +1051,27 @@ void cat_integrator_free(cat_integrator *I)
     int i, b;
     if (!I) return;
     b = I->b;
-    if (I->Mp) free(I->Mp - b);
-    if (I->Cp) free(I->Cp - b);
-    free(I->D); free(I->Me); free(I->Ce);
-    free(I->dsl); free(I->dkw); free(I->band);
-    free(I->q); free(I->qn);
-    free_padded(I->Up, b); free_padded(I->Uc, b); free_padded(I->Un, b); free_padded(I->Ux, b);
-    free_padded(I->Wp, b); free_padded(I->Wc, b); free_padded(I->Wn, b); free_padded(I->Wx, b);
-    free(I->R); free(I->Rn); free(I->Rx);
-    free(I->qs); free(I->Ups); free(I->Wps); free(I->slack_s);
-    free(I->xa); free(I->xb); free(I->vbuf); free(I->abuf);
-    free(I->slack); free(I->set_cur); free(I->set_new);
-    free(I->ld_d); free(I->ld_w); free(I->patch);
+    if (I->Mp) cat_mem_free(&I->alloc, I->Mp - b);
+    if (I->Cp) cat_mem_free(&I->alloc, I->Cp - b);
+    cat_mem_free(&I->alloc, I->D); cat_mem_free(&I->alloc, I->Me); cat_mem_free(&I->alloc, I->Ce);
+    cat_mem_free(&I->alloc, I->dsl); cat_mem_free(&I->alloc, I->dkw); cat_mem_free(&I->alloc, I->band);
+    cat_mem_free(&I->alloc, I->q); cat_mem_free(&I->alloc, I->qn);
+    free_padded(I, I->Up, b); free_padded(I, I->Uc, b); free_padded(I, I->Un, b); free_padded(I, I->Ux, b);
+    free_padded(I, I->Wp, b); free_padded(I, I->Wc, b); free_padded(I, I->Wn, b); free_padded(I, I->Wx, b);
+    cat_mem_free(&I->alloc, I->R); cat_mem_free(&I->alloc, I->Rn); cat_mem_free(&I->alloc, I->Rx);
+    cat_mem_free(&I->alloc, I->qs); cat_mem_free(&I->alloc, I->Ups); cat_mem_free(&I->alloc, I->Wps); cat_mem_free(&I->alloc, I->slack_s);
+    cat_mem_free(&I->alloc, I->xa); cat_mem_free(&I->alloc, I->xb); cat_mem_free(&I->alloc, I->vbuf); cat_mem_free(&I->alloc, I->abuf);
+    cat_mem_free(&I->alloc, I->slack); cat_mem_free(&I->alloc, I->set_cur); cat_mem_free(&I->alloc, I->set_new);
+    cat_mem_free(&I->alloc, I->ld_d); cat_mem_free(&I->alloc, I->ld_w); cat_mem_free(&I->alloc, I->patch);
     for (i = 0; i < NSLOT; i++) {
-        free(I->slot[i].set); free(I->slot[i].y);
+        cat_mem_free(&I->alloc, I->slot[i].set); cat_mem_free(&I->alloc, I->slot[i].y);
         cat_tw_free(&I->slot[i].fac);
     }
     fast_free(I);
-    free(I);
+    {
+        const cat_allocator a = I->alloc;
+        cat_mem_free(&a, I);
+    }
 }
 
 static int check_params(const cat_params *p, char *err, size_t errlen)
@@ -1100,18 +1102,18 @@ static int setup_product(cat_integrator *I)
     int ne[2] = {0, 0}, d, j, m, cnt[2] = {0, 0};
     A[0] = S->M; A[1] = S->C;
     for (m = 0; m < 2; m++) {
-        double *p = calloc((size_t)(b + 1) * st, sizeof *p);
+        double *p = cat_mem_calloc(&I->alloc, (size_t)(b + 1) * st, sizeof *p);
         if (!p) return 1;
         P[m] = p + b;
         if (m == 0) I->Mp = P[m]; else I->Cp = P[m];
         memcpy(P[m], A[m], (size_t)n * sizeof(double));
         for (d = 1; d <= b; d++)
             for (j = 0; j < n - d; j++) if (A[m][(size_t)d * n + j] != 0.0) cnt[m]++;
-        E[m] = calloc(nonzero((size_t)cnt[m]), sizeof(entry_t));
+        E[m] = cat_mem_calloc(&I->alloc, (size_t)cnt[m], sizeof(entry_t));
         if (!E[m]) return 1;
         if (m == 0) I->Me = E[m]; else I->Ce = E[m];
     }
-    I->D = calloc(8, sizeof *I->D);
+    I->D = cat_mem_calloc(&I->alloc, 8, sizeof *I->D);
     if (!I->D) return 1;
     for (d = 1; d <= b; d++) {
         int nz[2] = {0, 0}, dense = 0;
@@ -1143,6 +1145,12 @@ static int setup_product(cat_integrator *I)
 
 int cat_integrator_new(const cat_system *S, const cat_params *p, cat_integrator **out, char *err, size_t errlen)
 {
+    return cat_integrator_new_with(S, p, NULL, out, err, errlen);
+}
+
+int cat_integrator_new_with(const cat_system *S, const cat_params *p, const cat_allocator *alloc,
+                            cat_integrator **out, char *err, size_t errlen)
+{
     cat_integrator *I;
     int n, b, nd, i, rc;
     size_t st;
@@ -1150,8 +1158,9 @@ int cat_integrator_new(const cat_system *S, const cat_params *p, cat_integrator 
     if (err && errlen) err[0] = '\0';
     if (!S || !p || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
     if (!check_params(p, err, errlen)) return CAT_ERR_ARG;
-    I = calloc(1, sizeof *I);
+    I = cat_mem_calloc(alloc, 1, sizeof *I);
     if (!I) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+    if (alloc) I->alloc = *alloc;
     I->sys = S;
     I->p = *p;
     n = I->n = S->n;
@@ -1163,8 +1172,8 @@ int cat_integrator_new(const cat_system *S, const cat_params *p, cat_integrator 
     I->continuous = p->law == CAT_LAW_CONTINUOUS;
     I->has_ea = S->ea_c != 0.0;
 
-#define ALLOC(ptr, cnt) do { (ptr) = calloc(nonzero((size_t)(cnt)), sizeof *(ptr)); if (!(ptr)) goto nomem; } while (0)
-#define ALLOCP(ptr) do { (ptr) = new_padded(st, b); if (!(ptr)) goto nomem; } while (0)
+#define ALLOC(ptr, cnt) do { (ptr) = cat_mem_calloc(&I->alloc, (size_t)(cnt), sizeof *(ptr)); if (!(ptr)) goto nomem; } while (0)
+#define ALLOCP(ptr) do { (ptr) = new_padded(I, st, b); if (!(ptr)) goto nomem; } while (0)
     if (setup_product(I)) goto nomem;
     ALLOC(I->dsl, nd); ALLOC(I->dkw, nd);
     for (i = 0; i < nd; i++) {
@@ -1184,7 +1193,7 @@ int cat_integrator_new(const cat_system *S, const cat_params *p, cat_integrator 
     for (i = 0; i < NSLOT; i++) {
         ALLOC(I->slot[i].set, nd);
         ALLOC(I->slot[i].y, n);
-        if (cat_tw_alloc(&I->slot[i].fac, n, b)) goto nomem;
+        if (cat_tw_alloc(&I->slot[i].fac, n, b, &I->alloc)) goto nomem;
     }
 #undef ALLOC
 #undef ALLOCP
@@ -1395,10 +1404,12 @@ const double *cat_a(cat_integrator *I) { velocity_acceleration(I, NULL, I->abuf)
 #define STATE_MAGIC 0x53544143u   /* "CATS" little-endian */
 #define STATE_VERSION 2u
 
-size_t cat_state_size(const cat_integrator *I)
+size_t cat_system_state_size(const cat_system *S)
 {
-    return 2 * 4 + 8 * 4 + 6 * 8 + 3 * 8 + (size_t)I->nd * 4 + 3 * (size_t)I->n * 8;
+    return 2 * 4 + 8 * 4 + 6 * 8 + 3 * 8 + (size_t)S->n_drop * 4 + 3 * (size_t)S->n * 8;
 }
+
+size_t cat_state_size(const cat_integrator *I) { return cat_system_state_size(I->sys); }
 
 static unsigned char *put(unsigned char *p, const void *src, size_t n) { memcpy(p, src, n); return p + n; }
 static const unsigned char *get(const unsigned char *p, void *dst, size_t n) { memcpy(dst, p, n); return p + n; }

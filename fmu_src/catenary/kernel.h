@@ -48,6 +48,14 @@ typedef struct {
     int n_loads;       /* number of point loads F_J at x_J, >= 0 */
 } cat_params;
 
+/* Optional allocator (e.g. an FMI 2 host's allocateMemory/freeMemory).  Every object
+ * remembers the allocator it was made with and frees through it.  NULL = calloc/free. */
+typedef struct {
+    void *(*calloc_fn)(void *ctx, size_t count, size_t size);   /* zeroed memory or NULL */
+    void (*free_fn)(void *ctx, void *ptr);
+    void *ctx;
+} cat_allocator;
+
 /* ---- system (resource file) ---------------------------------------------------------- */
 
 /* Load a version-1 catenary_system.txt.  On failure *out = NULL, err holds
@@ -55,6 +63,8 @@ typedef struct {
 int cat_load(const char *path, cat_system **out, char *err, size_t errlen);
 /* Same, from text in memory (need not be NUL-terminated). */
 int cat_parse(const char *text, size_t len, cat_system **out, char *err, size_t errlen);
+int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat_system **out,
+                   char *err, size_t errlen);
 void cat_system_free(cat_system *sys);
 
 int cat_system_n_dof(const cat_system *sys);
@@ -66,6 +76,8 @@ double cat_system_support_x(const cat_system *sys, int i);
 void cat_system_wire_range(const cat_system *sys, double *x_first, double *x_last);
 /* The file's `defaults` line, with n_loads = 1. */
 void cat_system_defaults(const cat_system *sys, cat_params *p);
+/* cat_state_size() of any integrator made from this system. */
+size_t cat_system_state_size(const cat_system *sys);
 
 /* ---- integrator ---------------------------------------------------------------------- */
 
@@ -73,6 +85,8 @@ void cat_system_defaults(const cat_system *sys, cat_params *p);
  * State starts at rest (q = v = a = 0, t = 0). */
 int cat_integrator_new(const cat_system *sys, const cat_params *p, cat_integrator **out,
                        char *err, size_t errlen);
+int cat_integrator_new_with(const cat_system *sys, const cat_params *p, const cat_allocator *alloc,
+                            cat_integrator **out, char *err, size_t errlen);
 void cat_integrator_free(cat_integrator *integ);
 
 /* Message of the last failed call on this integrator ("" if none). */

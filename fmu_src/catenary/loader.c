@@ -45,6 +45,33 @@
 #define CAT_MAX_FILE_BYTES ((size_t)2000000000u)
 #define MAX_TOKEN 64
 
+void *cat_mem_calloc(const cat_allocator *a, size_t count, size_t size)
+{
+    if (count == 0) count = 1;
+    if (size == 0) size = 1;
+    if (count > (size_t)-1 / size) return NULL;
+    if (a && a->calloc_fn) return a->calloc_fn(a->ctx, count, size);
+    return calloc(count, size);
+}
+
+void cat_mem_free(const cat_allocator *a, void *p)
+{
+    if (!p) return;
+    if (a && a->free_fn) a->free_fn(a->ctx, p);
+    else free(p);
+}
+
+void *cat_mem_grow(const cat_allocator *a, void *p, size_t old_bytes, size_t new_bytes)
+{
+    void *q = cat_mem_calloc(a, new_bytes, 1);
+    if (!q) return NULL;
+    if (p) {
+        memcpy(q, p, old_bytes < new_bytes ? old_bytes : new_bytes);
+        cat_mem_free(a, p);
+    }
+    return q;
+}
+
 void cat_fmt_err(char *err, size_t errlen, const char *fmt, ...)
 {
     va_list ap;
@@ -254,12 +281,15 @@ static int read_word(parser *P, const char *what, const char *a, const char *b, 
 
 void cat_system_free(cat_system *s)
 {
+    cat_allocator a;
     if (!s) return;
-    free(s->M); free(s->C); free(s->K); free(s->g);
-    free(s->drop_m); free(s->drop_c); free(s->drop_k); free(s->drop_R0); free(s->drop_x);
-    free(s->wire_x); free(s->wire_dof);
-    free(s->sup_x); free(s->sup_dc); free(s->sup_dm);
-    free(s);
+    a = s->alloc;
+    cat_mem_free(&a, s->M); cat_mem_free(&a, s->C); cat_mem_free(&a, s->K); cat_mem_free(&a, s->g);
+    cat_mem_free(&a, s->drop_m); cat_mem_free(&a, s->drop_c); cat_mem_free(&a, s->drop_k);
+    cat_mem_free(&a, s->drop_R0); cat_mem_free(&a, s->drop_x);
+    cat_mem_free(&a, s->wire_x); cat_mem_free(&a, s->wire_dof);
+    cat_mem_free(&a, s->sup_x); cat_mem_free(&a, s->sup_dc); cat_mem_free(&a, s->sup_dm);
+    cat_mem_free(&a, s);
 }
 
 /* `count` records of `per` tokens need at least 2*count*per bytes ("0 0 ...\n"). */
@@ -275,10 +305,8 @@ static int fits(parser *P, double count, double per, const char *what)
     return CAT_OK;
 }
 
-static size_t nonzero(size_t n) { return n ? n : 1u; }   /* calloc(0) may return NULL */
-
 #define TRY(x) do { rc = (x); if (rc) goto out; } while (0)
-#define NEW(ptr, cnt) do { (ptr) = calloc(nonzero((size_t)(cnt)), sizeof *(ptr)); \
+#define NEW(ptr, cnt) do { (ptr) = cat_mem_calloc(&s->alloc, (size_t)(cnt), sizeof *(ptr)); \
         if (!(ptr)) { rc = CAT_ERR_NOMEM; cat_fmt_err(err, errlen, "out of memory"); goto out; } } while (0)
 
 static int read_matrix(parser *P, const char *name, int n, int b, double *A)
@@ -324,6 +352,12 @@ static int read_matrix(parser *P, const char *name, int n, int b, double *A)
 
 int cat_parse(const char *text, size_t len, cat_system **out, char *err, size_t errlen)
 {
+    return cat_parse_with(text, len, NULL, out, err, errlen);
+}
+
+int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat_system **out,
+                   char *err, size_t errlen)
+{
     parser P;
     cat_system *s = NULL;
     int rc = CAT_OK, i, n, b, version, which;
@@ -340,8 +374,9 @@ int cat_parse(const char *text, size_t len, cat_system **out, char *err, size_t 
     P.dplen = strlen(P.dp);
     if (P.dplen > 4) { P.dp = "."; P.dplen = 1; }
 
-    s = calloc(1, sizeof *s);
+    s = cat_mem_calloc(alloc, 1, sizeof *s);
     if (!s) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+    if (alloc) s->alloc = *alloc;
 
     TRY(expect_line(&P, "CATENARY_SYSTEM"));
     TRY(read_int(&P, "format version", 0, 1000000, &version));

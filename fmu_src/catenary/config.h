@@ -1,0 +1,52 @@
+/*
+ * config.h -- catenary FMU: sizes and data.
+ *
+ * The value references (VR_*), groups and constants come from the generated
+ * fmu_variables.h, i.e. from the Python variable table catenary_model/fmu_spec.py: the
+ * pantograph ports are compiled for FMU_CONST_MAX_PANTOGRAPHS, the uplift outputs for the
+ * n_supports of the resource the FMU was built with.
+ */
+#ifndef CATENARY_CONFIG_H
+#define CATENARY_CONFIG_H
+
+#include "fmu_variables.h"
+#include "kernel.h"
+
+#define MAX_PANTOGRAPHS FMU_CONST_MAX_PANTOGRAPHS
+#ifdef FMU_GROUP_uplift_COUNT
+#define N_UPLIFT FMU_GROUP_uplift_COUNT
+#else
+#define N_UPLIFT 0
+#endif
+
+#if FMU_GROUP_F_COUNT != MAX_PANTOGRAPHS || FMU_GROUP_x_COUNT != MAX_PANTOGRAPHS || \
+    FMU_GROUP_z_COUNT != MAX_PANTOGRAPHS || FMU_GROUP_v_COUNT != MAX_PANTOGRAPHS
+#error "the F, x, z and v groups of the variable table must have MAX_PANTOGRAPHS entries"
+#endif
+
+/* Parameters and inputs: flat, copied into the FMU state as they are. */
+typedef struct {
+    int n_pantographs;
+    int dropper_law;            /* enum cat_law */
+    int algorithm;              /* enum cat_algorithm */
+    int max_iterations;
+    double kappa;
+    double internal_step;       /* [s] */
+    double beta, gamma;
+    double tolerance;           /* [m] */
+    double F[MAX_PANTOGRAPHS];  /* [N] contact forces on the wire, upward */
+    double x[MAX_PANTOGRAPHS];  /* [m] positions */
+} CatenaryValues;
+
+typedef struct {
+    CatenaryValues v;
+    cat_system *sys;            /* the resource, loaded at instantiation */
+    cat_integrator *integ;      /* made from v at initialization (or for an init-mode output) */
+    cat_params made_with;       /* the parameters integ was made with */
+    int static_valid;           /* integ holds the static solution for static_for */
+    CatenaryValues static_for;
+    double *uplift;             /* n_supports scratch */
+    cat_allocator alloc;        /* the host's allocator, for the kernel */
+} CatenaryData;
+
+#endif /* CATENARY_CONFIG_H */

@@ -1,0 +1,454 @@
+/*
+ * model.c -- the catenary FMU: fmu_src/include/model.h implemented on the C kernel
+ * (kernel.h; the algorithm of docs/architecture.md, "Step algorithm").
+ *
+ * Resource: resources/catenary_system.txt (catenary_model.export), loaded and checked at
+ * instantiation.  Parameters (fixed) make the integrator at exitInitializationMode; the
+ * initial state is the static equilibrium under the initial contact forces.  In
+ * initialization mode the outputs follow parameters and inputs (static solve on demand),
+ * so an importer can iterate the initial equilibrium with the pantographs.
+ *
+ * doStep: the kernel sub-steps with internal_step (a shorter last sub-step for the rest,
+ * as CatenaryIntegrator.step); inputs are held over the step.  A step that fails (dropper
+ * iteration not converged, non-finite result, position off the wire) returns Discard and
+ * leaves the state exactly as before, so the importer may restore/retry.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "config.h"
+#include "model.h"
+
+#define RESOURCE_NAME "catenary_system.txt"
+
+static CatenaryData *data_of(const ModelInstance *comp)
+{
+    return (CatenaryData *)comp->model;
+}
+
+/* The kernel allocates through the host (FMI 2 allocateMemory/freeMemory). */
+static void *host_calloc(void *ctx, size_t count, size_t size)
+{
+    return fmu_calloc((const ModelInstance *)ctx, count, size);
+}
+
+static void host_free(void *ctx, void *p)
+{
+    fmu_free((const ModelInstance *)ctx, p);
+}
+
+static bool in_group(ValueReference vr, ValueReference first, int count)
+{
+    return vr >= first && vr < first + (ValueReference)count;
+}
+
+static bool same_values(const CatenaryValues *a, const CatenaryValues *b)
+{
+    int j;
+    if (a->n_pantographs != b->n_pantographs || a->dropper_law != b->dropper_law || a->algorithm != b->algorithm
+        || a->max_iterations != b->max_iterations || a->kappa != b->kappa || a->internal_step != b->internal_step
+        || a->beta != b->beta || a->gamma != b->gamma || a->tolerance != b->tolerance)
+        return false;
+    for (j = 0; j < MAX_PANTOGRAPHS; j++)
+        if (a->F[j] != b->F[j] || a->x[j] != b->x[j]) return false;
+    return true;
+}
+
+static bool same_params(const cat_params *a, const cat_params *b)
+{
+    return a->kappa == b->kappa && a->law == b->law && a->algorithm == b->algorithm && a->h == b->h
+           && a->beta == b->beta && a->gamma == b->gamma && a->tol == b->tol && a->max_iter == b->max_iter
+           && a->n_loads == b->n_loads;
+}
+
+/* ===================================================================== parameters */
+
+static double *real_parameter_or_input(CatenaryData *d, ValueReference vr)
+{
+    if (in_group(vr, FMU_GROUP_F_FIRST, FMU_GROUP_F_COUNT)) return &d->v.F[vr - FMU_GROUP_F_FIRST];
+    if (in_group(vr, FMU_GROUP_x_FIRST, FMU_GROUP_x_COUNT)) return &d->v.x[vr - FMU_GROUP_x_FIRST];
+    switch (vr) {
+    case VR_kappa:         return &d->v.kappa;
+    case VR_internal_step: return &d->v.internal_step;
+    case VR_beta:          return &d->v.beta;
+    case VR_gamma:         return &d->v.gamma;
+    case VR_tolerance:     return &d->v.tolerance;
+    default:               return NULL;
+    }
+}
+
+static int *integer_parameter(CatenaryData *d, ValueReference vr)
+{
+    switch (vr) {
+    case VR_n_pantographs:  return &d->v.n_pantographs;
+    case VR_dropper_law:    return &d->v.dropper_law;
+    case VR_algorithm:      return &d->v.algorithm;
+    case VR_max_iterations: return &d->v.max_iterations;
+    default:                return NULL;
+    }
+}
+
+/* Same ranges as catenary_model.solver.SolverOptions / newmark.coefficients (the kernel
+ * checks them again). */
+static Status validate_parameters(ModelInstance *comp, const CatenaryValues *v)
+{
+#define REJECT(vr, fmt, value, rule)                                                                     \
+    do {                                                                                                 \
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s = " fmt ": %s", fmu_variable_name(vr), value, rule); \
+        return StatusError;                                                                              \
+    } while (0)
+    if (v->n_pantographs < 1 || v->n_pantographs > MAX_PANTOGRAPHS) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s = %d: must be 1 .. %d (compiled maximum)",
+                fmu_variable_name(VR_n_pantographs), v->n_pantographs, MAX_PANTOGRAPHS);
+        return StatusError;
+    }
+    if (!(v->kappa >= 0.0 && v->kappa <= 1.0)) REJECT(VR_kappa, "%.17g", v->kappa, "must be in [0, 1]");
+    if (v->dropper_law != CAT_LAW_CONTINUOUS && v->dropper_law != CAT_LAW_PAPER)
+        REJECT(VR_dropper_law, "%d", v->dropper_law, "must be 0 (continuous) or 1 (paper)");
+    if (v->algorithm != CAT_ALG_MK && v->algorithm != CAT_ALG_MI)
+        REJECT(VR_algorithm, "%d", v->algorithm, "must be 0 (MK) or 1 (MI)");
+    if (!(v->internal_step > 0.0)) REJECT(VR_internal_step, "%.17g", v->internal_step, "must be > 0 s");
+    if (!(v->beta > 0.0 && v->beta <= 0.5)) REJECT(VR_beta, "%.17g", v->beta, "Newmark beta must be in (0, 0.5]");
+    if (!(v->gamma >= 0.0 && v->gamma <= 1.0)) REJECT(VR_gamma, "%.17g", v->gamma, "Newmark gamma must be in [0, 1]");
+    if (!(v->tolerance > 0.0)) REJECT(VR_tolerance, "%.17g", v->tolerance, "must be > 0 m");
+    if (v->max_iterations < 1) REJECT(VR_max_iterations, "%d", v->max_iterations, "must be >= 1");
+#undef REJECT
+    return StatusOK;
+}
+
+static Status check_positions(ModelInstance *comp, const CatenaryValues *v)
+{
+    const CatenaryData *d = data_of(comp);
+    double x0, x1;
+    int j;
+    cat_system_wire_range(d->sys, &x0, &x1);
+    for (j = 0; j < v->n_pantographs; j++)
+        if (!(v->x[j] >= x0 && v->x[j] <= x1)) {
+            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s = %.17g m: outside the contact wire [%.17g, %.17g] m",
+                    fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j), v->x[j], x0, x1);
+            return StatusError;
+        }
+    return StatusOK;
+}
+
+static cat_params params_of(const CatenaryValues *v)
+{
+    cat_params p;
+    p.kappa = v->kappa;
+    p.law = v->dropper_law;
+    p.algorithm = v->algorithm;
+    p.h = v->internal_step;
+    p.beta = v->beta;
+    p.gamma = v->gamma;
+    p.tol = v->tolerance;
+    p.max_iter = v->max_iterations;
+    p.n_loads = v->n_pantographs;
+    return p;
+}
+
+/* An integrator for the parameters p (kept if it already is one). */
+static Status make_integrator(ModelInstance *comp, const cat_params *p)
+{
+    CatenaryData *d = data_of(comp);
+    char err[512];
+    if (d->integ && same_params(&d->made_with, p)) return StatusOK;
+    cat_integrator_free(d->integ);
+    d->integ = NULL;
+    d->static_valid = 0;
+    if (cat_integrator_new_with(d->sys, p, &d->alloc, &d->integ, err, sizeof err) != CAT_OK) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "catenary integrator: %s", err);
+        return StatusError;
+    }
+    d->made_with = *p;
+    return StatusOK;
+}
+
+/* The static equilibrium under the current inputs becomes the state (v = a = 0). */
+static Status initial_state(ModelInstance *comp)
+{
+    CatenaryData *d = data_of(comp);
+    cat_params p;
+    Status status;
+    if (d->static_valid && d->integ && same_values(&d->static_for, &d->v)) return StatusOK;
+    if ((status = validate_parameters(comp, &d->v)) > StatusWarning) return status;
+    if ((status = check_positions(comp, &d->v)) > StatusWarning) return status;
+    p = params_of(&d->v);
+    if ((status = make_integrator(comp, &p)) > StatusWarning) return status;
+    cat_reset(d->integ, comp->start_time);
+    if (cat_static(d->integ, d->v.F, d->v.x) != CAT_OK) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "static equilibrium: %s", cat_error(d->integ));
+        d->static_valid = 0;
+        return StatusError;
+    }
+    d->static_valid = 1;
+    d->static_for = d->v;
+    return StatusOK;
+}
+
+/* ===================================================================== model interface */
+
+Status model_instantiate(ModelInstance *comp)
+{
+    CatenaryData *d;
+    char *text, err[512];
+    size_t size = 0;
+    int rc;
+    comp->model = d = (CatenaryData *)fmu_calloc(comp, 1, sizeof(CatenaryData));
+    if (d == NULL) return StatusError;
+    d->alloc.calloc_fn = host_calloc;
+    d->alloc.free_fn = host_free;
+    d->alloc.ctx = comp;
+    text = fmu_read_resource(comp, RESOURCE_NAME, &size);
+    if (text == NULL) return StatusError;
+    rc = cat_parse_with(text, size, &d->alloc, &d->sys, err, sizeof err);
+    fmu_free(comp, text);
+    if (rc != CAT_OK) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "resource %s: %s", RESOURCE_NAME, err);
+        return StatusError;
+    }
+    if (cat_system_n_supports(d->sys) != N_UPLIFT) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                "resource %s has %d interior supports but this FMU was built with %d uplift outputs "
+                "(rebuild the FMU with the resource)", RESOURCE_NAME, cat_system_n_supports(d->sys), N_UPLIFT);
+        return StatusError;
+    }
+    d->uplift = (double *)fmu_calloc(comp, (size_t)N_UPLIFT + 1, sizeof(double));
+    if (d->uplift == NULL) return StatusError;
+    fmu_log(comp, StatusOK, FMU_LOG_EVENTS, "catenary system: %d DOFs, bandwidth %d, %d droppers, %d supports",
+            cat_system_n_dof(d->sys), cat_system_bandwidth(d->sys), cat_system_n_droppers(d->sys),
+            cat_system_n_supports(d->sys));
+    return StatusOK;
+}
+
+void model_free(ModelInstance *comp)
+{
+    CatenaryData *d = data_of(comp);
+    if (d == NULL) return;
+    cat_integrator_free(d->integ);
+    cat_system_free(d->sys);
+    fmu_free(comp, d->uplift);
+    fmu_free(comp, d);
+    comp->model = NULL;
+}
+
+Status model_reset(ModelInstance *comp)
+{
+    CatenaryData *d = data_of(comp);
+    cat_integrator_free(d->integ);
+    d->integ = NULL;
+    d->static_valid = 0;
+    memset(&d->v, 0, sizeof d->v);
+    memset(&d->made_with, 0, sizeof d->made_with);
+    return StatusOK;
+}
+
+Status model_enter_initialization(ModelInstance *comp)
+{
+    (void)comp;
+    return StatusOK;
+}
+
+Status model_exit_initialization(ModelInstance *comp)
+{
+    CatenaryData *d = data_of(comp);
+    Status status = initial_state(comp);
+    if (status <= StatusWarning)
+        fmu_log(comp, StatusOK, FMU_LOG_EVENTS, "static equilibrium: %d iterations, %d slack droppers",
+                cat_last_iterations(d->integ), cat_n_slack(d->integ));
+    return status;
+}
+
+Status model_terminate(ModelInstance *comp)
+{
+    (void)comp;
+    return StatusOK;
+}
+
+/* Outputs need a state: in initialization mode the static solution for the current values. */
+static Status ready_for_outputs(ModelInstance *comp)
+{
+    if (comp->mode == ModeInitialization || data_of(comp)->integ == NULL) return initial_state(comp);
+    return StatusOK;
+}
+
+Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
+{
+    CatenaryData *d = data_of(comp);
+    double *field;
+    const bool is_z = in_group(vr, FMU_GROUP_z_FIRST, FMU_GROUP_z_COUNT);
+    const bool is_v = in_group(vr, FMU_GROUP_v_FIRST, FMU_GROUP_v_COUNT);
+#if N_UPLIFT > 0
+    const bool is_uplift = in_group(vr, FMU_GROUP_uplift_FIRST, N_UPLIFT);
+#else
+    const bool is_uplift = false;
+#endif
+    if (is_z || is_v || is_uplift) {
+        Status status = ready_for_outputs(comp);
+        if (status > StatusWarning) return status;
+    }
+    if (is_z || is_v) {
+        const int j = (int)(vr - (is_z ? FMU_GROUP_z_FIRST : FMU_GROUP_v_FIRST));
+        double z, v;
+        if (j >= d->v.n_pantographs) { *value = 0.0; return StatusOK; }     /* port not used */
+        if (cat_wire_displacement(d->integ, d->v.x[j], d->v.F[j], &z, &v) != CAT_OK) {
+            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s: %s (input %s)", fmu_variable_name(vr),
+                    cat_error(d->integ), fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j));
+            return StatusError;
+        }
+        *value = is_z ? z : v;
+        return StatusOK;
+    }
+#if N_UPLIFT > 0
+    if (is_uplift) {
+        cat_support_uplifts(d->integ, d->uplift);
+        *value = d->uplift[vr - FMU_GROUP_uplift_FIRST];
+        return StatusOK;
+    }
+#endif
+    field = real_parameter_or_input(d, vr);
+    if (field == NULL) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Real variable with value reference %u", (unsigned)vr);
+        return StatusError;
+    }
+    *value = *field;
+    return StatusOK;
+}
+
+Status model_set_real(ModelInstance *comp, ValueReference vr, double value)
+{
+    double *field = real_parameter_or_input(data_of(comp), vr);
+    if (field == NULL) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "'%s' (value reference %u) cannot be set",
+                fmu_variable_name(vr), (unsigned)vr);
+        return StatusError;
+    }
+    *field = value;
+    return StatusOK;
+}
+
+Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
+{
+    CatenaryData *d = data_of(comp);
+    int *field;
+    if (vr == VR_slack_droppers || vr == VR_iterations) {
+        Status status = ready_for_outputs(comp);
+        if (status > StatusWarning) return status;
+        *value = vr == VR_slack_droppers ? cat_n_slack(d->integ) : cat_last_iterations(d->integ);
+        return StatusOK;
+    }
+    field = integer_parameter(d, vr);
+    if (field == NULL) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Integer variable with value reference %u", (unsigned)vr);
+        return StatusError;
+    }
+    *value = *field;
+    return StatusOK;
+}
+
+Status model_set_integer(ModelInstance *comp, ValueReference vr, int value)
+{
+    int *field = integer_parameter(data_of(comp), vr);
+    if (field == NULL) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "'%s' (value reference %u) cannot be set",
+                fmu_variable_name(vr), (unsigned)vr);
+        return StatusError;
+    }
+    *field = value;   /* ranges checked at exitInitializationMode */
+    return StatusOK;
+}
+
+Status model_get_boolean(ModelInstance *comp, ValueReference vr, bool *value)
+{
+    (void)value;
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Boolean variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_set_boolean(ModelInstance *comp, ValueReference vr, bool value)
+{
+    (void)value;
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Boolean variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_get_string(ModelInstance *comp, ValueReference vr, const char **value)
+{
+    (void)value;
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_set_string(ModelInstance *comp, ValueReference vr, const char *value)
+{
+    (void)value;
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
+    return StatusError;
+}
+
+Status model_do_step(ModelInstance *comp, double dt)
+{
+    CatenaryData *d = data_of(comp);
+    if (d->integ == NULL) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "doStep: no initial state (exitInitializationMode failed?)");
+        return StatusError;
+    }
+    if (cat_step(d->integ, dt, d->v.F, d->v.x) != CAT_OK) {
+        /* the kernel left its state as before the call: the importer may restore/retry */
+        fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g, h = %.17g): %s", comp->time, dt,
+                cat_error(d->integ));
+        return StatusDiscard;
+    }
+    d->static_valid = 0;
+    return StatusOK;
+}
+
+/* ===================================================================== FMU state */
+/* Layout: CatenaryValues, int has_state, cat_params made_with, the kernel state
+ * (cat_system_state_size bytes, zero if there is no integrator yet). */
+
+size_t model_state_size(const ModelInstance *comp)
+{
+    return sizeof(CatenaryValues) + sizeof(int) + sizeof(cat_params) + cat_system_state_size(data_of(comp)->sys);
+}
+
+void model_state_save(const ModelInstance *comp, void *buffer)
+{
+    const CatenaryData *d = data_of(comp);
+    unsigned char *p = (unsigned char *)buffer;
+    const int has = d->integ != NULL;
+    memcpy(p, &d->v, sizeof d->v);
+    p += sizeof d->v;
+    memcpy(p, &has, sizeof has);
+    p += sizeof has;
+    memcpy(p, &d->made_with, sizeof d->made_with);
+    p += sizeof d->made_with;
+    if (has) cat_state_save(d->integ, p, cat_system_state_size(d->sys));
+    else memset(p, 0, cat_system_state_size(d->sys));
+}
+
+Status model_state_restore(ModelInstance *comp, const void *buffer)
+{
+    CatenaryData *d = data_of(comp);
+    const unsigned char *p = (const unsigned char *)buffer;
+    int has;
+    cat_params made;
+    Status status;
+    memcpy(&d->v, p, sizeof d->v);
+    p += sizeof d->v;
+    memcpy(&has, p, sizeof has);
+    p += sizeof has;
+    memcpy(&made, p, sizeof made);
+    p += sizeof made;
+    d->static_valid = 0;
+    if (!has) {
+        cat_integrator_free(d->integ);
+        d->integ = NULL;
+        return StatusOK;
+    }
+    if ((status = make_integrator(comp, &made)) > StatusWarning) return status;
+    if (cat_state_restore(d->integ, p, cat_system_state_size(d->sys)) != CAT_OK) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "FMU state: %s", cat_error(d->integ));
+        return StatusError;
+    }
+    return StatusOK;
+}
