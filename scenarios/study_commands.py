@@ -1,0 +1,127 @@
+"""``catenary-cosim study kappa | algorithms | only-wire``: the droppers paper's studies.
+
+Each command runs its study (``scenarios.study_kappa``, ``study_algorithms``,
+``study_only_wire``) in a process pool (``--workers``, default 2), prints the tables and writes
+``tables.md``, ``results.json`` and the PNG figures to ``--out`` (default ``out/study-<name>``).
+The exit status is 1 if any run failed (the failure and its reason are in the tables).
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from .study_common import LAWS, paper_scenario, results_json, shortened
+
+
+def _common(p, name: str):
+    p.add_argument("--out", default=f"out/study-{name}", help="output directory (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default: %(default)s)")
+    p.add_argument("--scenario", default=None, help="scenario file (default: paper_5span_300)")
+    p.add_argument("--law", action="append", choices=LAWS, default=None,
+                   help="dropper law (repeatable; default: both)")
+    p.add_argument("--spans", type=int, default=None, help="fewer spans, for a quick look")
+    p.add_argument("--element-length", type=float, default=None, help="mesh size [m]")
+    p.add_argument("--extra-time", type=float, default=None, help="free vibration after exit [s]")
+
+
+def _kappas(values):
+    return None if values is None else tuple(v / 100.0 for v in values)
+
+
+def add_parsers(sub) -> None:
+    st = sub.add_parser("study", help="reproduce the droppers paper's studies (Figs. 3-7)")
+    ss = st.add_subparsers(dest="study", required=True)
+    k = ss.add_parser("kappa", help="κ from 100 %% to 0 (Figs. 3, 4)")
+    _common(k, "kappa")
+    k.add_argument("--kappas", type=float, nargs="+", default=None, help="κ values in %%")
+    k.add_argument("--algorithm", choices=["MI", "MK"], default="MI", help="default MI, as in the paper")
+    k.add_argument("--time-step", type=float, default=1e-3)
+    k.set_defaults(func=_kappa)
+    a = ss.add_parser("algorithms", help="MI 1 ms / MI 0.1 ms / MK 1 ms (Figs. 5, 6)")
+    _common(a, "algorithms")
+    a.add_argument("--kappas", type=float, nargs="+", default=None, help="κ values in %%")
+    a.add_argument("--max-iterations", type=int, default=500)
+    a.add_argument("--time-step", type=float, default=1e-3, help="h; MI is also run at h/10")
+    a.set_defaults(func=_algorithms)
+    o = ss.add_parser("only-wire", help="the contact wire alone vs κ = 0 (Fig. 7)")
+    _common(o, "only-wire")
+    o.set_defaults(func=_only_wire)
+
+
+def _scenario(args):
+    sc = paper_scenario(args.scenario)
+    if args.spans or args.element_length or args.extra_time is not None:
+        sc = shortened(sc, args.spans, args.element_length, args.extra_time)
+    return sc
+
+
+def _finish(args, name: str, text: str, results, wall: float, figures) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    failures = [r for r in results if not r.ok]
+    text += f"\n\nStudy wall time {wall:.1f} s with {args.workers} worker(s)."
+    if failures:
+        text += "\n\nFAILED RUNS:\n" + "\n".join(f"- {r.case.label}: {r.error}" for r in failures)
+    (out / "tables.md").write_text(text + "\n")
+    (out / "results.json").write_text(json.dumps({"study": name, "wall_time_s": wall,
+                                                  "runs": results_json(results)}, indent=2))
+    files = [f for f in figures(out)]
+    print(text)
+    print("\nwrote " + ", ".join(str(p) for p in [out / "tables.md", out / "results.json", *files]))
+    return 1 if failures else 0
+
+
+def _kappa(args) -> int:
+    from . import study_kappa as sk
+    from . import study_plots as sp
+    sc = _scenario(args)
+    kappas = _kappas(args.kappas) or sk.KAPPAS
+    laws = tuple(args.law or LAWS)
+    study = sk.run_kappa_study(sc, kappas=kappas, laws=laws, algorithm=args.algorithm,
+                               h=args.time_step, workers=args.workers)
+
+    def figures(out):
+        f3 = [k for k in sk.FIG3_KAPPAS if k in kappas]
+        f4 = [k for k in sk.FIG4_KAPPAS if k in kappas]
+        files = []
+        if f3:
+            files.append(sp.kappa_figure(study, f3, out / "paper_fig3_kappa_100_10.png",
+                                         title="Fig. 3: κ from 100 % to 10 %"))
+        if f4:
+            files.append(sp.kappa_figure(study, f4, out / "paper_fig4_kappa_10_0.png", rows=("uplift", "force"),
+                                         title="Fig. 4: κ from 10 % to 0"))
+        return files
+    return _finish(args, "kappa", sk.tables(study), study.results, study.wall_time_s, figures)
+
+
+def _algorithms(args) -> int:
+    from . import study_algorithms as sa
+    from . import study_plots as sp
+    sc = _scenario(args)
+    kappas = _kappas(args.kappas) or sa.KAPPAS
+    laws = tuple(args.law or LAWS)
+    study = sa.run_algorithm_study(sc, kappas=kappas, laws=laws, h=args.time_step,
+                                   max_iterations=args.max_iterations, workers=args.workers)
+
+    def figures(out):
+        return [sp.algorithms_fig5(study, out / "paper_fig5_mi_mk_1ms.png"),
+                sp.algorithms_fig6(study, out / "paper_fig6_mk1_mi01.png")]
+    return _finish(args, "algorithms", sa.tables(study), study.results, study.wall_time_s, figures)
+
+
+def _only_wire(args) -> int:
+    from . import study_only_wire as so
+    from . import study_plots as sp
+    sc = _scenario(args)
+    laws = tuple(args.law or LAWS)
+    study = so.run_only_wire_study(sc, laws=laws, workers=args.workers)
+
+    def figures(out):
+        return [sp.only_wire_fig7(study, out / "paper_fig7_only_wire.png")]
+    return _finish(args, "only-wire", so.tables(study), study.results, study.wall_time_s, figures)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from .cli import main
+    sys.exit(main(["study", *sys.argv[1:]]))
