@@ -205,12 +205,43 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                    catenary_parameters: dict, t_end: float, communication_step: float,
                    coupling: str = "iterative", section: tuple[float, float] | None = None,
                    support_x=None, tolerance: float = 1e-10, max_iterations: int = 20,
-                   initial_equilibrium: bool = True, progress=None) -> CosimResult:
-    """Run the coupled FMUs from t = 0 to t_end with communication step H."""
+                   initial_equilibrium: bool = True, progress=None,
+                   positions: str = "scenario", time_grid: str = "float") -> CosimResult:
+    """Run the coupled FMUs from t = 0 to t_end with communication step H.
+
+    initial_equilibrium: True: iterate the coupled static equilibrium in initialization mode
+        (catenary ↔ pantograph contact forces) before exitInitializationMode.  False: the
+        initialisation of libcosim's fixed-step algorithm and of an FMU container — no
+        coupling input is set in initialization mode, every input keeps its start value
+        (F_contact_J = 0, z_wire = v_wire = 0, ...); each FMU leaves initialization from its own
+        static state, and the first step gets the outputs after initialization (as every step).
+    positions: "scenario": x_J = x0 + speed·t (the scenario's kinematics); "pantograph": x_J is
+        the pantograph FMU's ``x`` output, as an SSP/libcosim system wires it (the FMU
+        accumulates x += speed·H, which differs from x0 + speed·t by rounding).
+    time_grid: "float": t_n = n·H, every step of size H.  "ns": libcosim's clock — times are
+        integer nanoseconds, t_n = (n·H_ns)/1e9 as a double and each step has the size
+        t_{n+1} − t_n, which differs from H by rounding (the pantograph FMU's Newmark
+        coefficients and x see that difference; over a 7 s run it moves the contact force by
+        ~1e-8 N against the float grid).
+    """
     if coupling not in ("jacobi", "gauss-seidel", "iterative"):
         raise ValueError(f"coupling must be jacobi, gauss-seidel or iterative, got {coupling!r}")
+    if positions not in ("scenario", "pantograph"):
+        raise ValueError(f"positions must be scenario or pantograph, got {positions!r}")
+    if time_grid not in ("float", "ns"):
+        raise ValueError(f"time_grid must be float or ns, got {time_grid!r}")
     H = float(communication_step)
     nt = int(round(t_end / H)) + 1
+    if time_grid == "float":
+        def t_of(n):
+            return n * H
+    else:
+        H_ns = int(round(H * 1e9))
+        if H_ns < 1:
+            raise ValueError(f"communication step {H!r} s is below 1 ns")
+
+        def t_of(n):
+            return float(n * H_ns) / 1e9
     P = len(pantographs)
     root = Path(tempfile.mkdtemp(prefix="catenary-cosim-"))
     instances: list[FmuInstance] = []
@@ -235,6 +266,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         vr_it = cat.vr(["iterations"])
         pvr_in = [pi.vr(["z_wire", "v_wire"]) for pi in pans]
         pvr_out = [pi.vr(["F_contact", "z_head"]) for pi in pans]
+        pvr_x = [pi.vr(["x"]) for pi in pans]
         for pi, p in zip(pans, pantographs):
             pi.set({"speed": p.speed})
 
@@ -258,23 +290,41 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             out = np.array([pi.get_real(pvr_out[J], t) for J, pi in enumerate(pans)])
             return out[:, 0], out[:, 1]
 
+        speeds = np.array([p.speed for p in pantographs], float)
+        if positions == "scenario":
+            def xs_at(n, t):
+                return _positions(pantographs, t)
+
+            def xs_next(x_now, t1):
+                return _positions(pantographs, t1)
+        else:
+            def xs_at(n, t):
+                return np.array([pi.get_real(pvr_x[J], t)[0] for J, pi in enumerate(pans)])
+
+            def xs_next(x_now, t1):      # the pantograph FMU's own update: x += speed * step
+                return x_now + speeds * step_box[0]
+        step_box = [H]
+
         # ---- initialisation: static equilibrium of the coupled system ------------------
         for inst in instances:
             inst.enter_initialization(0.0)
         xs0 = _positions(pantographs, 0.0)
-        F = np.array([p.parameters.get("static_force", 0.0) for p in pantographs], float)
-        for it in range(100 if initial_equilibrium else 1):
-            set_cat_inputs(F, xs0, 0.0)
-            z, v = wire(0.0)
-            set_pan_inputs(z, v, xs0, 0.0)
-            F_new, _ = pan_outputs(0.0)
-            if np.max(np.abs(F_new - F), initial=0.0) <= tolerance:
+        if initial_equilibrium:
+            F = np.array([p.parameters.get("static_force", 0.0) for p in pantographs], float)
+            for it in range(100):
+                set_cat_inputs(F, xs0, 0.0)
+                z, v = wire(0.0)
+                set_pan_inputs(z, v, xs0, 0.0)
+                F_new, _ = pan_outputs(0.0)
+                if np.max(np.abs(F_new - F), initial=0.0) <= tolerance:
+                    F = F_new
+                    break
                 F = F_new
-                break
-            F = F_new
-        set_cat_inputs(F, xs0, 0.0)
+            set_cat_inputs(F, xs0, 0.0)
         for inst in instances:
             inst.exit_initialization()
+        if positions == "pantograph":
+            xs0 = xs_at(0, 0.0)
 
         out_F = np.full((P, nt), np.nan)
         out_zh = np.zeros((P, nt)); out_zw = np.full((P, nt), np.nan); out_x = np.zeros((P, nt))
@@ -295,28 +345,31 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             return F_o
 
         F_now = record(0, 0.0, xs0)
+        x_prev = xs0
         jac = None                      # interface Jacobian dR/dF for the iterative scheme
         for n in range(1, nt):
-            t0 = (n - 1) * H
-            t1 = n * H
-            x0s, x1s = _positions(pantographs, t0), _positions(pantographs, t1)
+            t0 = t_of(n - 1)
+            t1 = t_of(n)
+            Hn = step_box[0] = H if time_grid == "float" else t1 - t0
+            x0s = x_prev
+            x1s = xs_next(x0s, t1)
             ts = time.perf_counter()
             if coupling == "jacobi":
                 z, v = wire(t0)
                 set_cat_inputs(F_now, x0s, t0)
                 set_pan_inputs(z, v, x0s, t0)
-                cat.do_step(t0, H)
+                cat.do_step(t0, Hn)
                 for pi in pans:
-                    pi.do_step(t0, H)
+                    pi.do_step(t0, Hn)
                 iters = 1
             elif coupling == "gauss-seidel":
                 z, v = wire(t0)
                 set_pan_inputs(z, v, x0s, t0)
                 for pi in pans:
-                    pi.do_step(t0, H)
+                    pi.do_step(t0, Hn)
                 F_new, _ = pan_outputs(t1)
                 set_cat_inputs(F_new, x1s, t0)
-                cat.do_step(t0, H)
+                cat.do_step(t0, Hn)
                 iters = 1
             else:
                 states = [inst.get_state(t0) for inst in instances]
@@ -327,11 +380,11 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                     for inst, s in zip(instances, states):
                         inst.set_state(s, t0)
                     set_cat_inputs(Fg, x1s, t0)
-                    cat.do_step(t0, H)
+                    cat.do_step(t0, Hn)
                     z, v = wire(t1)
                     set_pan_inputs(z, v, x1s, t0)
                     for pi in pans:
-                        pi.do_step(t0, H)
+                        pi.do_step(t0, Hn)
                     return np.where(on, pan_outputs(t1)[0], 0.0)
 
                 Fg = np.where(on, F_now, 0.0)
@@ -360,13 +413,14 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                     inst.free_state(s)
             fmu_time += time.perf_counter() - ts
             c_it[n] = iters
-            F_now = record(n, t1, x1s)
+            x_prev = xs_at(n, t1)
+            F_now = record(n, t1, x_prev)
             if progress is not None and n % 100 == 0:
                 progress(t1, t_end, time.perf_counter() - wall0)
         for inst in instances:
             inst._call("terminate", inst._slave.terminate)
         wall = time.perf_counter() - wall0
-        return CosimResult(t=np.arange(nt) * H, x=out_x, force=out_F, z_head=out_zh, z_wire=out_zw,
+        return CosimResult(t=np.array([t_of(n) for n in range(nt)]), x=out_x, force=out_F, z_head=out_zh, z_wire=out_zw,
                            uplift=uplift, support_x=np.asarray(support_x if support_x is not None else []),
                            coupling_iterations=c_it, catenary_iterations=cat_it, wall_time=wall,
                            fmu_time=fmu_time, coupling=coupling, communication_step=H)
