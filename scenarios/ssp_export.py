@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = ["SspComponent", "SspSystem", "OSP_NAMESPACE", "scenario_system", "write_ssp", "validate_ssp",
-           "read_parameter_sets", "export_ssp", "add_parser", "component_names"]
+           "read_parameter_sets", "build_container_fmu", "export_ssp", "add_parser", "component_names"]
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_ANNOTATION = "com.opensimulationplatform"
@@ -222,6 +222,9 @@ def write_ssp(system: SspSystem, path: str | Path) -> Path:
                     typ = _SSP_TYPES[variables[n].type]
                     unit = variables[n].unit if typ == "Real" else None
                     ssv.add_parameter(n, typ, value=_value_text(typ, value), unit=unit)
+                    typed = ssv.parameters[-1]["type_value"].parameter   # pyssp keeps unit=None
+                    for key in [k for k, v in typed.items() if v is None]:
+                        del typed[key]
                     if unit:
                         units.add(unit)
                 for unit in sorted(units):
@@ -373,6 +376,59 @@ def read_parameter_sets(path: str | Path) -> dict[str, dict[str, tuple[str, str]
                 for p in pset.iterfind("ssv:Parameters/ssv:Parameter", ns):
                     typed = p[0]
                     values[p.get("name")] = (ET.QName(typed).localname, typed.get("value"))
+    return out
+
+
+# ============================================================================ FMU container
+
+def build_container_fmu(ssp: str | Path, out: str | Path, outputs: list[tuple[str, str, str]],
+                        step_size: float | None = None, fmi_version: int = 2) -> Path:
+    """An FMU container of the package's system, built by fmu-manipulation-toolbox.
+
+    The toolbox reads the package's components and connections; its SSP reader does not
+    apply parameter bindings, so the parameter sets (.ssv) are given to the container as
+    start values of the embedded FMUs.  outputs: (component, variable, container output
+    name) to expose; step_size: the container's fixed internal step (default: the
+    package's OSP fixed-step annotation).
+    """
+    from fmu_manipulation_toolbox.assembly import Assembly, instance_name
+    from lxml import etree as ET
+    from pyssp_standard.standard import ModelicaStandard
+
+    ssp, out = Path(ssp), Path(out)
+    ns = {**ModelicaStandard.namespaces, "osp": OSP_NAMESPACE}
+    with zipfile.ZipFile(ssp) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    components = [(c.get("name"), c.get("source")) for c in root.iterfind(".//ssd:Component", ns)]
+    if step_size is None:
+        fixed = root.find("ssd:DefaultExperiment//osp:FixedStepAlgorithm", ns)
+        if fixed is None:
+            raise ValueError(f"{ssp.name}: no step size given and no OSP fixed-step annotation")
+        step_size = float(fixed.get("baseStepSize"))
+    parameters = read_parameter_sets(ssp)
+    with tempfile.TemporaryDirectory(prefix="fmu_container_") as tmp:
+        tmp = Path(tmp)
+        shutil.copyfile(ssp, tmp / "system.ssp")
+        assembly = Assembly("system.ssp", fmu_directory=tmp, default_step_size=step_size)
+        node = assembly.root
+        # The names the toolbox gave the embedded FMUs, in component order (its SSP reader
+        # names them after the source file, instances of one file get -1, -2, ...).
+        embedded, used = {}, []
+        for name, source in components:
+            fmu_name = instance_name(f"system.dir/{Path(source).name}", used)
+            used.append(fmu_name)
+            embedded[name] = fmu_name
+        if sorted(used) != sorted(node.fmu_names_list):
+            raise RuntimeError(f"unexpected embedded FMU names {node.fmu_names_list} (expected {used})")
+        for component, values in parameters.items():
+            for variable, (_, value) in values.items():
+                node.add_start_value(embedded[component], variable, value)
+        for component, variable, name in outputs:
+            node.add_output(embedded[component], variable, name)
+        node.name = "container.fmu"
+        assembly.make_fmu(fmi_version=fmi_version)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(tmp / "container.fmu", out)
     return out
 
 
