@@ -87,7 +87,7 @@ def test_dropper_R0_is_contact_wire_weight_between_midpoints(design, holds):
     if holds:     # reference layout: 72.01 N next to a support, 84.43 N elsewhere
         assert st.dropper_force[0] == pytest.approx(w * (4.5 + 6.375) / 2, rel=1e-12)
         assert st.dropper_force[1] == pytest.approx(w * 6.375, rel=1e-12)
-        # arm load: 4.5 m of wire on either side plus the arm's own weight
+        # arm load: half of the 4.5 m segment on either side (4.5 m of wire) + the arm's weight
         assert st.steady_arm_force == pytest.approx(w * 4.5 + sa_mass * d.gravity, rel=1e-12)
     else:
         assert np.all(st.steady_arm_force == 0.0)
