@@ -95,8 +95,10 @@ def run_algorithm_study(sc: Scenario, kappas=KAPPAS, laws=LAWS, runs=tuple(RUNS)
 
 
 def tables(study: AlgorithmStudy) -> str:
-    out = [f"Scenario {study.scenario} ({study.geometry.n_spans} spans); steady arm at x = {study.geometry.arm_x:g} m; MI tolerance "
-           f"1e-9 m unless 'loose' ({LOOSE_TOL:g} m); wall time per run on one core."]
+    tols = sorted({r.metrics["tol_m"] for r in study.results if r.ok and r.case.tol is None})
+    out = [f"Scenario {study.scenario} ({study.geometry.n_spans} spans); steady arm at x = "
+           f"{study.geometry.arm_x:g} m; MI tolerance {', '.join(f'{t:g}' for t in tols)} m unless "
+           f"'loose' ({LOOSE_TOL:g} m); wall time per run (one worker process each)."]
     for law in study.laws:
         rows = []
         for k in study.kappas:

@@ -17,7 +17,7 @@ from .study_common import LAWS, paper_scenario, results_json, shortened
 def _common(p, name: str):
     p.add_argument("--out", default=f"out/study-{name}", help="output directory (default: %(default)s)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default: %(default)s)")
-    p.add_argument("--scenario", default=None, help="scenario file (default: paper_5span_300)")
+    p.add_argument("--scenario", default=None, help="scenario name or file (default: paper_5span_300)")
     p.add_argument("--law", action="append", choices=LAWS, default=None,
                    help="dropper law (repeatable; default: both)")
     p.add_argument("--spans", type=int, default=None, help="fewer spans, for a quick look")
@@ -50,7 +50,10 @@ def add_parsers(sub) -> None:
 
 
 def _scenario(args):
-    sc = paper_scenario(args.scenario)
+    path = args.scenario
+    if path is not None and not Path(path).exists() and not path.endswith(".toml"):
+        path = Path(__file__).resolve().parent / f"{path}.toml"     # a scenario name
+    sc = paper_scenario(path)
     if args.spans or args.element_length or args.extra_time is not None:
         sc = shortened(sc, args.spans, args.element_length, args.extra_time)
     return sc

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from .scenario import Scenario
 from .study_common import (LAWS, Case, CaseResult, Geometry, find, fmt_kappa, geometry,
-                           markdown_table, run_cases)
+                           history_difference, markdown_table, run_cases)
 
 KAPPAS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.1, 0.01, 0.001, 0.0001, 0.0)
 FIG3_KAPPAS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.1)
@@ -42,6 +42,15 @@ class KappaStudy:
     def failures(self) -> list[CaseResult]:
         return [r for r in self.results if not r.ok]
 
+    def distance_to_zero(self, kappa: float, law: str) -> float:
+        """RMS difference [mm] of the steady-arm history from the κ = 0 run (NaN if absent)."""
+        if 0.0 not in self.kappas:
+            return float("nan")
+        a, b = self.result(kappa, law), self.result(0.0, law)
+        if not (a.ok and b.ok):
+            return float("nan")
+        return 1e3 * history_difference(a.uplift_arm, b.uplift_arm, a.t, b.t)[1]
+
 
 def run_kappa_study(sc: Scenario, kappas=KAPPAS, laws=LAWS, algorithm: str = "MI", h: float = 1e-3,
                     max_iterations: int = 200, workers: int = 2, log=None) -> KappaStudy:
@@ -67,11 +76,13 @@ def tables(study: KappaStudy) -> str:
         for k in study.kappas:
             r = study.result(k, law)
             if not r.ok:
-                rows.append([fmt_kappa(k)] + [f"FAILED: {r.error}"] + [""] * (len(COLUMNS) - 1))
+                rows.append([fmt_kappa(k)] + [f"FAILED: {r.error}"] + [""] * len(COLUMNS))
                 continue
-            rows.append([fmt_kappa(k)] + [r.metrics[c] for c, _ in COLUMNS])
+            rows.append([fmt_kappa(k)] + [r.metrics[c] for c, _ in COLUMNS]
+                        + [study.distance_to_zero(k, law)])
         out.append(f"\n**law = {law}**\n")
-        out.append(markdown_table(["κ [%]"] + [lab for _, lab in COLUMNS], rows))
+        out.append(markdown_table(["κ [%]"] + [lab for _, lab in COLUMNS]
+                                  + ["arm history vs κ = 0, RMS [mm]"], rows))
     if len(study.laws) > 1:
         keys = [("uplift_arm_max_mm", "uplift arm [mm]"), ("force_std_N", "σ [N]"),
                 ("force_max_N", "F max [N]"), ("loss_of_contact_percent", "loss [%]"),
