@@ -122,6 +122,11 @@ class FmuInstance:
         fn = s.setReal if self.version == 2 else s.setFloat64
         self._call("set inputs", lambda: fn(vrs, list(values)), t)
 
+    def get_integer(self, vrs, t=None) -> list[int]:
+        s = self._slave
+        fn = s.getInteger if self.version == 2 else s.getInt32
+        return self._call("get outputs", lambda: fn(vrs), t)
+
     def get_real(self, vrs, t=None) -> list[float]:
         s = self._slave
         fn = s.getReal if self.version == 2 else s.getFloat64
@@ -341,7 +346,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             out_zw[:, n] = np.where(on, z, np.nan)
             if n_sup:
                 uplift[:, n] = cat.get_real(vr_up, t)
-            cat_it[n] = int(cat.get_real(vr_it, t)[0]) if n else 0
+            cat_it[n] = int(cat.get_integer(vr_it, t)[0]) if n else 0
             return F_o
 
         F_now = record(0, 0.0, xs0)
