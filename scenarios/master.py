@@ -67,7 +67,7 @@ class FmuInstance:
             self._call("instantiate", lambda: self._slave.instantiate(callbacks=cb, loggingOn=True))
         else:
             from fmpy.fmi3 import FMU3Slave
-            self._slave = FMU3Slave(instantiationToken=self.md.instantiationToken, **common)
+            self._slave = FMU3Slave(guid=self.md.instantiationToken, **common)   # fmpy: the token is passed as guid
             self._call("instantiate", lambda: self._slave.instantiate(loggingOn=True, logMessage=self._log3))
 
     # -- logging -----------------------------------------------------------------------
