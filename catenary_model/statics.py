@@ -88,7 +88,8 @@ def form_find(design: CatenaryDesign, mesh: Mesh | None = None) -> StaticState:
     if np.any(R0 <= 0.0):
         j = int(np.argmin(R0))
         raise ValueError(
-            f"dropper {j} at x = {x[mesh.dropper_nodes[j]]:.3f} m would be in compression in the "
+            f"dropper {j + 1} (span {mesh.dropper_span[j] + 1}) at x = {x[mesh.dropper_nodes[j]]:.3f} m "
+            f"would be in compression in the "
             f"design state (R0 = {R0[j]:.3g} N): the pre-sag profile cannot be hung from droppers")
     if sa.holds_design_height:
         steady_arm_force = reac_c[1:nh - 1] + sa.mass * g
@@ -108,7 +109,8 @@ def form_find(design: CatenaryDesign, mesh: Mesh | None = None) -> StaticState:
     lengths = ym[mesh.dropper_nodes] - yc[mesh.dropper_nodes]
     if np.any(lengths <= 0.0):
         j = int(np.argmin(lengths))
-        raise ValueError(f"dropper {j} has non-positive length {lengths[j]:.3g} m: "
+        raise ValueError(f"dropper {j + 1} (span {mesh.dropper_span[j] + 1}) has non-positive length "
+                         f"{lengths[j]:.3g} m: "
                          f"encumbrance {design.encumbrance} m is too small for the messenger sag")
     sag = np.zeros(design.n_spans)
     for i in range(design.n_spans):
