@@ -13,14 +13,28 @@
 void cat_tw_free(cat_tw *f)
 {
     const cat_allocator a = f->alloc;
-    double **ptrs[11];
+    double **ptrs[9];
     int i;
     ptrs[0] = &f->L; ptrs[1] = &f->dinv; ptrs[2] = &f->fw; ptrs[3] = &f->bw; ptrs[4] = &f->cT;
-    ptrs[5] = &f->cB; ptrs[6] = &f->Lm; ptrs[7] = &f->ym; ptrs[8] = &f->pipe; ptrs[9] = &f->yp;
-    ptrs[10] = &f->gp;
-    for (i = 0; i < 11; i++) cat_mem_free(&a, *ptrs[i]);
+    ptrs[5] = &f->cB; ptrs[6] = &f->Lm; ptrs[7] = &f->ym; ptrs[8] = &f->pipe;
+    for (i = 0; i < 9; i++) cat_mem_free(&a, *ptrs[i]);
     memset(f, 0, sizeof *f);
     f->alloc = a;
+}
+
+void cat_tw_split(int n, int b, int *p, int *m)
+{
+    int pp = (n - b) / 2;
+    if (pp < 0) pp = 0;
+    *p = pp;
+    *m = n - 2 * pp;
+}
+
+int cat_tw_pos(int n, int p, int j)
+{
+    if (j < p) return 2 * j;
+    if (j >= n - p) return 2 * (n - 1 - j) + 1;
+    return 2 * p + (j - p);
 }
 
 int cat_tw_alloc(cat_tw *f, int n, int b, const cat_allocator *alloc)
@@ -29,9 +43,7 @@ int cat_tw_alloc(cat_tw *f, int n, int b, const cat_allocator *alloc)
     memset(f, 0, sizeof *f);
     if (alloc) f->alloc = *alloc;
 #define zalloc(count, size) cat_mem_calloc(&f->alloc, (count), (size))
-    p = (n - b) / 2;
-    if (p < 0) p = 0;
-    m = n - 2 * p;
+    cat_tw_split(n, b, &p, &m);
     f->n = n; f->b = b; f->p = p; f->m = m;
     f->L = zalloc(2u * ((size_t)p + 1) * (size_t)(b ? b : 1), sizeof(double));
     f->dinv = zalloc(2u * (size_t)p, sizeof(double));
@@ -42,9 +54,7 @@ int cat_tw_alloc(cat_tw *f, int n, int b, const cat_allocator *alloc)
     f->Lm = zalloc((size_t)m * (size_t)m, sizeof(double));
     f->ym = zalloc((size_t)m, sizeof(double));
     f->pipe = zalloc(2u * ((size_t)b + 2u) + (size_t)m * (size_t)m, sizeof(double));
-    f->yp = zalloc(2u * (size_t)p, sizeof(double));
-    f->gp = zalloc(2u * (size_t)p, sizeof(double));
-    if (!f->L || !f->dinv || !f->fw || !f->bw || !f->cT || !f->cB || !f->Lm || !f->ym || !f->pipe || !f->yp || !f->gp) {
+    if (!f->L || !f->dinv || !f->fw || !f->bw || !f->cT || !f->cB || !f->Lm || !f->ym || !f->pipe) {
         cat_tw_free(f);
         return 1;
     }
@@ -163,21 +173,21 @@ int cat_tw_factor(cat_tw *f, const double *a)
     return -1;
 }
 
-/* ---- solve ----------------------------------------------------------------------- */
+/* ---- solve (pair layout) ------------------------------------------------------------ */
 
 /* middle block: forward with the chain couplings, then dense back substitution */
-static void middle_solve(cat_tw *f, const double *r, double *x)
+void cat_tw_middle(cat_tw *f, const double *r, double *x)
 {
-    const int n = f->n, b = f->b, p = f->p, m = f->m;
+    const int b = f->b, p = f->p, m = f->m;
     double *ym = f->ym;
     int s, s2, k;
     for (s = 0; s < m; s++) {
-        double t = r[p + s];
+        double t = r[2 * p + s];
         for (k = 0; k < b; k++) {
             const int j = p - b + k;
             if (j < 0) continue;
-            t -= f->cT[(size_t)s * b + k] * x[j];
-            t -= f->cB[(size_t)s * b + k] * x[n - 1 - j];
+            t -= f->cT[(size_t)s * b + k] * x[2 * j];
+            t -= f->cB[(size_t)s * b + k] * x[2 * j + 1];
         }
         for (s2 = 0; s2 < s; s2++) t -= f->Lm[(size_t)s * m + s2] * ym[s2];
         ym[s] = t;
@@ -186,12 +196,11 @@ static void middle_solve(cat_tw *f, const double *r, double *x)
         double t = ym[s] * f->Lm[(size_t)s * m + s];
         for (s2 = s + 1; s2 < m; s2++) t -= f->Lm[(size_t)s2 * m + s] * ym[s2];
         ym[s] = t;
-        x[p + s] = t;
+        x[2 * p + s] = t;
     }
 }
 
-/* Chain row i's coupling to the middle unknowns (rows p-b .. p-1 only). */
-TW_INLINE void coupling(const cat_tw *f, int i, double *lo, double *hi)
+void cat_tw_coupling(const cat_tw *f, int i, double *lo, double *hi)
 {
     const int b = f->b, m = f->m, k = i - (f->p - b);
     double t0 = 0.0, t1 = 0.0;
@@ -206,69 +215,60 @@ TW_INLINE void coupling(const cat_tw *f, int i, double *lo, double *hi)
 }
 
 /* Look-ahead twisted solve for a compile-time bandwidth B (1..4): the history of the
- * recurrence lives in registers; the forward result is kept in pair order (yp) so the back
- * pass reads one vector per row pair.  All fields are copied to locals first (the store
+ * recurrence lives in registers.  Fields are copied to locals first (the store
  * intrinsics may alias anything, which would force reloads). */
 TW_INLINE double solve_T(cat_tw *f, const double *r, double *x, const double *g, const int B)
 {
-    const int n = f->n, p = f->p, w = B + 1;
-    const double *fwp = f->fw, *bwp = f->bw, *dinv = f->dinv, *L = f->L, *gp = f->gp;
-    double *yp = f->yp;
-    v2d yh[5], acc = v_zero();
-    v2d rm1 = v_zero(), zp = v_zero();
+    const int p = f->p, w = B + 1;
+    const double *fwp = f->fw, *bwp = f->bw, *dinv = f->dinv, *L = f->L;
+    v2d yh[5], acc = v_zero(), rm1 = v_zero(), zp = v_zero();
     double gs = 0.0;
     int i, k, s;
     for (k = 0; k <= B; k++) yh[k] = v_zero();
     /* forward: Y_i = (R_i - l1 R_{i-1}) + sum_{k=b+1..3} c_k Y_{i-k} + c_2 Y_{i-2} */
     for (i = 0; i < p; i++) {
         const double *fw = fwp + 2 * (size_t)i * w;
-        const v2d R = v_ld2(r + i, r + n - 1 - i);
+        const v2d R = v_ld(r + 2 * i);
         v2d t = v_sub(R, v_mul(v_ld(fw), rm1)), Y;
         for (k = B + 1; k >= 3; k--) t = v_add(t, v_mul(v_ld(fw + 2 * (k - 1)), yh[k - 1]));
         Y = v_add(t, v_mul(v_ld(fw + 2), yh[1]));
-        v_st(yp + 2 * i, Y);
+        v_st(x + 2 * i, Y);
         for (k = B; k >= 1; k--) yh[k] = yh[k - 1];
         yh[0] = Y;
         rm1 = R;
     }
-    /* the middle reads the last b forward values of both chains from x */
-    for (k = 1; k <= B && k <= p; k++) v_st2(x + p - k, x + n - p - 1 + k, v_ld(yp + 2 * (p - k)));
-    middle_solve(f, r, x);
-    if (g) for (s = 0; s < f->m; s++) gs += g[p + s] * x[p + s];
-    /* back, plain rows near the middle (coupled to it): X_i = Z_i - sum_k u_{i,k} X_{i+k} - cpl */
+    cat_tw_middle(f, r, x);
+    if (g) for (s = 0; s < f->m; s++) gs += g[2 * p + s] * x[2 * p + s];
     {
         const int ilo = p - B - 1 < 0 ? 0 : p - B - 1;
         for (k = 0; k <= B; k++) yh[k] = v_zero();       /* yh[k-1] = X_{i+k} */
+        /* plain rows near the middle (coupled to it): X_i = Z_i - sum_k u_{i,k} X_{i+k} - cpl */
         for (i = p - 1; i >= ilo; i--) {
             double c0, c1;
-            v2d Z = v_mul(v_ld(yp + 2 * i), v_ld(dinv + 2 * i)), X;
-            coupling(f, i, &c0, &c1);
+            v2d Z = v_mul(v_ld(x + 2 * i), v_ld(dinv + 2 * i)), X;
+            cat_tw_coupling(f, i, &c0, &c1);
             X = v_sub(Z, v_ld2(&c0, &c1));
             for (k = B; k >= 1; k--)
                 if (i + k < p) X = v_sub(X, v_mul(v_ld(L + 2 * ((size_t)(i + k) * B + k - 1)), yh[k - 1]));
-            v_st2(x + i, x + n - 1 - i, X);
-            if (g) acc = v_add(acc, v_mul(v_ld(gp + 2 * i), X));
+            v_st(x + 2 * i, X);
+            if (g) acc = v_add(acc, v_mul(v_ld(g + 2 * i), X));
             for (k = B; k >= 1; k--) yh[k] = yh[k - 1];
             yh[0] = X;
             zp = Z;
         }
         /* look-ahead rows: X_i = (Z_i - u1 Z_{i+1}) + sum_{k=b+1..3} e_k X_{i+k} + e_2 X_{i+2} */
-#define BACK_ROW(GACC)                                                                  \
-        for (i = ilo - 1; i >= 0; i--) {                                                \
-            const double *bw = bwp + 2 * (size_t)i * w;                                 \
-            const v2d Z = v_mul(v_ld(yp + 2 * i), v_ld(dinv + 2 * i));                  \
-            v2d t = v_sub(Z, v_mul(v_ld(bw), zp)), X;                                   \
-            for (k = B + 1; k >= 3; k--) t = v_add(t, v_mul(v_ld(bw + 2 * (k - 1)), yh[k - 1])); \
-            X = v_add(t, v_mul(v_ld(bw + 2), yh[1]));                                   \
-            v_st2(x + i, x + n - 1 - i, X);                                             \
-            GACC;                                                                       \
-            for (k = B; k >= 1; k--) yh[k] = yh[k - 1];                                 \
-            yh[0] = X;                                                                  \
-            zp = Z;                                                                     \
+        for (i = ilo - 1; i >= 0; i--) {
+            const double *bw = bwp + 2 * (size_t)i * w;
+            const v2d Z = v_mul(v_ld(x + 2 * i), v_ld(dinv + 2 * i));
+            v2d t = v_sub(Z, v_mul(v_ld(bw), zp)), X;
+            for (k = B + 1; k >= 3; k--) t = v_add(t, v_mul(v_ld(bw + 2 * (k - 1)), yh[k - 1]));
+            X = v_add(t, v_mul(v_ld(bw + 2), yh[1]));
+            v_st(x + 2 * i, X);
+            if (g) acc = v_add(acc, v_mul(v_ld(g + 2 * i), X));
+            for (k = B; k >= 1; k--) yh[k] = yh[k - 1];
+            yh[0] = X;
+            zp = Z;
         }
-        if (g) { BACK_ROW(acc = v_add(acc, v_mul(v_ld(gp + 2 * i), X))) }
-        else { BACK_ROW((void)0) }
-#undef BACK_ROW
     }
     return gs + (v_lo(acc) + v_hi(acc));
 }
@@ -276,45 +276,40 @@ TW_INLINE double solve_T(cat_tw *f, const double *r, double *x, const double *g,
 /* Any bandwidth (used for b = 0 and b > 4): the plain twisted recurrence, in memory. */
 static double solve_generic(cat_tw *f, const double *r, double *x, const double *g)
 {
-    const int n = f->n, b = f->b, p = f->p;
+    const int b = f->b, p = f->p;
     double gs = 0.0, a0 = 0.0, a1 = 0.0;
     int i, k, s;
     for (i = 0; i < p; i++) {
-        double t0 = r[i], t1 = r[n - 1 - i];
+        double t0 = r[2 * i], t1 = r[2 * i + 1];
         for (k = b; k >= 1; k--)
             if (i - k >= 0) {
-                t0 -= LL(i, k, 0) * x[i - k];
-                t1 -= LL(i, k, 1) * x[n - 1 - i + k];
+                t0 -= LL(i, k, 0) * x[2 * (i - k)];
+                t1 -= LL(i, k, 1) * x[2 * (i - k) + 1];
             }
-        x[i] = t0;
-        x[n - 1 - i] = t1;
+        x[2 * i] = t0;
+        x[2 * i + 1] = t1;
     }
-    middle_solve(f, r, x);
-    for (s = 0; s < f->m; s++) if (g) gs += g[p + s] * x[p + s];
+    cat_tw_middle(f, r, x);
+    if (g) for (s = 0; s < f->m; s++) gs += g[2 * p + s] * x[2 * p + s];
     for (i = p - 1; i >= 0; i--) {
         double c0, c1, t0, t1;
-        coupling(f, i, &c0, &c1);
-        t0 = x[i] * f->dinv[2 * i] - c0;
-        t1 = x[n - 1 - i] * f->dinv[2 * i + 1] - c1;
+        cat_tw_coupling(f, i, &c0, &c1);
+        t0 = x[2 * i] * f->dinv[2 * i] - c0;
+        t1 = x[2 * i + 1] * f->dinv[2 * i + 1] - c1;
         for (k = b; k >= 1; k--)
             if (i + k < p) {
-                t0 -= LL(i + k, k, 0) * x[i + k];
-                t1 -= LL(i + k, k, 1) * x[n - 1 - i - k];
+                t0 -= LL(i + k, k, 0) * x[2 * (i + k)];
+                t1 -= LL(i + k, k, 1) * x[2 * (i + k) + 1];
             }
-        x[i] = t0;
-        x[n - 1 - i] = t1;
-        if (g) { a0 += g[i] * t0; a1 += g[n - 1 - i] * t1; }
+        x[2 * i] = t0;
+        x[2 * i + 1] = t1;
+        if (g) { a0 += g[2 * i] * t0; a1 += g[2 * i + 1] * t1; }
     }
     return gs + (a0 + a1);
 }
 
 double cat_tw_solve(cat_tw *f, const double *r, double *x, const double *g)
 {
-    if (g && g != f->gsrc) {
-        int i;
-        for (i = 0; i < f->p; i++) { f->gp[2 * i] = g[i]; f->gp[2 * i + 1] = g[f->n - 1 - i]; }
-        f->gsrc = g;
-    }
     switch (f->b) {
     case 1: return solve_T(f, r, x, g, 1);
     case 2: return solve_T(f, r, x, g, 2);

@@ -6,18 +6,18 @@
  * The matrix is therefore eliminated from both ends at once: rows 0..p-1 top-down, rows
  * n-1..n-p bottom-up, and the m = n - 2p (b <= m <= b+1) middle rows last (their Schur
  * complement is a small dense block).  The two chains are independent, so each SSE2
- * instruction advances both (lane 0 = top row i, lane 1 = bottom row n-1-i).  On top, each
- * chain uses a one-step look-ahead (row i computed from rows i-2, i-3, ... with
- * precombined coefficients), which halves the dependency chain again.  Together this is
- * ~2.5x faster than the plain substitution; the arithmetic is exact LDL^T in another
- * elimination order (results agree with any other direct solver to rounding).
+ * instruction advances both.  On top, each chain uses a one-step look-ahead (row i from
+ * rows i-2, i-3, ... with precombined coefficients), which halves the dependency chain
+ * again.  The arithmetic is exact LDL^T in another elimination order (results agree with
+ * any other direct solver to rounding).  Without SSE2 the same operations run on a
+ * two-double struct in the same order: bit-identical results everywhere.
  *
- * Without SSE2 the same operations run on a two-double struct, in the same order, so the
- * results are bit-identical on every platform.
+ * PAIR LAYOUT of vectors (the kernel keeps every vector in it): element 2i is row i,
+ * element 2i+1 is row n-1-i (i < p, "chain pair i"), element 2p+s is middle row p+s.
+ * cat_tw_pos() gives the position of a natural row.  Pair i's band neighbours are pairs
+ * i-d and i+d in both lanes, so band products are contiguous two-lane sweeps too.
  *
- * Input of the factorisation: the band in row-wise layout,
- *   a[i*(b+1) + k] = A(i, i-k), k = 0..b (entries with i-k < 0 ignored).
- * Vectors of the solve are in natural order, length n.
+ * Factorisation input: the band in natural row-wise layout, a[i*(b+1) + k] = A(i, i-k).
  */
 #ifndef CATENARY_BANDED_H
 #define CATENARY_BANDED_H
@@ -25,6 +25,7 @@
 #include <stddef.h>
 
 #include "kernel.h"
+#include "simd.h"
 
 typedef struct {
     int n, b, p, m;
@@ -37,14 +38,15 @@ typedef struct {
     double *Lm;     /* m x m: middle factor, strictly lower = L, diagonal = 1/D */
     double *ym;     /* m scratch */
     double *pipe;   /* 2*(b+2) + m*m scratch */
-    double *yp;     /* 2p: forward result in pair order (read back as one load per row pair) */
-    double *gp;     /* 2p: g in pair order, packed on first use for gsrc */
-    const double *gsrc;
     cat_allocator alloc;
 } cat_tw;
 
-/* Allocate for size n, bandwidth b (0 <= b < n) through alloc (NULL: calloc).  Returns 0
- * on success. */
+/* p and m for size n, bandwidth b. */
+void cat_tw_split(int n, int b, int *p, int *m);
+/* Position of natural row j in the pair layout. */
+int cat_tw_pos(int n, int p, int j);
+
+/* Allocate for size n, bandwidth b (0 <= b < n) through alloc (NULL: calloc).  0 = ok. */
 int cat_tw_alloc(cat_tw *f, int n, int b, const cat_allocator *alloc);
 void cat_tw_free(cat_tw *f);
 
@@ -52,7 +54,14 @@ void cat_tw_free(cat_tw *f);
  * row whose pivot was not positive (or not finite, or below 1e-14 of its diagonal entry). */
 int cat_tw_factor(cat_tw *f, const double *a);
 
-/* Solve A x = r (x may be r).  If g is non-NULL, returns g^T x (summed in a fixed order). */
+/* Solve A x = r in pair layout (x may be r).  If g (pair layout) is non-NULL, returns
+ * g^T x (summed in a fixed order). */
 double cat_tw_solve(cat_tw *f, const double *r, double *x, const double *g);
+
+/* Pieces for solves fused into other sweeps (kernel.c): the middle block after the
+ * forward chains (x holds the chain results, r the middle right-hand side), and the
+ * coupling of chain row i (p-b <= i < p) to the middle solution (after tw_middle). */
+void cat_tw_middle(cat_tw *f, const double *r, double *x);
+void cat_tw_coupling(const cat_tw *f, int i, double *lane0, double *lane1);
 
 #endif

@@ -4,25 +4,25 @@
  *
  * Performance notes (this is the product's fast path; see also banded.h):
  *  - Every buffer is allocated in cat_integrator_new; cat_step/cat_static allocate nothing.
+ *  - Every vector is kept in the pair layout of the twisted solver (banded.h); only the few
+ *    natural-index users (loads, droppers, supports, outputs, state buffer) translate.
  *  - History form of the state.  The right-hand side of a step is
  *        rhs = f + M u + C w,  u = a0 q + a2 v + a3 a,  w = a1 q + a4 v + a5 a,
- *    and Newmark's update can be written as v+ = a1 q+ - w, a+ = a0 q+ - u.  So the
- *    kernel keeps q, the (u, w) of the step that produced q ("prev") and the (u, w) for
- *    the next step ("cur"):
+ *    and Newmark's update can be written v+ = a1 q+ - w, a+ = a0 q+ - u.  So the kernel
+ *    keeps q, the (u, w) of the step that produced q ("prev", for v and a on demand) and
+ *    the (u, w) of the next step ("cur"):
  *        u_next = (a0 + a2 a1 + a3 a0) q+ - a2 w - a3 u,   w_next likewise,
- *    which is half the arithmetic of updating v and a and then forming u and w.  v and a
- *    are formed only on demand (outputs, shorter sub-steps).  One "end pass" per step
- *    writes q+, u_next, w_next and the next step's M u + C w in one sweep.
- *  - Point loads and the continuous-law dropper terms touch a few entries of the
- *    right-hand side: they are added in place and then restored from saved values
- *    ("patches"), which is exact and avoids copying the vector.
- *  - Sherman-Morrison: a solve returns x and sigma with q = x - sigma y (y = A^-1 g); q is
- *    formed in the end pass, dropper tests read x - sigma y at two entries.
- *  - Factorisations live in a small cache keyed by (a0, a1, slack set); slot 0 (S_lin at
- *    h) is pinned.  Factorising the same matrix always gives the same bits, so the cache
- *    never changes results (needed for bit-identical continuation after a restore).
- *  - Diagonals of M and C with few non-zeros (e.g. the messenger/contact cross diagonal)
- *    are kept as entry lists instead of dense sweeps.
+ *    half the arithmetic of updating v and a and then forming u and w.
+ *  - A regular step is two sweeps: the forward sweep of the solve computes M u + C w (plus
+ *    loads) row by row as it goes, and also y^T rhs, which is g^T x (y = A^-1 g, A
+ *    symmetric): the Sherman-Morrison factor is known before the back sweep, which then
+ *    writes q+ and the next u, w directly.  The throughput-bound history work hides in the
+ *    latency-bound recurrences.
+ *  - Droppers: in dropper space (see "dropper space" below) an MK or MI iteration costs
+ *    O(droppers), so a step is one banded solve whatever the slack set.
+ *  - The factorising path (shorter sub-steps, static solves, fallbacks) uses a small cache
+ *    of factorisations keyed by (a0, a1, slack set); slot 0 (S_lin at h) is pinned.  The
+ *    same matrix always factorises to the same bits, so the cache never changes results.
  */
 #include "internal.h"
 #include "banded.h"
@@ -35,7 +35,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define NSLOT 4          /* pinned S_lin(h) + 3 LRU: corrected(h), short sub-step, static */
+#define NSLOT 4            /* pinned S_lin(h) + 3 LRU: corrected(h), short sub-step, static */
+#define MAXD 8             /* off-diagonals swept in the history product; the rest are lists */
+#define FAST_CAP 64        /* MK: larger slack sets fall back to the factorising path */
+#define YBLK 64
+#define ZTHRESH 1e-17      /* dropper-space windows: |z_k| above this fraction of its maximum */
+#define FAST_FALLBACK (-1)
 
 typedef struct {
     double h, a0, a1, a2, a3, a4, a5, gamma;
@@ -47,15 +52,18 @@ typedef struct {
     int nset;                      /* ... and the sorted slack set */
     int *set;
     cat_tw fac;                    /* twisted LDL^T of the banded part */
-    double *y;                     /* A^-1 g (n) */
+    double *y;                     /* A^-1 g (pair layout) */
     double smc;                    /* c / (1 + c g^T y) */
     unsigned long long used;       /* LRU stamp */
 } factor_slot;
 
 typedef struct { int d; double old; } patch_t;
 
-/* Column k of the dropper-space operator: z_k = B^-1 (e_m - e_c) on the window of DOFs
- * where it is not negligible, h_k = g^T z_k, and Gb_jk = b_j^T z_k for droppers j in
+/* Sparse part of the history product: out[row] += v * (mat ? w : u)[col] (positions). */
+typedef struct { int row, col, mat; double v; } half_t;
+
+/* Column k of the dropper-space operator: z_k = B^-1 (e_m - e_c) on the natural window of
+ * DOFs where it is not negligible, h_k = g^T z_k, Gb_jk = b_j^T z_k for droppers j in
  * [jlo, jlo + jlen). */
 typedef struct {
     int lo, len;
@@ -63,38 +71,42 @@ typedef struct {
     double h;
     int jlo, jlen;
     double *G;
-    size_t zoff, goff;       /* offsets into the pools while they grow */
+    size_t zoff, goff;
 } zcol_t;
-
-#define FAST_CAP 64          /* MK: larger slack sets fall back to the factorising path */
-#define YBLK 64
-#define ZTHRESH 1e-17        /* window: |z_k| above this fraction of its maximum */
-typedef struct { int i, j; double v; } entry_t;     /* A(i, j) = A(j, i) = v, i > j */
 
 struct cat_integrator {
     const cat_system *sys;
     cat_allocator alloc;
     cat_params p;
     int n, b, nd, has_ea;
-    size_t stride;                 /* n + 2b: a padded vector / diagonal */
+    int tp, tm;                    /* pairs and middle size of the layout */
+    int pad;                       /* zero doubles before element 0 of u/w vectors (2 Dmax) */
+    int *pos;                      /* natural row -> layout position */
+    int *dm, *dc;                  /* dropper DOF positions */
     nm_coef cr;                    /* coefficients of the regular step h */
     double omk;                    /* 1 - kappa */
     int continuous;
 
-    /* history product M u + C w: padded diagonal-major dense diagonals + sparse entries */
-    double *Mp, *Cp;               /* diagonal d at d*stride + b; sparse diagonals zeroed */
-    int nD, *D, Dmax;              /* off-diagonals swept (dense in M or C), at most 8 */
-    int nMe, nCe;
-    entry_t *Me, *Ce;
+    /* history product M u + C w in the pair layout */
+    int nD, D[MAXD], Dmax;         /* swept off-diagonals */
+    int iF;                        /* pairs [0, iF) are swept; the rest ("boundary") by rows */
+    double *CM0, *CC0;             /* 2 iF: diagonal of M, C per pair */
+    double *CMp[MAXD], *CMm[MAXD], *CCp[MAXD], *CCm[MAXD];   /* coefficients of pairs i+d, i-d */
+    half_t *he;                    /* non-swept entries whose row is swept */
+    int nhe;
+    int nbr, *brow;                /* boundary rows (natural): pairs [iF, p) lane 0, lane 1, middle */
+    double *Rb;                    /* their right-hand sides, in that order */
+    double *frec, *brec;           /* per-pair records of the regular sweeps (see build_records) */
+    int frw, brw;                  /* their widths in pairs */
 
     double *dsl;                   /* delta_s = -R0/k */
     double *dkw;                   /* (1 - kappa) k */
     double *band;                  /* (b+1) n: row-wise matrix being factorised */
+    double *gl;                    /* g in pair layout */
 
-    /* state */
+    /* state (pair layout; u, w vectors padded by pad zeros in front) */
     double *q, *qn;
-    double *Up, *Uc, *Un, *Ux, *Wp, *Wc, *Wn, *Wx;   /* padded by b */
-    double *R, *Rn, *Rx;           /* M u + C w for the next regular step / new / irregular */
+    double *Up, *Uc, *Un, *Ux, *Wp, *Wc, *Wn, *Wx;
     int tag_static;                /* q is a static solution (v = a = 0) */
     nm_coef tag;                   /* else: coefficients of the step that produced q */
     double t;
@@ -103,30 +115,34 @@ struct cat_integrator {
     long long total_iter, total_sub, n_fact, n_fallback;
 
     /* rollback copy for multi-sub-step calls */
-    double *qs, *Ups, *Wps;
+    double *qs, *Ups, *Wps, *Ucs, *Wcs;
     int tag_static_s, *slack_s;
     nm_coef tag_s;
 
     /* workspaces */
+    double *E;                     /* extra right-hand side of the fused sweep, kept zero */
+    double *Rx;                    /* explicit right-hand side (factorising path) */
     double *xa, *xb;               /* solve outputs */
-    double *vbuf, *abuf;
+    double *nat;                   /* natural-order output buffer */
     int *set_cur, *set_new;
-    int *ld_d;                     /* 2 per load: DOFs (-1 fixed) */
+    int *ld_d;                     /* 2 per load: positions (-1 fixed) */
     double *ld_w;
     patch_t *patch;
     int npatch;
     factor_slot slot[NSLOT];
     unsigned long long clock;
 
-    /* dropper space (Woodbury) for the regular step, see fast_setup */
+    /* dropper space */
     int fast;
     zcol_t *zc;
     double *zpool, *gpool;
     double *ey;                    /* e_j = b_j^T y */
+    double *ynat;                  /* y in natural order */
     double *d1, *dall, *phi, *fa, *fb, *sm, *srhs;
     int *piv, *ivl, *sA, *sB, *sP, *sU;
-    double *acc;                   /* n, kept zero between uses */
-    double *yblk;                  /* max |y| per block of YBLK entries */
+    double *acc;                   /* n natural, kept zero between uses */
+    double *dqw;                   /* n natural scratch for window corrections, kept zero */
+    double *yblk;
     int nyblk;
     char err[384];
 };
@@ -163,15 +179,20 @@ static nm_coef coef_of(double h, double beta, double gamma)
     return c;
 }
 
-static double *new_padded(const cat_integrator *I, size_t stride, int b)
+static double *vec_new(const cat_integrator *I)
 {
-    double *p = cat_mem_calloc(&I->alloc, stride, sizeof *p);
-    return p ? p + b : NULL;
+    double *p = cat_mem_calloc(&I->alloc, (size_t)I->n + (size_t)I->pad, sizeof *p);
+    return p ? p + I->pad : NULL;
 }
 
-static void free_padded(const cat_integrator *I, double *p, int b)
+static void vec_free(const cat_integrator *I, double *p)
 {
-    if (p) cat_mem_free(&I->alloc, p - b);
+    if (p) cat_mem_free(&I->alloc, p - I->pad);
+}
+
+static void vec_copy(const cat_integrator *I, double *dst, const double *src)
+{
+    memcpy(dst, src, (size_t)I->n * sizeof *dst);
 }
 
 /* ---- patches: exact in-place additions to a right-hand side ----------------------- */
@@ -197,13 +218,13 @@ static void patch_revert(cat_integrator *I, double *r, int mark)
 /* x = (A + c g g^T)^-1 r in the form q = x - sigma y; returns sigma (0 without EA). */
 static double slot_solve(const cat_integrator *I, factor_slot *s, const double *r, double *x)
 {
-    const double gx = cat_tw_solve(&s->fac, r, x, I->has_ea ? I->sys->g : NULL);
+    const double gx = cat_tw_solve(&s->fac, r, x, I->has_ea ? I->gl : NULL);
     return I->has_ea ? s->smc * gx : 0.0;
 }
 
-/* Assemble a0 M + a1 C + K - sum_{j in set} (1-kappa) k_j b_j b_j^T (row-wise) and
- * factorise it.  The summation order is fixed (sorted set), so a key always gives the
- * same bits. */
+/* Assemble a0 M + a1 C + K - sum_{j in set} (1-kappa) k_j b_j b_j^T (natural row-wise) and
+ * factorise it.  The summation order is fixed (sorted set): a key always gives the same
+ * bits. */
 static int slot_build(cat_integrator *I, factor_slot *s, double a0, double a1, const int *set, int nset)
 {
     const cat_system *S = I->sys;
@@ -233,7 +254,7 @@ static int slot_build(cat_integrator *I, factor_slot *s, double a0, double a1, c
                       "definite at dof %d", a0, a1, nset, bad);
     s->smc = 0.0;
     if (I->has_ea) {
-        const double gy = cat_tw_solve(&s->fac, S->g, s->y, S->g);
+        const double gy = cat_tw_solve(&s->fac, I->gl, s->y, I->gl);
         const double den = 1.0 + S->ea_c * gy;
         if (!(den > 0.0) || !isfinite(den))
             return seterr(I, CAT_ERR_SINGULAR, "EA rank-1 update makes the effective matrix singular "
@@ -276,8 +297,7 @@ static factor_slot *get_factor(cat_integrator *I, double a0, double a1, const in
 /* S(q) = { j : q[m] - q[c] < delta_s } (strict) for q = x - sigma y, as a sorted list. */
 static int slack_set(const cat_integrator *I, const double *x, double sig, const double *y, int *out)
 {
-    const cat_system *S = I->sys;
-    const int *dm = S->drop_m, *dc = S->drop_c;
+    const int *dm = I->dm, *dc = I->dc;
     const double *ds = I->dsl;
     int j, k = 0;
     if (sig != 0.0) {
@@ -295,184 +315,330 @@ static int same_set(const int *a, int na, const int *b, int nb)
     return na == nb && (na == 0 || memcmp(a, b, (size_t)na * sizeof *a) == 0);
 }
 
-/* ---- the history product and the end pass ------------------------------------------ */
+/* ---- the history product M u + C w --------------------------------------------------- */
 
-/* The dense part of M u + C w: the diagonals swept, as local pointers.  (Locals matter:
- * the SSE2 store intrinsics may alias anything, so fields read through the integrator
- * would be reloaded at every row.) */
+/* The swept part for pair i (< iF), ND swept diagonals (compile-time when inlined).  The
+ * coefficient pointers are passed in as locals: the store intrinsics may alias anything,
+ * and fields read through the integrator would be reloaded at every row. */
 typedef struct {
-    const double *M0, *C0;
-    const double *Md[8], *Cd[8];
-    int d[8], nD;
-} product_t;
+    const double *M0, *C0, *Mp[MAXD], *Mm[MAXD], *Cp[MAXD], *Cm[MAXD];
+    int d[MAXD];
+} sweep_t;
 
-static void product_setup(const cat_integrator *I, product_t *P)
+static void sweep_setup(const cat_integrator *I, sweep_t *P)
 {
     int k;
-    P->M0 = I->Mp;
-    P->C0 = I->Cp;
-    P->nD = I->nD;
-    for (k = 0; k < I->nD && k < 8; k++) {
+    P->M0 = I->CM0;
+    P->C0 = I->CC0;
+    for (k = 0; k < I->nD; k++) {
         P->d[k] = I->D[k];
-        P->Md[k] = I->Mp + (size_t)I->D[k] * I->stride;
-        P->Cd[k] = I->Cp + (size_t)I->D[k] * I->stride;
+        P->Mp[k] = I->CMp[k]; P->Mm[k] = I->CMm[k];
+        P->Cp[k] = I->CCp[k]; P->Cm[k] = I->CCm[k];
     }
 }
 
-/* Rows j, j+1 (u, w padded by b; a diagonal that is sparse in one matrix is zero in its
- * padded copy and handled by the entry lists).  ND is a compile-time count when inlined. */
-CAT_INLINE v2d product_rows(const product_t *P, int ND, int j, const double *u, const double *w)
+CAT_INLINE v2d sweep_pair(const sweep_t *P, const int ND, int i, const double *u, const double *w)
 {
-    v2d acc = v_add(v_mul(v_ld(P->M0 + j), v_ld(u + j)), v_mul(v_ld(P->C0 + j), v_ld(w + j)));
+    v2d acc = v_add(v_mul(v_ld(P->M0 + 2 * i), v_ld(u + 2 * i)), v_mul(v_ld(P->C0 + 2 * i), v_ld(w + 2 * i)));
     int k;
     for (k = 0; k < ND; k++) {
         const int d = P->d[k];
-        const double *Md = P->Md[k], *Cd = P->Cd[k];
-        const v2d mu = v_add(v_mul(v_ld(Md + j), v_ld(u + j + d)), v_mul(v_ld(Md + j - d), v_ld(u + j - d)));
-        const v2d cw = v_add(v_mul(v_ld(Cd + j), v_ld(w + j + d)), v_mul(v_ld(Cd + j - d), v_ld(w + j - d)));
+        const v2d mu = v_add(v_mul(v_ld(P->Mp[k] + 2 * i), v_ld(u + 2 * (i + d))),
+                             v_mul(v_ld(P->Mm[k] + 2 * i), v_ld(u + 2 * (i - d))));
+        const v2d cw = v_add(v_mul(v_ld(P->Cp[k] + 2 * i), v_ld(w + 2 * (i + d))),
+                             v_mul(v_ld(P->Cm[k] + 2 * i), v_ld(w + 2 * (i - d))));
         acc = v_add(acc, v_add(mu, cw));
     }
     return acc;
 }
 
-/* A single row (odd n): lane 0 of the two-row version, bit for bit. */
-static double product_row(const product_t *P, int j, const double *u, const double *w)
+/* Row j (natural) of M u + C w over the whole band (used for the boundary rows). */
+static double product_row(const cat_integrator *I, int j, const double *u, const double *w)
 {
-    double acc = P->M0[j] * u[j] + P->C0[j] * w[j];
-    int k;
-    for (k = 0; k < P->nD; k++) {
-        const int d = P->d[k];
-        const double *Md = P->Md[k], *Cd = P->Cd[k];
-        acc += (Md[j] * u[j + d] + Md[j - d] * u[j - d]) + (Cd[j] * w[j + d] + Cd[j - d] * w[j - d]);
+    const cat_system *S = I->sys;
+    const int n = I->n, b = I->b;
+    double acc = S->M[j] * u[I->pos[j]] + S->C[j] * w[I->pos[j]];
+    int d;
+    for (d = 1; d <= b; d++) {
+        if (j + d < n) acc += S->M[(size_t)d * n + j] * u[I->pos[j + d]] + S->C[(size_t)d * n + j] * w[I->pos[j + d]];
+        if (j - d >= 0)
+            acc += S->M[(size_t)d * n + j - d] * u[I->pos[j - d]] + S->C[(size_t)d * n + j - d] * w[I->pos[j - d]];
     }
     return acc;
 }
 
-static void product_sparse(const cat_integrator *I, const double *u, const double *w, double *out)
+static void product_half_entries(const cat_integrator *I, const double *u, const double *w, double *out)
 {
     int k;
-    for (k = 0; k < I->nMe; k++) {
-        const entry_t *e = &I->Me[k];
-        out[e->i] += e->v * u[e->j];
-        out[e->j] += e->v * u[e->i];
-    }
-    for (k = 0; k < I->nCe; k++) {
-        const entry_t *e = &I->Ce[k];
-        out[e->i] += e->v * w[e->j];
-        out[e->j] += e->v * w[e->i];
+    for (k = 0; k < I->nhe; k++) {
+        const half_t *e = &I->he[k];
+        out[e->row] += e->v * (e->mat ? w : u)[e->col];
     }
 }
 
-/* out = M u + C w, u and w padded by b. */
+/* out = M u + C w (explicit, for the factorising path). */
 static void history_product(const cat_integrator *I, const double *u, const double *w, double *out)
 {
-    const int n = I->n;
-    product_t P;
-    int j;
-    product_setup(I, &P);
-    for (j = 0; j + 1 < n; j += 2) v_st(out + j, product_rows(&P, P.nD, j, u, w));
-    if (j < n) out[j] = product_row(&P, j, u, w);
-    product_sparse(I, u, w, out);
+    sweep_t P;
+    int i, r;
+    sweep_setup(I, &P);
+    for (i = 0; i < I->iF; i++) v_st(out + 2 * i, sweep_pair(&P, I->nD, i, u, w));
+    for (r = 0; r < I->nbr; r++) out[I->pos[I->brow[r]]] = product_row(I, I->brow[r], u, w);
+    product_half_entries(I, u, w, out);
 }
+
+/* ---- regular step: the two fused sweeps ------------------------------------------------ */
 
 typedef struct {
-    v2d A, B, k2, k3, k4, k5, s;
-} endc_t;
+    v2d A, B, k2, k3, k4, k5;
+} hist_t;
 
-/* The sweep of the end pass for ND dense diagonals (compile-time when inlined). */
-CAT_INLINE v2d end_sweep(const product_t *P, const int ND, int ne, int lag, const endc_t *K,
-                         const double *x, const double *y, const double *Ucs, const double *Wcs,
-                         double *q, double *U, double *W, double *R)
+static hist_t hist_coef(const cat_integrator *I, const nm_coef *c)
 {
-    const v2d zero = v_zero();
-    v2d chk = zero;
-    int i, j;
-    for (i = 0; i < ne; i += 2) {
-        const v2d X = v_ld(x + i);
-        const v2d Q = y ? v_sub(X, v_mul(K->s, v_ld(y + i))) : X;
-        const v2d Wo = v_ld(Wcs + i), Uo = v_ld(Ucs + i);
-        v_st(q + i, Q);
-        v_st(U + i, v_sub(v_sub(v_mul(K->A, Q), v_mul(K->k2, Wo)), v_mul(K->k3, Uo)));
-        v_st(W + i, v_sub(v_sub(v_mul(K->B, Q), v_mul(K->k4, Wo)), v_mul(K->k5, Uo)));
-        chk = v_add(chk, v_mul(Q, zero));
-        j = i - lag;
-        if (j >= 0) v_st(R + j, product_rows(P, ND, j, U, W));
+    /* the next regular step's u, w from q+ and the history (Ucs, Wcs) used with c */
+    const nm_coef *r = &I->cr;
+    hist_t H;
+    if (c) {
+        H.A = v_set1(r->a0 + r->a2 * c->a1 + r->a3 * c->a0);
+        H.B = v_set1(r->a1 + r->a4 * c->a1 + r->a5 * c->a0);
+        H.k2 = v_set1(r->a2); H.k3 = v_set1(r->a3); H.k4 = v_set1(r->a4); H.k5 = v_set1(r->a5);
+    } else {                       /* static solution: v = a = 0 */
+        H.A = v_set1(r->a0); H.B = v_set1(r->a1);
+        H.k2 = H.k3 = H.k4 = H.k5 = v_zero();
     }
-    return chk;
+    return H;
 }
 
-/* After a step with coefficients c (NULL: a static solution, v = a = 0) that used the
- * history (Ucs, Wcs): q+ = x - sig y (y NULL: q+ = x), the next regular step's u, w and
- * M u + C w, into qn, Un, Wn, Rn, in one sweep (the product lags the element-wise part by
- * the largest dense diagonal, so it reads u and w just written).  Returns 0, or 1 if q+
- * is not finite. */
-static int end_pass(cat_integrator *I, const double *x, double sig, const double *y, const nm_coef *c,
-                    const double *Ucs, const double *Wcs)
+/* Records of the regular step's sweeps: everything a row needs, contiguous (one stream
+ * instead of a dozen: the sweeps are load-bound once the recurrences are hidden).
+ *   forward, pair i: fw (b+1 pairs), y, M0, C0, then per swept diagonal Mp, Mm, Cp, Cm
+ *   back,    pair i: dinv, bw (b+1 pairs), y */
+static int build_records(cat_integrator *I)
 {
-    const nm_coef *r = &I->cr;
-    const int n = I->n, ne = n & ~1, lag = (I->Dmax + 1) & ~1;
-    double A, B, k2, k3, k4, k5;
-    double *q = I->qn, *U = I->Un, *W = I->Wn, *R = I->Rn;
-    endc_t K;
-    product_t P;
-    v2d chk;
-    int i, j;
-    if (c) {
-        A = r->a0 + r->a2 * c->a1 + r->a3 * c->a0;
-        B = r->a1 + r->a4 * c->a1 + r->a5 * c->a0;
-        k2 = r->a2; k3 = r->a3; k4 = r->a4; k5 = r->a5;
-    } else {
-        A = r->a0; B = r->a1;
-        k2 = k3 = k4 = k5 = 0.0;
+    const cat_tw *f = &I->slot[0].fac;
+    const int p = f->p, b = I->b, w = b + 1;
+    const double *y = I->slot[0].y;
+    int i, k;
+    I->frw = w + 3 + 4 * I->nD;
+    I->brw = w + 2;
+    I->frec = cat_mem_calloc(&I->alloc, 2 * (size_t)p * (size_t)I->frw, sizeof(double));
+    I->brec = cat_mem_calloc(&I->alloc, 2 * (size_t)p * (size_t)I->brw, sizeof(double));
+    if (!I->frec || !I->brec) return 1;
+    for (i = 0; i < p; i++) {
+        double *fr = I->frec + 2 * (size_t)i * I->frw, *br = I->brec + 2 * (size_t)i * I->brw;
+        memcpy(fr, f->fw + 2 * (size_t)i * w, 2 * (size_t)w * sizeof(double));
+        memcpy(fr + 2 * w, y + 2 * i, 2 * sizeof(double));
+        if (i < I->iF) {
+            memcpy(fr + 2 * (w + 1), I->CM0 + 2 * i, 2 * sizeof(double));
+            memcpy(fr + 2 * (w + 2), I->CC0 + 2 * i, 2 * sizeof(double));
+            for (k = 0; k < I->nD; k++) {
+                memcpy(fr + 2 * (w + 3 + 4 * k), I->CMp[k] + 2 * i, 2 * sizeof(double));
+                memcpy(fr + 2 * (w + 4 + 4 * k), I->CMm[k] + 2 * i, 2 * sizeof(double));
+                memcpy(fr + 2 * (w + 5 + 4 * k), I->CCp[k] + 2 * i, 2 * sizeof(double));
+                memcpy(fr + 2 * (w + 6 + 4 * k), I->CCm[k] + 2 * i, 2 * sizeof(double));
+            }
+        }
+        memcpy(br, f->dinv + 2 * i, 2 * sizeof(double));
+        memcpy(br + 2, f->bw + 2 * (size_t)i * w, 2 * (size_t)w * sizeof(double));
+        memcpy(br + 2 * (w + 1), y + 2 * i, 2 * sizeof(double));
     }
-    K.A = v_set1(A); K.B = v_set1(B); K.k2 = v_set1(k2); K.k3 = v_set1(k3); K.k4 = v_set1(k4);
-    K.k5 = v_set1(k5); K.s = v_set1(sig);
-    product_setup(I, &P);
-    switch (P.nD) {
-    case 0: chk = end_sweep(&P, 0, ne, lag, &K, x, y, Ucs, Wcs, q, U, W, R); break;
-    case 1: chk = end_sweep(&P, 1, ne, lag, &K, x, y, Ucs, Wcs, q, U, W, R); break;
-    case 2: chk = end_sweep(&P, 2, ne, lag, &K, x, y, Ucs, Wcs, q, U, W, R); break;
-    default: chk = end_sweep(&P, P.nD, ne, lag, &K, x, y, Ucs, Wcs, q, U, W, R); break;
-    }
-    i = ne;
-    if (i < n) {
-        const double Q = y ? x[i] - sig * y[i] : x[i];
-        q[i] = Q;
-        U[i] = A * Q - k2 * Wcs[i] - k3 * Ucs[i];
-        W[i] = B * Q - k4 * Wcs[i] - k5 * Ucs[i];
-        chk = v_add(chk, v_set1(Q * 0.0));
-    }
-    if (v_lo(chk) != 0.0 || v_hi(chk) != 0.0) return 1;    /* NaN iff not finite */
-    for (j = ne - lag < 0 ? 0 : ne - lag; j + 1 < n; j += 2) v_st(R + j, product_rows(&P, P.nD, j, U, W));
-    if (j < n) R[j] = product_row(&P, j, U, W);
-    product_sparse(I, U, W, R);
     return 0;
 }
 
-/* v and a of the current state, from q and the history that produced it. */
+/* Forward sweep with the right-hand side (history product + E, boundary rows from Rb)
+ * formed on the fly; returns y^T rhs.  B: bandwidth, ND: swept diagonals (compile-time). */
+CAT_INLINE double forward_T(cat_integrator *I, const int B, const int ND)
+{
+    cat_tw *f = &I->slot[0].fac;
+    const int p = f->p, w = B + 1, iF = I->iF, rw = 2 * (w + 3 + 4 * ND);
+    const double *rec = I->frec, *y = I->slot[0].y, *E = I->E, *Rb = I->Rb, *u = I->Uc, *wv = I->Wc;
+    double *x = I->xa, ys = 0.0;
+    int dd[MAXD + 1];
+    v2d yh[5], rm1 = v_zero(), acc = v_zero();
+    int i, k, s;
+    for (k = 0; k < ND; k++) dd[k] = 2 * I->D[k];
+    for (k = 0; k <= B; k++) yh[k] = v_zero();
+#define FWD_ROW(RHS)                                                                   \
+    {                                                                                  \
+        const v2d R = (RHS);                                                           \
+        v2d t = v_sub(R, v_mul(v_ld(fw), rm1)), Y;                                     \
+        acc = v_add(acc, v_mul(v_ld(fw + 2 * w), R));                                  \
+        for (k = B + 1; k >= 3; k--) t = v_add(t, v_mul(v_ld(fw + 2 * (k - 1)), yh[k - 1])); \
+        Y = v_add(t, v_mul(v_ld(fw + 2), yh[1]));                                      \
+        v_st(x + 2 * i, Y);                                                            \
+        for (k = B; k >= 1; k--) yh[k] = yh[k - 1];                                    \
+        yh[0] = Y;                                                                     \
+        rm1 = R;                                                                       \
+    }
+    for (i = 0; i < iF; i++) {
+        const double *fw = rec + (size_t)i * rw, *c = fw + 2 * (w + 1);
+        const double *ui = u + 2 * i, *wi = wv + 2 * i;
+        v2d sum = v_add(v_add(v_mul(v_ld(c), v_ld(ui)), v_mul(v_ld(c + 2), v_ld(wi))), v_ld(E + 2 * i));
+        for (k = 0; k < ND; k++) {
+            const double *ck = c + 4 + 8 * k;
+            const int d = dd[k];
+            const v2d mu = v_add(v_mul(v_ld(ck), v_ld(ui + d)), v_mul(v_ld(ck + 2), v_ld(ui - d)));
+            const v2d cw = v_add(v_mul(v_ld(ck + 4), v_ld(wi + d)), v_mul(v_ld(ck + 6), v_ld(wi - d)));
+            sum = v_add(sum, v_add(mu, cw));
+        }
+        FWD_ROW(sum)
+    }
+    for (i = iF; i < p; i++) {
+        const double *fw = rec + (size_t)i * rw;
+        FWD_ROW(v_ld2(Rb + (i - iF), Rb + (p - iF) + (i - iF)))
+    }
+#undef FWD_ROW
+    /* middle: its right-hand side into x, then the dense block */
+    for (s = 0; s < f->m; s++) {
+        const double R = Rb[2 * (p - iF) + s];
+        x[2 * p + s] = R;
+        ys += y[2 * p + s] * R;
+    }
+    cat_tw_middle(f, x, x);
+    return ys + (v_lo(acc) + v_hi(acc));
+}
+
+/* Back sweep; each row goes straight into q+ = X - sig y and the next history (qn, Un,
+ * Wn).  Returns 0, or 1 if q+ is not finite. */
+CAT_INLINE int back_T(cat_integrator *I, double sig, const hist_t *H, const int B)
+{
+    cat_tw *f = &I->slot[0].fac;
+    const int p = f->p, w = B + 1, rw = 2 * (w + 2);
+    const double *rec = I->brec, *L = f->L, *y = I->slot[0].y, *x = I->xa;
+    const double *Uo = I->Uc, *Wo = I->Wc;
+    double *q = I->qn, *U = I->Un, *W = I->Wn;
+    const v2d vs = v_set1(sig), zero = v_zero();
+    v2d yh[5], zp = v_zero(), chk = v_zero();
+    int i, k, s;
+    const int ilo = p - B - 1 < 0 ? 0 : p - B - 1;
+#define EMIT(X)                                                                          \
+    {                                                                                    \
+        const v2d Q = v_sub((X), v_mul(vs, v_ld(r + 2 * (w + 1))));                      \
+        const v2d Wp_ = v_ld(Wo + 2 * i), Up_ = v_ld(Uo + 2 * i);                        \
+        v_st(q + 2 * i, Q);                                                              \
+        v_st(U + 2 * i, v_sub(v_sub(v_mul(H->A, Q), v_mul(H->k2, Wp_)), v_mul(H->k3, Up_))); \
+        v_st(W + 2 * i, v_sub(v_sub(v_mul(H->B, Q), v_mul(H->k4, Wp_)), v_mul(H->k5, Up_))); \
+        chk = v_add(chk, v_mul(Q, zero));                                                \
+    }
+    for (s = 0; s < f->m; s++) {
+        const int j = 2 * p + s;
+        const double Q = x[j] - sig * y[j];
+        q[j] = Q;
+        U[j] = v_lo(H->A) * Q - v_lo(H->k2) * Wo[j] - v_lo(H->k3) * Uo[j];
+        W[j] = v_lo(H->B) * Q - v_lo(H->k4) * Wo[j] - v_lo(H->k5) * Uo[j];
+        chk = v_add(chk, v_set1(Q * 0.0));
+    }
+    for (k = 0; k <= B; k++) yh[k] = v_zero();
+    for (i = p - 1; i >= ilo; i--) {
+        const double *r = rec + (size_t)i * rw;
+        double c0, c1;
+        v2d Z = v_mul(v_ld(x + 2 * i), v_ld(r)), X;
+        cat_tw_coupling(f, i, &c0, &c1);
+        X = v_sub(Z, v_ld2(&c0, &c1));
+        for (k = B; k >= 1; k--)
+            if (i + k < p) X = v_sub(X, v_mul(v_ld(L + 2 * ((size_t)(i + k) * B + k - 1)), yh[k - 1]));
+        EMIT(X)
+        for (k = B; k >= 1; k--) yh[k] = yh[k - 1];
+        yh[0] = X;
+        zp = Z;
+    }
+    for (i = ilo - 1; i >= 0; i--) {
+        const double *r = rec + (size_t)i * rw, *bw = r + 2;
+        const v2d Z = v_mul(v_ld(x + 2 * i), v_ld(r));
+        v2d t = v_sub(Z, v_mul(v_ld(bw), zp)), X;
+        for (k = B + 1; k >= 3; k--) t = v_add(t, v_mul(v_ld(bw + 2 * (k - 1)), yh[k - 1]));
+        X = v_add(t, v_mul(v_ld(bw + 2), yh[1]));
+        EMIT(X)
+        for (k = B; k >= 1; k--) yh[k] = yh[k - 1];
+        yh[0] = X;
+        zp = Z;
+    }
+#undef EMIT
+    return v_lo(chk) != 0.0 || v_hi(chk) != 0.0;
+}
+
+/* Boundary rows' right-hand sides and the sparse entries of the swept rows, into Rb and E
+ * (E already holds the loads). */
+static void prepare_rhs(cat_integrator *I)
+{
+    int r;
+    for (r = 0; r < I->nbr; r++) {
+        const int j = I->brow[r];
+        I->Rb[r] = product_row(I, j, I->Uc, I->Wc) + I->E[I->pos[j]];
+    }
+    product_half_entries(I, I->Uc, I->Wc, I->E);
+}
+
+static void clear_E(cat_integrator *I)
+{
+    int J, k;
+    for (k = 0; k < I->nhe; k++) I->E[I->he[k].row] = 0.0;
+    for (J = 0; J < 2 * I->p.n_loads; J++) if (I->ld_d[J] >= 0) I->E[I->ld_d[J]] = 0.0;
+}
+
+/* q+ (no dropper correction yet) and the next history by the two fused sweeps.  Returns
+ * the solution's sigma-free form: qn holds q1 = x - sigma y. */
+static int regular_sweeps(cat_integrator *I)
+{
+    const hist_t H = hist_coef(I, &I->cr);
+    double ys, sig;
+    int bad;
+    prepare_rhs(I);
+#define CASE(B_, ND_) case (B_) * 16 + (ND_): ys = forward_T(I, B_, ND_); sig = I->has_ea ? I->slot[0].smc * ys : 0.0; \
+        bad = back_T(I, sig, &H, B_); break;
+    switch (I->b * 16 + I->nD) {
+    CASE(1, 0) CASE(1, 1) CASE(2, 0) CASE(2, 1) CASE(2, 2) CASE(3, 1) CASE(3, 2) CASE(3, 3)
+    CASE(4, 1) CASE(4, 2) CASE(4, 3) CASE(4, 4)
+    default: return FAST_FALLBACK;             /* b = 0 or b > 4: factorising path */
+    }
+#undef CASE
+    clear_E(I);
+    return bad ? seterr(I, CAT_ERR_NONFINITE, "step produced non-finite displacements") : CAT_OK;
+}
+
+/* The next history from q+ = x - sig y (y NULL: q+ = x) after a step with coefficients c
+ * (NULL: static) that used (Ucs, Wcs): element-wise, into qn, Un, Wn (factorising path). */
+static int update_history(cat_integrator *I, const double *x, double sig, const double *y, const nm_coef *c,
+                          const double *Ucs, const double *Wcs)
+{
+    const hist_t H = hist_coef(I, c);
+    const int n = I->n;
+    double *q = I->qn, *U = I->Un, *W = I->Wn;
+    double chk = 0.0;
+    int i;
+    for (i = 0; i < n; i++) {
+        const double Q = y ? x[i] - sig * y[i] : x[i];
+        q[i] = Q;
+        U[i] = v_lo(H.A) * Q - v_lo(H.k2) * Wcs[i] - v_lo(H.k3) * Ucs[i];
+        W[i] = v_lo(H.B) * Q - v_lo(H.k4) * Wcs[i] - v_lo(H.k5) * Ucs[i];
+        chk += Q * 0.0;
+    }
+    return chk != 0.0;
+}
+
+/* v and a of the current state (natural order unless layout), from q and its history. */
 static void velocity_acceleration(const cat_integrator *I, double *v, double *a)
 {
     const int n = I->n;
     int i;
-    if (I->tag_static) {
-        if (v) memset(v, 0, (size_t)n * sizeof *v);
-        if (a) memset(a, 0, (size_t)n * sizeof *a);
-        return;
-    }
     for (i = 0; i < n; i++) {
-        if (v) v[i] = I->tag.a1 * I->q[i] - I->Wp[i];
-        if (a) a[i] = I->tag.a0 * I->q[i] - I->Up[i];
+        if (I->tag_static) {
+            if (v) v[i] = 0.0;
+            if (a) a[i] = 0.0;
+        } else {
+            if (v) v[i] = I->tag.a1 * I->q[i] - I->Wp[i];
+            if (a) a[i] = I->tag.a0 * I->q[i] - I->Up[i];
+        }
     }
 }
 
-/* ---- the iterations ---------------------------------------------------------------- */
+/* ---- the factorising iterations ----------------------------------------------------- */
 
 /* MK: S_1 = {}; solve with the matrix corrected for S_i; S_{i+1} = S(q); stop when equal.
- * R already holds the loads.  Result q = *x - *sig * (*y); slack set in set_cur. */
+ * R holds the loads.  Result q = *x - *sig * (*y); slack set in set_cur. */
 static int iterate_mk(cat_integrator *I, const nm_coef *c, factor_slot *lin, double *R,
                       double **xo, double *sig, const double **yo, int *iters, int *ns)
 {
-    const cat_system *S = I->sys;
     const int mark = I->npatch;
     double *x = I->xa;
     int ncur = 0, it, rc = CAT_OK, k;
@@ -487,19 +653,15 @@ static int iterate_mk(cat_integrator *I, const nm_coef *c, factor_slot *lin, dou
                 for (k = 0; k < ncur; k++) {
                     const int j = I->set_cur[k];
                     const double v = I->dkw[j] * I->dsl[j];
-                    patch_add(I, R, S->drop_m[j], -v);
-                    patch_add(I, R, S->drop_c[j], v);
+                    patch_add(I, R, I->dm[j], -v);
+                    patch_add(I, R, I->dc[j], v);
                 }
         }
         sg = slot_solve(I, fs, R, x);
         patch_revert(I, R, mark);
         nnew = slack_set(I, x, sg, fs->y, I->set_new);
         if (same_set(I->set_new, nnew, I->set_cur, ncur)) {
-            *iters = it;
-            *ns = ncur;
-            *xo = x;
-            *sig = sg;
-            *yo = fs->y;
+            *iters = it; *ns = ncur; *xo = x; *sig = sg; *yo = fs->y;
             return CAT_OK;
         }
         tmp = I->set_cur; I->set_cur = I->set_new; I->set_new = tmp;
@@ -515,7 +677,6 @@ static int iterate_mk(cat_integrator *I, const nm_coef *c, factor_slot *lin, dou
 static int iterate_mi(cat_integrator *I, factor_slot *lin, double *R, double **xo, double *sig,
                       const double **yo, int *iters, int *ns)
 {
-    const cat_system *S = I->sys;
     const int n = I->n, mark = I->npatch;
     const double *y = lin->y;
     double *x = I->xa, *prev = I->xb, *tmp, sg, diff = 0.0;
@@ -530,7 +691,7 @@ static int iterate_mi(cat_integrator *I, factor_slot *lin, double *R, double **x
     for (it = 2; it <= I->p.max_iter; it++) {
         tmp = prev; prev = x; x = tmp;
         for (k = 0; k < nset; k++) {
-            const int j = I->set_cur[k], m = S->drop_m[j], c = S->drop_c[j];
+            const int j = I->set_cur[k], m = I->dm[j], c = I->dc[j];
             const double delta = prev[m] - prev[c];
             const double amp = I->dkw[j] * (I->continuous ? delta - I->dsl[j] : delta);
             patch_add(I, R, m, amp);
@@ -558,7 +719,7 @@ static int iterate_mi(cat_integrator *I, factor_slot *lin, double *R, double **x
                   "%d slack droppers)", I->p.tol, I->p.max_iter, diff, nset);
 }
 
-/* ---- dropper space: one banded solve per regular step ------------------------------
+/* ---- dropper space: the iterations at O(droppers) per iteration ---------------------
  *
  * With S = S_lin(h) + c g g^T, q1 = S^-1 rhs (the first MK/MI iterate), U = [b_j] and
  * W = diag((1-kappa) k_j):
@@ -566,19 +727,20 @@ static int iterate_mi(cat_integrator *I, factor_slot *lin, double *R, double **x
  *                     (I - G_SS W_S) d = delta1_S - [cont] G_SS W_S delta_s_S,
  *   MI:               q^{i+1} = q1 + Z f^i,  f^i = W (delta^i - [cont] delta_s) on S(q^i),
  * where Z = S^-1 U and G = U^T Z, and every delta over all droppers is delta1 + G (.).
- * This is the same iteration as the factorising path (the same iterates, to rounding), but
- * an iteration costs O(droppers) instead of a factorisation and a solve.  Z = Zb - y w^T
+ * These are the iterates of the factorising path (to rounding).  Z = Zb - y w^T
  * (Sherman-Morrison, Zb = B^-1 U, y = B^-1 g): the columns of Zb decay fast along the band
  * (a0 M dominates), so they are stored on windows cut at ZTHRESH of their maximum, far
- * below rounding.  If the windows would be large (long steps h), the path is not used. */
+ * below rounding.  If the windows would be large (long steps h) the path is not used. */
 
 static void fast_free(cat_integrator *I)
 {
-    cat_mem_free(&I->alloc, I->zc); cat_mem_free(&I->alloc, I->zpool); cat_mem_free(&I->alloc, I->gpool); cat_mem_free(&I->alloc, I->ey);
-    cat_mem_free(&I->alloc, I->d1); cat_mem_free(&I->alloc, I->dall); cat_mem_free(&I->alloc, I->phi); cat_mem_free(&I->alloc, I->fa); cat_mem_free(&I->alloc, I->fb); cat_mem_free(&I->alloc, I->sm); cat_mem_free(&I->alloc, I->srhs);
-    cat_mem_free(&I->alloc, I->piv); cat_mem_free(&I->alloc, I->ivl); cat_mem_free(&I->alloc, I->acc); cat_mem_free(&I->alloc, I->yblk);
-    cat_mem_free(&I->alloc, I->sA); cat_mem_free(&I->alloc, I->sB); cat_mem_free(&I->alloc, I->sP); cat_mem_free(&I->alloc, I->sU);
-    I->zc = NULL; I->zpool = I->gpool = I->ey = NULL;
+    const cat_allocator *a = &I->alloc;
+    cat_mem_free(a, I->zc); cat_mem_free(a, I->zpool); cat_mem_free(a, I->gpool); cat_mem_free(a, I->ey);
+    cat_mem_free(a, I->ynat); cat_mem_free(a, I->d1); cat_mem_free(a, I->dall); cat_mem_free(a, I->phi);
+    cat_mem_free(a, I->fa); cat_mem_free(a, I->fb); cat_mem_free(a, I->sm); cat_mem_free(a, I->srhs);
+    cat_mem_free(a, I->piv); cat_mem_free(a, I->ivl); cat_mem_free(a, I->acc); cat_mem_free(a, I->dqw);
+    cat_mem_free(a, I->yblk);
+    cat_mem_free(a, I->sA); cat_mem_free(a, I->sB); cat_mem_free(a, I->sP); cat_mem_free(a, I->sU);
     I->fast = 0;
 }
 
@@ -587,34 +749,41 @@ static int fast_setup(cat_integrator *I)
     const cat_system *S = I->sys;
     const int n = I->n, nd = I->nd;
     factor_slot *s0 = &I->slot[0];
+    const cat_allocator *a = &I->alloc;
     size_t zcap = 0, zlen = 0, gcap = 0, glen = 0, zlimit = 64u * (size_t)n + 100000u;
-    double *r = I->xb, *z = I->xa;
+    double *r = I->xb, *zl = I->xa, *z = I->nat;
     int k, i, j;
     I->fast = 0;
     if (nd == 0 || I->omk == 0.0) return 0;      /* nothing to correct */
-    I->zc = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof *I->zc);
-    I->ey = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof *I->ey);
-    I->d1 = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double)); I->dall = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double));
-    I->phi = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double));
-    I->fa = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double)); I->fb = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(double));
-    I->sm = cat_mem_calloc(&I->alloc, (size_t)FAST_CAP * FAST_CAP, sizeof(double)); I->srhs = cat_mem_calloc(&I->alloc, FAST_CAP, sizeof(double));
-    I->piv = cat_mem_calloc(&I->alloc, FAST_CAP, sizeof(int)); I->ivl = cat_mem_calloc(&I->alloc, 2 * (size_t)nd, sizeof(int));
-    I->acc = cat_mem_calloc(&I->alloc, (size_t)n, sizeof(double));
-    I->sA = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int)); I->sB = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int));
-    I->sP = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int)); I->sU = cat_mem_calloc(&I->alloc, (size_t)nd, sizeof(int));
+    I->zc = cat_mem_calloc(a, (size_t)nd, sizeof *I->zc);
+    I->ey = cat_mem_calloc(a, (size_t)nd, sizeof *I->ey);
+    I->ynat = cat_mem_calloc(a, (size_t)n, sizeof(double));
+    I->d1 = cat_mem_calloc(a, (size_t)nd, sizeof(double)); I->dall = cat_mem_calloc(a, (size_t)nd, sizeof(double));
+    I->phi = cat_mem_calloc(a, (size_t)nd, sizeof(double));
+    I->fa = cat_mem_calloc(a, (size_t)nd, sizeof(double)); I->fb = cat_mem_calloc(a, (size_t)nd, sizeof(double));
+    I->sm = cat_mem_calloc(a, (size_t)FAST_CAP * FAST_CAP, sizeof(double));
+    I->srhs = cat_mem_calloc(a, FAST_CAP, sizeof(double));
+    I->piv = cat_mem_calloc(a, FAST_CAP, sizeof(int)); I->ivl = cat_mem_calloc(a, 2 * (size_t)nd, sizeof(int));
+    I->acc = cat_mem_calloc(a, (size_t)n, sizeof(double));
+    I->dqw = cat_mem_calloc(a, (size_t)n, sizeof(double));
+    I->sA = cat_mem_calloc(a, (size_t)nd, sizeof(int)); I->sB = cat_mem_calloc(a, (size_t)nd, sizeof(int));
+    I->sP = cat_mem_calloc(a, (size_t)nd, sizeof(int)); I->sU = cat_mem_calloc(a, (size_t)nd, sizeof(int));
     I->nyblk = (n + YBLK - 1) / YBLK;
-    I->yblk = cat_mem_calloc(&I->alloc, (size_t)I->nyblk, sizeof(double));
-    if (!I->zc || !I->ey || !I->d1 || !I->dall || !I->phi || !I->fa || !I->fb || !I->sm || !I->srhs
-        || !I->piv || !I->ivl || !I->acc || !I->yblk || !I->sA || !I->sB || !I->sP || !I->sU) return 1;
+    I->yblk = cat_mem_calloc(a, (size_t)I->nyblk, sizeof(double));
+    if (!I->zc || !I->ey || !I->ynat || !I->d1 || !I->dall || !I->phi || !I->fa || !I->fb || !I->sm || !I->srhs
+        || !I->piv || !I->ivl || !I->acc || !I->dqw || !I->yblk || !I->sA || !I->sB || !I->sP || !I->sU)
+        return 1;
+    for (i = 0; i < n; i++) I->ynat[i] = I->has_ea ? s0->y[I->pos[i]] : 0.0;
     memset(r, 0, (size_t)n * sizeof *r);
     for (k = 0; k < nd; k++) {
         zcol_t *c = &I->zc[k];
         const int m = S->drop_m[k], cc = S->drop_c[k];
         double zmax = 0.0;
         int lo = n, hi = 0;
-        r[m] = 1.0; r[cc] = -1.0;
-        cat_tw_solve(&s0->fac, r, z, NULL);
-        r[m] = 0.0; r[cc] = 0.0;
+        r[I->pos[m]] = 1.0; r[I->pos[cc]] = -1.0;
+        cat_tw_solve(&s0->fac, r, zl, NULL);
+        r[I->pos[m]] = 0.0; r[I->pos[cc]] = 0.0;
+        for (i = 0; i < n; i++) z[i] = zl[I->pos[i]];
         for (i = 0; i < n; i++) if (fabs(z[i]) > zmax) zmax = fabs(z[i]);
         for (i = 0; i < n; i++) if (fabs(z[i]) > ZTHRESH * zmax) { if (i < lo) lo = i; hi = i + 1; }
         if (hi <= lo) { lo = m < cc ? m : cc; hi = lo + 1; }
@@ -622,7 +791,7 @@ static int fast_setup(cat_integrator *I)
         if (zlen + (size_t)(hi - lo) > zcap) {
             double *np;
             zcap = 2 * (zlen + (size_t)(hi - lo)) + 1024;
-            np = cat_mem_grow(&I->alloc, I->zpool, zlen * sizeof *np, zcap * sizeof *np);
+            np = cat_mem_grow(a, I->zpool, zlen * sizeof *np, zcap * sizeof *np);
             if (!np) return 1;
             I->zpool = np;
         }
@@ -632,8 +801,7 @@ static int fast_setup(cat_integrator *I)
         zlen += (size_t)c->len;
         c->h = 0.0;
         for (i = lo; i < hi; i++) c->h += S->g[i] * z[i];
-        /* Gb_jk = b_j^T z_k (z_k zero outside its window) */
-        {
+        {   /* Gb_jk = b_j^T z_k (z_k zero outside its window) */
             int jlo = -1, jhi = -1;
             for (j = 0; j < nd; j++) {
                 const int mj = S->drop_m[j], cj = S->drop_c[j];
@@ -645,7 +813,7 @@ static int fast_setup(cat_integrator *I)
             if (glen + (size_t)c->jlen > gcap) {
                 double *np;
                 gcap = 2 * (glen + (size_t)c->jlen) + 1024;
-                np = cat_mem_grow(&I->alloc, I->gpool, glen * sizeof *np, gcap * sizeof *np);
+                np = cat_mem_grow(a, I->gpool, glen * sizeof *np, gcap * sizeof *np);
                 if (!np) return 1;
                 I->gpool = np;
             }
@@ -662,22 +830,21 @@ static int fast_setup(cat_integrator *I)
         I->zc[k].z = I->zpool + I->zc[k].zoff;
         I->zc[k].G = I->gpool + I->zc[k].goff;
     }
-    for (j = 0; j < nd; j++)
-        I->ey[j] = I->has_ea ? s0->y[S->drop_m[j]] - s0->y[S->drop_c[j]] : 0.0;
+    for (j = 0; j < nd; j++) I->ey[j] = I->ynat[S->drop_m[j]] - I->ynat[S->drop_c[j]];
     for (k = 0; k < I->nyblk; k++) {
         double mx = 0.0;
         for (i = k * YBLK; i < n && i < (k + 1) * YBLK; i++)
-            if (I->has_ea && fabs(s0->y[i]) > mx) mx = fabs(s0->y[i]);
+            if (fabs(I->ynat[i]) > mx) mx = fabs(I->ynat[i]);
         I->yblk[k] = mx;
     }
     I->fast = 1;
     return 0;
 }
 
-/* max |y_i| over i in [a, b) (block maxima plus the partial blocks) */
+/* max |y_i| over natural i in [a, b) (block maxima plus the partial blocks) */
 static double ymax_range(const cat_integrator *I, int a, int b)
 {
-    const double *y = I->slot[0].y;
+    const double *y = I->ynat;
     double mx = 0.0;
     int i;
     while (a < b && a % YBLK) { if (fabs(y[a]) > mx) mx = fabs(y[a]); a++; }
@@ -705,24 +872,55 @@ static void fast_delta(cat_integrator *I, const double *f, const int *sup, int n
     }
 }
 
-/* x += sum_k f_k zb_k over the windows; returns the extra sigma: smc sum_k h_k f_k. */
-static double fast_materialise(cat_integrator *I, double *x, const double *f, const int *sup, int nsup)
+/* q+ += Z f on the state being built (qn, and Un, Wn through the history coefficients):
+ * windows first (natural scratch dqw, then scattered), then the rank-1 part -tau y. */
+static void fast_materialise(cat_integrator *I, const double *f, const int *sup, int nsup)
 {
-    double tau = 0.0;
-    int a, i;
+    const hist_t H = hist_coef(I, &I->cr);
+    const double A = v_lo(H.A), B = v_lo(H.B);
+    double *dq = I->dqw, tau = 0.0;
+    int a, i, lo = I->n, hi = 0;
     for (a = 0; a < nsup; a++) {
         const zcol_t *c = &I->zc[sup[a]];
         const double fk = f[sup[a]];
-        for (i = 0; i < c->len; i++) x[c->lo + i] += fk * c->z[i];
+        for (i = 0; i < c->len; i++) dq[c->lo + i] += fk * c->z[i];
         tau += c->h * fk;
+        if (c->lo < lo) lo = c->lo;
+        if (c->lo + c->len > hi) hi = c->lo + c->len;
     }
-    return I->has_ea ? I->slot[0].smc * tau : 0.0;
+    for (i = lo; i < hi; i++) {
+        const int j = I->pos[i];
+        const double d = dq[i];
+        if (d == 0.0) continue;
+        I->qn[j] += d;
+        I->Un[j] += A * d;
+        I->Wn[j] += B * d;
+        dq[i] = 0.0;
+    }
+    if (I->has_ea && tau != 0.0) {
+        const double *y = I->slot[0].y;
+        const int n = I->n;
+        const v2d t = v_set1(I->slot[0].smc * tau), tA = v_set1(A * (I->slot[0].smc * tau)),
+                  tB = v_set1(B * (I->slot[0].smc * tau));
+        double *q = I->qn, *U = I->Un, *W = I->Wn;
+        for (i = 0; i + 1 < n; i += 2) {
+            const v2d Y = v_ld(y + i);
+            v_st(q + i, v_sub(v_ld(q + i), v_mul(t, Y)));
+            v_st(U + i, v_sub(v_ld(U + i), v_mul(tA, Y)));
+            v_st(W + i, v_sub(v_ld(W + i), v_mul(tB, Y)));
+        }
+        for (; i < n; i++) {
+            q[i] -= v_lo(t) * y[i];
+            U[i] -= v_lo(tA) * y[i];
+            W[i] -= v_lo(tB) * y[i];
+        }
+    }
 }
 
 /* max over all DOFs of |Z df| (df on droppers, non-zero only on sup) */
 static double fast_dq_max(cat_integrator *I, const double *df, const int *sup, int nsup)
 {
-    const double *y = I->slot[0].y;
+    const double *y = I->ynat;
     double *acc = I->acc, tau = 0.0, mx = 0.0;
     int *iv = I->ivl, ni = 0, a, i, k, cur;
     for (a = 0; a < nsup; a++) {
@@ -800,20 +998,18 @@ static double gop(const cat_integrator *I, int j, int k)
     return I->has_ea ? gb - I->ey[j] * I->slot[0].smc * c->h : gb;
 }
 
-#define FAST_FALLBACK (-1)
-
-/* MK in dropper space.  x, *sig: the first iterate (q1 = x - sig y) on entry, the result
- * on exit.  Returns CAT_OK, an error, or FAST_FALLBACK. */
-static int fast_mk(cat_integrator *I, double *x, double *sig, int *iters, int *ns)
+static void fast_delta1(cat_integrator *I)
 {
-    const cat_system *S = I->sys;
-    const int nd = I->nd;
-    const double *y = I->slot[0].y;
+    int a;
+    for (a = 0; a < I->nd; a++) I->d1[a] = I->qn[I->dm[a]] - I->qn[I->dc[a]];
+}
+
+/* MK in dropper space on q1 (in qn).  On success qn/Un/Wn are corrected.  Returns CAT_OK,
+ * an error, or FAST_FALLBACK. */
+static int fast_mk(cat_integrator *I, int *iters, int *ns)
+{
     int ncur, it, a, b2, *tmp;
-    for (a = 0; a < nd; a++) {
-        const int m = S->drop_m[a], c = S->drop_c[a];
-        I->d1[a] = *sig != 0.0 ? (x[m] - *sig * y[m]) - (x[c] - *sig * y[c]) : x[m] - x[c];
-    }
+    fast_delta1(I);
     ncur = slack_from_delta(I, I->d1, I->set_cur);
     if (ncur == 0) { *iters = 1; *ns = 0; return CAT_OK; }
     for (it = 2; it <= I->p.max_iter; it++) {
@@ -838,7 +1034,7 @@ static int fast_mk(cat_integrator *I, double *x, double *sig, int *iters, int *n
         fast_delta(I, I->phi, Sset, r, I->dall);
         nnew = slack_from_delta(I, I->dall, I->set_new);
         if (same_set(I->set_new, nnew, Sset, r)) {
-            *sig += fast_materialise(I, x, I->phi, Sset, r);
+            fast_materialise(I, I->phi, Sset, r);
             for (a = 0; a < r; a++) I->phi[Sset[a]] = 0.0;
             *iters = it;
             *ns = r;
@@ -854,18 +1050,12 @@ static int fast_mk(cat_integrator *I, double *x, double *sig, int *iters, int *n
 
 /* MI in dropper space (same contract as fast_mk).  fa, fb and phi are all-zero on entry
  * and on every exit (only their supports are touched). */
-static int fast_mi(cat_integrator *I, double *x, double *sig, int *iters, int *ns)
+static int fast_mi(cat_integrator *I, int *iters, int *ns)
 {
-    const cat_system *S = I->sys;
-    const int nd = I->nd;
-    const double *y = I->slot[0].y;
     double *fprev = I->fa, *fcur = I->fb, *tf, diff = 0.0;
     int *sA = I->sA, *sB = I->sB, *sP = I->sP, *sU = I->sU, *ti;
     int nA, nB = 0, nP = 0, nU, it, a, rc;
-    for (a = 0; a < nd; a++) {
-        const int m = S->drop_m[a], c = S->drop_c[a];
-        I->d1[a] = *sig != 0.0 ? (x[m] - *sig * y[m]) - (x[c] - *sig * y[c]) : x[m] - x[c];
-    }
+    fast_delta1(I);
     nA = slack_from_delta(I, I->d1, sA);                  /* S(q^1) */
     if (nA == 0) { *iters = 1; *ns = 0; return CAT_OK; }
     for (a = 0; a < nA; a++) {                            /* f^1 on S(q^1) */
@@ -889,7 +1079,7 @@ static int fast_mi(cat_integrator *I, double *x, double *sig, int *iters, int *n
         fast_delta(I, fcur, sA, nA, I->dall);              /* delta(q^it) */
         nB = slack_from_delta(I, I->dall, sB);             /* S(q^it) */
         if (diff <= I->p.tol) {
-            *sig += fast_materialise(I, x, fcur, sA, nA);
+            fast_materialise(I, fcur, sA, nA);
             for (a = 0; a < nA; a++) fcur[sA[a]] = 0.0;
             for (a = 0; a < nP; a++) fprev[sP[a]] = 0.0;
             if (nB) memcpy(I->set_cur, sB, (size_t)nB * sizeof *sB);
@@ -935,7 +1125,7 @@ static int locate(const cat_system *S, double x, int *e, double *t)
 static int set_loads(cat_integrator *I, const double *F, const double *x)
 {
     const cat_system *S = I->sys;
-    int J, e;
+    int J, e, k;
     double t;
     if (I->p.n_loads > 0 && (!F || !x)) return seterr(I, CAT_ERR_ARG, "null load arrays");
     for (J = 0; J < I->p.n_loads; J++) {
@@ -943,8 +1133,10 @@ static int set_loads(cat_integrator *I, const double *F, const double *x)
         if (!locate(S, x[J], &e, &t))
             return seterr(I, CAT_ERR_ARG, "load %d: position %.17g m is outside the contact wire [%.17g, %.17g] m",
                           J, x[J], S->wire_x[0], S->wire_x[S->n_wire - 1]);
-        I->ld_d[2 * J] = S->wire_dof[e];
-        I->ld_d[2 * J + 1] = S->wire_dof[e + 1];
+        for (k = 0; k < 2; k++) {
+            const int d = S->wire_dof[e + k];
+            I->ld_d[2 * J + k] = d >= 0 ? I->pos[d] : -1;
+        }
         I->ld_w[2 * J] = 1.0 - t;
         I->ld_w[2 * J + 1] = t;
     }
@@ -961,6 +1153,16 @@ static void patch_loads(cat_integrator *I, const double *F, double *R)
         }
 }
 
+static void loads_into_E(cat_integrator *I, const double *F)
+{
+    int J, k;
+    for (J = 0; J < I->p.n_loads; J++)
+        for (k = 0; k < 2; k++) {
+            const int d = I->ld_d[2 * J + k];
+            if (d >= 0) I->E[d] += F[J] * I->ld_w[2 * J + k];
+        }
+}
+
 /* ---- one sub-step ---------------------------------------------------------------- */
 
 static void rotate(double **p, double **c, double **nw, double **x, int irregular)
@@ -970,107 +1172,111 @@ static void rotate(double **p, double **c, double **nw, double **x, int irregula
     else { *p = *x; *c = *nw; *x = op; *nw = oc; }
 }
 
-/* One Newmark sub-step with coefficients c (regular: the pinned S_lin(h) and the prepared
- * history; irregular: a shorter sub-step, history formed from v and a).  On failure the
- * state is untouched (only qn/Un/Wn/Rn/Ux/Wx/Rx and workspaces are written). */
-static int substep(cat_integrator *I, const nm_coef *c, factor_slot *lin, int irregular,
-                   const double *F, int *iters)
+static void commit(cat_integrator *I, const nm_coef *c, int irregular, int ns)
 {
-    double *R = irregular ? I->Rx : I->R, *x, sg;
-    const double *Ucs = irregular ? I->Ux : I->Uc, *Wcs = irregular ? I->Wx : I->Wc, *y;
-    int rc, ns = 0, it = 0;
-    double *tmp;
-    if (irregular) {
-        /* u, w for coefficients c from v, a of the state */
-        const int n = I->n;
-        int i;
-        velocity_acceleration(I, I->vbuf, I->abuf);
-        for (i = 0; i < n; i++) {
-            I->Ux[i] = c->a0 * I->q[i] + c->a2 * I->vbuf[i] + c->a3 * I->abuf[i];
-            I->Wx[i] = c->a1 * I->q[i] + c->a4 * I->vbuf[i] + c->a5 * I->abuf[i];
-        }
-        history_product(I, I->Ux, I->Wx, I->Rx);
-    }
-    patch_loads(I, F, R);
-    rc = FAST_FALLBACK;
-    if (!irregular && (I->fast || I->omk == 0.0)) {
-        /* one solve; the dropper iteration in dropper space */
-        sg = slot_solve(I, lin, R, I->xa);
-        patch_revert(I, R, 0);
-        x = I->xa;
-        y = lin->y;
-        if (I->omk == 0.0) {
-            /* kappa = 1: the corrections vanish, every iterate equals q1 bit for bit; MK and
-             * MI then stop at iteration 2 (1 if nothing is slack) */
-            ns = slack_set(I, x, sg, y, I->set_cur);
-            it = ns ? 2 : 1;
-            rc = CAT_OK;
-            if (it > I->p.max_iter)
-                rc = seterr(I, CAT_ERR_NOCONV, "%s: not converged after %d iterations (%d slack droppers)",
-                            I->p.algorithm == CAT_ALG_MK ? "MK" : "MI", I->p.max_iter, ns);
-        } else if (I->p.algorithm == CAT_ALG_MK) rc = fast_mk(I, x, &sg, &it, &ns);
-        else rc = fast_mi(I, x, &sg, &it, &ns);
-        if (rc == FAST_FALLBACK) { patch_loads(I, F, R); I->n_fallback++; }
-    }
-    if (rc == FAST_FALLBACK) {
-        if (I->p.algorithm == CAT_ALG_MK) rc = iterate_mk(I, c, lin, R, &x, &sg, &y, &it, &ns);
-        else rc = iterate_mi(I, lin, R, &x, &sg, &y, &it, &ns);
-        patch_revert(I, R, 0);
-    }
-    if (rc) return rc;
-    if (end_pass(I, x, sg, y, c, Ucs, Wcs))
-        return seterr(I, CAT_ERR_NONFINITE, "step produced non-finite displacements");
-    tmp = I->q; I->q = I->qn; I->qn = tmp;
+    double *tmp = I->q;
+    I->q = I->qn; I->qn = tmp;
     rotate(&I->Up, &I->Uc, &I->Un, &I->Ux, irregular);
     rotate(&I->Wp, &I->Wc, &I->Wn, &I->Wx, irregular);
-    tmp = I->R; I->R = I->Rn; I->Rn = tmp;
     I->tag_static = 0;
     I->tag = *c;
     I->t += c->h;
     I->nslack = ns;
     if (ns) memcpy(I->slack, I->set_cur, (size_t)ns * sizeof *I->slack);
-    *iters = it;
+}
+
+/* The factorising path for one sub-step: explicit right-hand side, iteration, history. */
+static int substep_factorising(cat_integrator *I, const nm_coef *c, factor_slot *lin, int irregular,
+                               const double *F, int *it, int *ns)
+{
+    const double *Ucs = irregular ? I->Ux : I->Uc, *Wcs = irregular ? I->Wx : I->Wc, *y;
+    double *R = I->Rx, *x, sg;
+    int rc;
+    history_product(I, Ucs, Wcs, R);
+    patch_loads(I, F, R);
+    I->npatch = 0;                           /* Rx is scratch: keep the loads in it */
+    if (I->p.algorithm == CAT_ALG_MK) rc = iterate_mk(I, c, lin, R, &x, &sg, &y, it, ns);
+    else rc = iterate_mi(I, lin, R, &x, &sg, &y, it, ns);
+    if (rc) return rc;
+    if (update_history(I, x, sg, y, c, Ucs, Wcs))
+        return seterr(I, CAT_ERR_NONFINITE, "step produced non-finite displacements");
     return CAT_OK;
 }
 
-/* Recompute the derived history (Uc, Wc, R) from the state (q, Up, Wp, tag): after a
- * restore or rollback.  Same arithmetic as the end pass that produced it: bit-identical. */
-static void rederive(cat_integrator *I)
+/* One Newmark sub-step with coefficients c: regular (S_lin(h), the prepared history) or
+ * irregular (a shorter sub-step: history formed from v and a).  On failure the state is
+ * untouched (only qn, Un, Wn, Ux, Wx and workspaces are written). */
+static int substep(cat_integrator *I, const nm_coef *c, factor_slot *lin, int irregular,
+                   const double *F, int *iters)
 {
-    double *tmp;
-    end_pass(I, I->q, 0.0, NULL, I->tag_static ? NULL : &I->tag, I->Up, I->Wp);
-    tmp = I->Uc; I->Uc = I->Un; I->Un = tmp;
-    tmp = I->Wc; I->Wc = I->Wn; I->Wn = tmp;
-    tmp = I->R; I->R = I->Rn; I->Rn = tmp;
+    int rc = FAST_FALLBACK, ns = 0, it = 0;
+    if (irregular) {
+        /* u, w for coefficients c from v, a of the state */
+        const int n = I->n;
+        int i;
+        velocity_acceleration(I, I->xa, I->xb);
+        for (i = 0; i < n; i++) {
+            I->Ux[i] = c->a0 * I->q[i] + c->a2 * I->xa[i] + c->a3 * I->xb[i];
+            I->Wx[i] = c->a1 * I->q[i] + c->a4 * I->xa[i] + c->a5 * I->xb[i];
+        }
+    } else if (I->fast || I->omk == 0.0) {
+        loads_into_E(I, F);
+        rc = regular_sweeps(I);            /* q1 and its history in qn, Un, Wn */
+        if (rc == CAT_OK) {
+            if (I->omk == 0.0) {
+                /* kappa = 1: the corrections vanish, every iterate equals q1 bit for bit; MK
+                 * and MI stop at iteration 2 (1 if nothing is slack) */
+                ns = slack_set(I, I->qn, 0.0, NULL, I->set_cur);
+                it = ns ? 2 : 1;
+                if (it > I->p.max_iter)
+                    rc = seterr(I, CAT_ERR_NOCONV, "%s: not converged after %d iterations (%d slack droppers)",
+                                I->p.algorithm == CAT_ALG_MK ? "MK" : "MI", I->p.max_iter, ns);
+            } else if (I->p.algorithm == CAT_ALG_MK) rc = fast_mk(I, &it, &ns);
+            else rc = fast_mi(I, &it, &ns);
+        } else if (rc == FAST_FALLBACK) clear_E(I);
+        if (rc == FAST_FALLBACK) I->n_fallback++;
+    }
+    if (rc == FAST_FALLBACK) rc = substep_factorising(I, c, lin, irregular, F, &it, &ns);
+    if (rc) return rc;
+    commit(I, c, irregular, ns);
+    *iters = it;
+    return CAT_OK;
 }
 
 /* ---- public API ------------------------------------------------------------------- */
 
 void cat_integrator_free(cat_integrator *I)
 {
-    int i, b;
+    const cat_allocator *a;
+    int i, k;
     if (!I) return;
-    b = I->b;
-    if (I->Mp) cat_mem_free(&I->alloc, I->Mp - b);
-    if (I->Cp) cat_mem_free(&I->alloc, I->Cp - b);
-    cat_mem_free(&I->alloc, I->D); cat_mem_free(&I->alloc, I->Me); cat_mem_free(&I->alloc, I->Ce);
-    cat_mem_free(&I->alloc, I->dsl); cat_mem_free(&I->alloc, I->dkw); cat_mem_free(&I->alloc, I->band);
-    cat_mem_free(&I->alloc, I->q); cat_mem_free(&I->alloc, I->qn);
-    free_padded(I, I->Up, b); free_padded(I, I->Uc, b); free_padded(I, I->Un, b); free_padded(I, I->Ux, b);
-    free_padded(I, I->Wp, b); free_padded(I, I->Wc, b); free_padded(I, I->Wn, b); free_padded(I, I->Wx, b);
-    cat_mem_free(&I->alloc, I->R); cat_mem_free(&I->alloc, I->Rn); cat_mem_free(&I->alloc, I->Rx);
-    cat_mem_free(&I->alloc, I->qs); cat_mem_free(&I->alloc, I->Ups); cat_mem_free(&I->alloc, I->Wps); cat_mem_free(&I->alloc, I->slack_s);
-    cat_mem_free(&I->alloc, I->xa); cat_mem_free(&I->alloc, I->xb); cat_mem_free(&I->alloc, I->vbuf); cat_mem_free(&I->alloc, I->abuf);
-    cat_mem_free(&I->alloc, I->slack); cat_mem_free(&I->alloc, I->set_cur); cat_mem_free(&I->alloc, I->set_new);
-    cat_mem_free(&I->alloc, I->ld_d); cat_mem_free(&I->alloc, I->ld_w); cat_mem_free(&I->alloc, I->patch);
+    a = &I->alloc;
+    cat_mem_free(a, I->pos); cat_mem_free(a, I->dm); cat_mem_free(a, I->dc);
+    cat_mem_free(a, I->CM0); cat_mem_free(a, I->CC0);
+    for (k = 0; k < MAXD; k++) {
+        cat_mem_free(a, I->CMp[k]); cat_mem_free(a, I->CMm[k]);
+        cat_mem_free(a, I->CCp[k]); cat_mem_free(a, I->CCm[k]);
+    }
+    cat_mem_free(a, I->he); cat_mem_free(a, I->brow); cat_mem_free(a, I->Rb);
+    cat_mem_free(a, I->frec); cat_mem_free(a, I->brec);
+    cat_mem_free(a, I->dsl); cat_mem_free(a, I->dkw); cat_mem_free(a, I->band); cat_mem_free(a, I->gl);
+    vec_free(I, I->q); vec_free(I, I->qn);
+    vec_free(I, I->Up); vec_free(I, I->Uc); vec_free(I, I->Un); vec_free(I, I->Ux);
+    vec_free(I, I->Wp); vec_free(I, I->Wc); vec_free(I, I->Wn); vec_free(I, I->Wx);
+    vec_free(I, I->qs); vec_free(I, I->Ups); vec_free(I, I->Wps); vec_free(I, I->Ucs); vec_free(I, I->Wcs);
+    vec_free(I, I->E); vec_free(I, I->Rx); vec_free(I, I->xa); vec_free(I, I->xb);
+    cat_mem_free(a, I->nat);
+    cat_mem_free(a, I->slack); cat_mem_free(a, I->slack_s); cat_mem_free(a, I->set_cur); cat_mem_free(a, I->set_new);
+    cat_mem_free(a, I->ld_d); cat_mem_free(a, I->ld_w); cat_mem_free(a, I->patch);
     for (i = 0; i < NSLOT; i++) {
-        cat_mem_free(&I->alloc, I->slot[i].set); cat_mem_free(&I->alloc, I->slot[i].y);
+        cat_mem_free(a, I->slot[i].set);
+        vec_free(I, I->slot[i].y);
         cat_tw_free(&I->slot[i].fac);
     }
     fast_free(I);
     {
-        const cat_allocator a = I->alloc;
-        cat_mem_free(&a, I);
+        const cat_allocator keep = I->alloc;
+        cat_mem_free(&keep, I);
     }
 }
 
@@ -1088,58 +1294,96 @@ static int check_params(const cat_params *p, char *err, size_t errlen)
     return 1;
 }
 
-/* Split the off-diagonals of M and C into swept diagonals (dense enough in either
- * matrix; at most 8) and sparse entry lists (the rest).  Padded copies hold diagonal 0 and
- * the swept diagonals; everything else in them is zero. */
+/* The history product in the pair layout: off-diagonals dense enough in M or C (at most
+ * MAXD) are swept for pairs [0, iF); their other entries, and everything in the boundary
+ * rows, come from the natural band (product_row) or the half-entry list. */
 static int setup_product(cat_integrator *I)
 {
     const cat_system *S = I->sys;
-    const int n = I->n, b = I->b;
-    const size_t st = I->stride;
-    const double *A[2];
-    double *P[2];
-    entry_t *E[2];
-    int ne[2] = {0, 0}, d, j, m, cnt[2] = {0, 0};
-    A[0] = S->M; A[1] = S->C;
-    for (m = 0; m < 2; m++) {
-        double *p = cat_mem_calloc(&I->alloc, (size_t)(b + 1) * st, sizeof *p);
-        if (!p) return 1;
-        P[m] = p + b;
-        if (m == 0) I->Mp = P[m]; else I->Cp = P[m];
-        memcpy(P[m], A[m], (size_t)n * sizeof(double));
-        for (d = 1; d <= b; d++)
-            for (j = 0; j < n - d; j++) if (A[m][(size_t)d * n + j] != 0.0) cnt[m]++;
-        E[m] = cat_mem_calloc(&I->alloc, (size_t)cnt[m], sizeof(entry_t));
-        if (!E[m]) return 1;
-        if (m == 0) I->Me = E[m]; else I->Ce = E[m];
-    }
-    I->D = cat_mem_calloc(&I->alloc, 8, sizeof *I->D);
-    if (!I->D) return 1;
+    const cat_allocator *a = &I->alloc;
+    const int n = I->n, b = I->b, p = I->tp;
+    int d, j, k, i, swept[64 + 1], cnt = 0;
+    memset(swept, 0, sizeof swept);
     for (d = 1; d <= b; d++) {
-        int nz[2] = {0, 0}, dense = 0;
-        for (m = 0; m < 2; m++) {
-            for (j = 0; j < n - d; j++) if (A[m][(size_t)d * n + j] != 0.0) nz[m]++;
-            if (8 * nz[m] > n - d) dense = 1;
-        }
-        if (nz[0] + nz[1] == 0) continue;
-        if (dense && I->nD < 8) {
-            for (m = 0; m < 2; m++)
-                memcpy(P[m] + (size_t)d * st, A[m] + (size_t)d * n, (size_t)(n - d) * sizeof(double));
+        int nz = 0;
+        for (j = 0; j < n - d; j++) if (S->M[(size_t)d * n + j] != 0.0 || S->C[(size_t)d * n + j] != 0.0) nz++;
+        if (nz && 8 * nz > n - d && I->nD < MAXD && d <= 64) {
+            swept[d] = 1;
             I->D[I->nD++] = d;
             I->Dmax = d;
-        } else {
-            for (m = 0; m < 2; m++)
-                for (j = 0; j < n - d; j++)
-                    if (A[m][(size_t)d * n + j] != 0.0) {
-                        E[m][ne[m]].i = j + d;
-                        E[m][ne[m]].j = j;
-                        E[m][ne[m]].v = A[m][(size_t)d * n + j];
-                        ne[m]++;
-                    }
         }
     }
-    I->nMe = ne[0];
-    I->nCe = ne[1];
+    I->iF = p - I->Dmax < 0 ? 0 : p - I->Dmax;
+    I->CM0 = cat_mem_calloc(a, 2 * (size_t)I->iF, sizeof(double));
+    I->CC0 = cat_mem_calloc(a, 2 * (size_t)I->iF, sizeof(double));
+    if (!I->CM0 || !I->CC0) return 1;
+    for (i = 0; i < I->iF; i++) {
+        I->CM0[2 * i] = S->M[i]; I->CM0[2 * i + 1] = S->M[n - 1 - i];
+        I->CC0[2 * i] = S->C[i]; I->CC0[2 * i + 1] = S->C[n - 1 - i];
+    }
+    for (k = 0; k < I->nD; k++) {
+        const size_t o = (size_t)I->D[k] * n;
+        d = I->D[k];
+        I->CMp[k] = cat_mem_calloc(a, 2 * (size_t)I->iF, sizeof(double));
+        I->CMm[k] = cat_mem_calloc(a, 2 * (size_t)I->iF, sizeof(double));
+        I->CCp[k] = cat_mem_calloc(a, 2 * (size_t)I->iF, sizeof(double));
+        I->CCm[k] = cat_mem_calloc(a, 2 * (size_t)I->iF, sizeof(double));
+        if (!I->CMp[k] || !I->CMm[k] || !I->CCp[k] || !I->CCm[k]) return 1;
+        for (i = 0; i < I->iF; i++) {
+            /* lane 0 = row i: pair i+d is row i+d (A_d[i]), pair i-d is row i-d (A_d[i-d]);
+             * lane 1 = row n-1-i: pair i+d is row n-1-i-d (A_d[n-1-i-d]), pair i-d is row
+             * n-1-i+d (A_d[n-1-i]) */
+            I->CMp[k][2 * i] = S->M[o + i];
+            I->CCp[k][2 * i] = S->C[o + i];
+            I->CMp[k][2 * i + 1] = S->M[o + n - 1 - i - d];
+            I->CCp[k][2 * i + 1] = S->C[o + n - 1 - i - d];
+            if (i >= d) {
+                I->CMm[k][2 * i] = S->M[o + i - d];
+                I->CCm[k][2 * i] = S->C[o + i - d];
+                I->CMm[k][2 * i + 1] = S->M[o + n - 1 - i];
+                I->CCm[k][2 * i + 1] = S->C[o + n - 1 - i];
+            }
+        }
+    }
+    /* half entries: non-swept off-diagonals, rows in the swept pairs */
+    for (k = 0; k < 2; k++) {
+        const double *A = k ? S->C : S->M;
+        for (d = 1; d <= b; d++) {
+            if (d <= 64 && swept[d]) continue;
+            for (j = 0; j < n - d; j++) {
+                const double v = A[(size_t)d * n + j];
+                const int r0 = I->pos[j + d], r1 = I->pos[j];
+                if (v == 0.0) continue;
+                if (r0 < 2 * I->iF) cnt++;
+                if (r1 < 2 * I->iF) cnt++;
+            }
+        }
+    }
+    I->he = cat_mem_calloc(a, (size_t)cnt, sizeof *I->he);
+    if (!I->he) return 1;
+    for (k = 0; k < 2; k++) {
+        const double *A = k ? S->C : S->M;
+        for (d = 1; d <= b; d++) {
+            if (d <= 64 && swept[d]) continue;
+            for (j = 0; j < n - d; j++) {
+                const double v = A[(size_t)d * n + j];
+                const int r0 = I->pos[j + d], r1 = I->pos[j];
+                if (v == 0.0) continue;
+                if (r0 < 2 * I->iF) { I->he[I->nhe].row = r0; I->he[I->nhe].col = r1; I->he[I->nhe].mat = k; I->he[I->nhe++].v = v; }
+                if (r1 < 2 * I->iF) { I->he[I->nhe].row = r1; I->he[I->nhe].col = r0; I->he[I->nhe].mat = k; I->he[I->nhe++].v = v; }
+            }
+        }
+    }
+    /* boundary rows: pairs [iF, p) lane 0 then lane 1, then the middle */
+    I->nbr = 2 * (p - I->iF) + I->tm;
+    I->brow = cat_mem_calloc(a, (size_t)I->nbr, sizeof *I->brow);
+    I->Rb = cat_mem_calloc(a, (size_t)I->nbr, sizeof *I->Rb);
+    if (!I->brow || !I->Rb) return 1;
+    for (i = I->iF; i < p; i++) {
+        I->brow[i - I->iF] = i;
+        I->brow[(p - I->iF) + (i - I->iF)] = n - 1 - i;
+    }
+    for (i = 0; i < I->tm; i++) I->brow[2 * (p - I->iF) + i] = p + i;
     return 0;
 }
 
@@ -1153,7 +1397,6 @@ int cat_integrator_new_with(const cat_system *S, const cat_params *p, const cat_
 {
     cat_integrator *I;
     int n, b, nd, i, rc;
-    size_t st;
     if (out) *out = NULL;
     if (err && errlen) err[0] = '\0';
     if (!S || !p || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
@@ -1166,37 +1409,44 @@ int cat_integrator_new_with(const cat_system *S, const cat_params *p, const cat_
     n = I->n = S->n;
     b = I->b = S->b;
     nd = I->nd = S->n_drop;
-    st = I->stride = (size_t)n + 2u * (size_t)b;
+    cat_tw_split(n, b, &I->tp, &I->tm);
     I->cr = coef_of(p->h, p->beta, p->gamma);
     I->omk = 1.0 - p->kappa;
     I->continuous = p->law == CAT_LAW_CONTINUOUS;
     I->has_ea = S->ea_c != 0.0;
 
 #define ALLOC(ptr, cnt) do { (ptr) = cat_mem_calloc(&I->alloc, (size_t)(cnt), sizeof *(ptr)); if (!(ptr)) goto nomem; } while (0)
-#define ALLOCP(ptr) do { (ptr) = new_padded(I, st, b); if (!(ptr)) goto nomem; } while (0)
+#define ALLOCV(ptr) do { (ptr) = vec_new(I); if (!(ptr)) goto nomem; } while (0)
+    ALLOC(I->pos, n);
+    for (i = 0; i < n; i++) I->pos[i] = cat_tw_pos(n, I->tp, i);
+    ALLOC(I->dm, nd); ALLOC(I->dc, nd);
+    for (i = 0; i < nd; i++) { I->dm[i] = I->pos[S->drop_m[i]]; I->dc[i] = I->pos[S->drop_c[i]]; }
     if (setup_product(I)) goto nomem;
+    I->pad = 2 * I->Dmax;
     ALLOC(I->dsl, nd); ALLOC(I->dkw, nd);
     for (i = 0; i < nd; i++) {
         I->dsl[i] = -S->drop_R0[i] / S->drop_k[i];
         I->dkw[i] = I->omk * S->drop_k[i];
     }
     ALLOC(I->band, (size_t)(b + 1) * (size_t)n);
-    ALLOC(I->q, n); ALLOC(I->qn, n);
-    ALLOCP(I->Up); ALLOCP(I->Uc); ALLOCP(I->Un); ALLOCP(I->Ux);
-    ALLOCP(I->Wp); ALLOCP(I->Wc); ALLOCP(I->Wn); ALLOCP(I->Wx);
-    ALLOC(I->R, n); ALLOC(I->Rn, n); ALLOC(I->Rx, n);
-    ALLOC(I->qs, n); ALLOC(I->Ups, n); ALLOC(I->Wps, n); ALLOC(I->slack_s, nd);
-    ALLOC(I->xa, n); ALLOC(I->xb, n); ALLOC(I->vbuf, n); ALLOC(I->abuf, n);
-    ALLOC(I->slack, nd); ALLOC(I->set_cur, nd); ALLOC(I->set_new, nd);
+    ALLOC(I->gl, n);
+    for (i = 0; i < n; i++) I->gl[I->pos[i]] = S->g[i];
+    ALLOCV(I->q); ALLOCV(I->qn);
+    ALLOCV(I->Up); ALLOCV(I->Uc); ALLOCV(I->Un); ALLOCV(I->Ux);
+    ALLOCV(I->Wp); ALLOCV(I->Wc); ALLOCV(I->Wn); ALLOCV(I->Wx);
+    ALLOCV(I->qs); ALLOCV(I->Ups); ALLOCV(I->Wps); ALLOCV(I->Ucs); ALLOCV(I->Wcs);
+    ALLOCV(I->E); ALLOCV(I->Rx); ALLOCV(I->xa); ALLOCV(I->xb);
+    ALLOC(I->nat, n);
+    ALLOC(I->slack, nd); ALLOC(I->slack_s, nd); ALLOC(I->set_cur, nd); ALLOC(I->set_new, nd);
     ALLOC(I->ld_d, 2 * (size_t)p->n_loads); ALLOC(I->ld_w, 2 * (size_t)p->n_loads);
     ALLOC(I->patch, 2 * (size_t)p->n_loads + 2 * (size_t)nd + 4);
     for (i = 0; i < NSLOT; i++) {
         ALLOC(I->slot[i].set, nd);
-        ALLOC(I->slot[i].y, n);
+        ALLOCV(I->slot[i].y);
         if (cat_tw_alloc(&I->slot[i].fac, n, b, &I->alloc)) goto nomem;
     }
 #undef ALLOC
-#undef ALLOCP
+#undef ALLOCV
     rc = slot_build(I, &I->slot[0], I->cr.a0, I->cr.a1, NULL, 0);
     if (rc) {
         cat_fmt_err(err, errlen, "S_lin(h): %s", I->err);
@@ -1204,6 +1454,7 @@ int cat_integrator_new_with(const cat_system *S, const cat_params *p, const cat_
         return rc;
     }
     I->slot[0].used = ~0ull;
+    if (build_records(I)) goto nomem;
     if (fast_setup(I)) goto nomem;
     cat_reset(I, 0.0);
     *out = I;
@@ -1221,8 +1472,8 @@ void cat_reset(cat_integrator *I, double t0)
     const size_t nb = (size_t)I->n * sizeof(double);
     memset(I->q, 0, nb);
     memset(I->Up, 0, nb); memset(I->Wp, 0, nb);
+    memset(I->Uc, 0, nb); memset(I->Wc, 0, nb);
     I->tag_static = 1;
-    rederive(I);
     I->t = t0;
     I->nslack = 0;
     I->last_iter = 0;
@@ -1232,7 +1483,6 @@ void cat_reset(cat_integrator *I, double t0)
 
 int cat_static(cat_integrator *I, const double *F, const double *x)
 {
-    const int n = I->n;
     int rc, it = 0, ns = 0;
     factor_slot *lin;
     nm_coef c;
@@ -1241,19 +1491,18 @@ int cat_static(cat_integrator *I, const double *F, const double *x)
     I->err[0] = '\0';
     if ((rc = set_loads(I, F, x)) != 0) return rc;
     memset(&c, 0, sizeof c);                 /* a0 = a1 = 0: K (+ c g g^T) */
-    memset(I->Rx, 0, (size_t)n * sizeof(double));
+    memset(I->Rx, 0, (size_t)I->n * sizeof(double));
     patch_loads(I, F, I->Rx);
-    I->npatch = 0;                           /* Rx is scratch: keep the loads in it */
+    I->npatch = 0;
     lin = get_factor(I, 0.0, 0.0, NULL, 0, &rc);
     if (!lin) return rc;
     rc = iterate_mk(I, &c, lin, I->Rx, &xs, &sg, &y, &it, &ns);   /* static: always MK (spec) */
     if (rc) return rc;
-    if (end_pass(I, xs, sg, y, NULL, I->Uc, I->Wc))
+    if (update_history(I, xs, sg, y, NULL, I->Uc, I->Wc))
         return seterr(I, CAT_ERR_NONFINITE, "static solution is not finite");
     tmp = I->q; I->q = I->qn; I->qn = tmp;
     tmp = I->Uc; I->Uc = I->Un; I->Un = tmp;
     tmp = I->Wc; I->Wc = I->Wn; I->Wn = tmp;
-    tmp = I->R; I->R = I->Rn; I->Rn = tmp;
     I->tag_static = 1;
     I->nslack = ns;
     if (ns) memcpy(I->slack, I->set_cur, (size_t)ns * sizeof *I->slack);
@@ -1262,10 +1511,26 @@ int cat_static(cat_integrator *I, const double *F, const double *x)
     return CAT_OK;
 }
 
+static void state_copy(cat_integrator *I, int save)
+{
+    if (save) {
+        vec_copy(I, I->qs, I->q); vec_copy(I, I->Ups, I->Up); vec_copy(I, I->Wps, I->Wp);
+        vec_copy(I, I->Ucs, I->Uc); vec_copy(I, I->Wcs, I->Wc);
+        I->tag_static_s = I->tag_static;
+        I->tag_s = I->tag;
+        if (I->nslack) memcpy(I->slack_s, I->slack, (size_t)I->nslack * sizeof *I->slack);
+    } else {
+        vec_copy(I, I->q, I->qs); vec_copy(I, I->Up, I->Ups); vec_copy(I, I->Wp, I->Wps);
+        vec_copy(I, I->Uc, I->Ucs); vec_copy(I, I->Wc, I->Wcs);
+        I->tag_static = I->tag_static_s;
+        I->tag = I->tag_s;
+        if (I->nslack) memcpy(I->slack, I->slack_s, (size_t)I->nslack * sizeof *I->slack);
+    }
+}
+
 int cat_step(cat_integrator *I, double dt, const double *F, const double *x)
 {
     const double h = I->p.h;
-    const size_t nb = (size_t)I->n * sizeof(double);
     double ratio, rest, t_save;
     long long n_full, k, nsub, sum_it = 0;
     int rc, worst = 0, extra, ns_save;
@@ -1287,13 +1552,7 @@ int cat_step(cat_integrator *I, double dt, const double *F, const double *x)
 
     t_save = I->t;
     ns_save = I->nslack;
-    if (nsub > 1) {
-        /* rollback copy: a failure after a successful sub-step must restore the call's start */
-        memcpy(I->qs, I->q, nb); memcpy(I->Ups, I->Up, nb); memcpy(I->Wps, I->Wp, nb);
-        I->tag_static_s = I->tag_static;
-        I->tag_s = I->tag;
-        if (ns_save) memcpy(I->slack_s, I->slack, (size_t)ns_save * sizeof *I->slack);
-    }
+    if (nsub > 1) state_copy(I, 1);       /* a failure after a good sub-step restores this */
     for (k = 0; k < nsub; k++) {
         int it = 0;
         factor_slot *lin;
@@ -1313,15 +1572,9 @@ int cat_step(cat_integrator *I, double dt, const double *F, const double *x)
     I->total_sub += nsub;
     return CAT_OK;
 fail:
-    if (k > 0) {
-        memcpy(I->q, I->qs, nb); memcpy(I->Up, I->Ups, nb); memcpy(I->Wp, I->Wps, nb);
-        I->tag_static = I->tag_static_s;
-        I->tag = I->tag_s;
-        if (ns_save) memcpy(I->slack, I->slack_s, (size_t)ns_save * sizeof *I->slack);
-        rederive(I);
-    }
-    I->t = t_save;
     I->nslack = ns_save;
+    if (k > 0) state_copy(I, 0);
+    I->t = t_save;
     {
         /* prefix the message with where it happened */
         char tmp[sizeof I->err - 96];
@@ -1343,9 +1596,11 @@ int cat_wire_displacement(cat_integrator *I, double x, double F, double *z, doub
     for (k = 0; k < 2; k++) {
         const int d = S->wire_dof[e + k];
         const double wgt = k ? t : 1.0 - t;
+        int j;
         if (d < 0) continue;
-        zz += wgt * I->q[d];
-        if (!I->tag_static) vv += wgt * (I->tag.a1 * I->q[d] - I->Wp[d]);
+        j = I->pos[d];
+        zz += wgt * I->q[j];
+        if (!I->tag_static) vv += wgt * (I->tag.a1 * I->q[j] - I->Wp[j]);
     }
     if (S->contact_T > 0.0) {
         /* as CatenarySystem.local_compliance: a b / (T (a + b)) */
@@ -1363,7 +1618,7 @@ void cat_support_uplifts(const cat_integrator *I, double *out)
 {
     const cat_system *S = I->sys;
     int i;
-    for (i = 0; i < S->n_sup; i++) out[i] = S->sup_dc[i] >= 0 ? I->q[S->sup_dc[i]] : 0.0;
+    for (i = 0; i < S->n_sup; i++) out[i] = S->sup_dc[i] >= 0 ? I->q[I->pos[S->sup_dc[i]]] : 0.0;
 }
 
 int cat_n_slack(const cat_integrator *I) { return I->nslack; }
@@ -1386,27 +1641,37 @@ long long cat_n_factorisations(const cat_integrator *I) { return I->n_fact; }
 long long cat_n_fallbacks(const cat_integrator *I) { return I->n_fallback; }
 int cat_fast_path(const cat_integrator *I) { return I->fast; }
 double cat_time(const cat_integrator *I) { return I->t; }
-const double *cat_q(const cat_integrator *I) { return I->q; }
-const double *cat_v(cat_integrator *I) { velocity_acceleration(I, I->vbuf, NULL); return I->vbuf; }
-const double *cat_a(cat_integrator *I) { velocity_acceleration(I, NULL, I->abuf); return I->abuf; }
+
+static const double *natural(cat_integrator *I, const double *layout)
+{
+    int i;
+    for (i = 0; i < I->n; i++) I->nat[i] = layout[I->pos[i]];
+    return I->nat;
+}
+
+const double *cat_q(cat_integrator *I) { return natural(I, I->q); }
+const double *cat_v(cat_integrator *I) { velocity_acceleration(I, I->xb, NULL); return natural(I, I->xb); }
+const double *cat_a(cat_integrator *I) { velocity_acceleration(I, NULL, I->xb); return natural(I, I->xb); }
 
 /* ---- state serialisation ---------------------------------------------------------- *
  * Layout (native byte order; a state is only meaningful for the same build and system):
- *   u32 magic 'CATS', u32 layout version 2, i32 n, i32 n_droppers, i32 bandwidth,
+ *   u32 magic 'CATS', u32 layout version 3, i32 n, i32 n_droppers, i32 bandwidth,
  *   i32 law, i32 algorithm, i32 n_slack, i32 tag_static, i32 0,
  *   f64 h, kappa, beta, gamma (identity of the trajectory: restore refuses a mismatch),
  *   f64 t, f64 h of the step that produced q,
  *   i64 last_iter, i64 total_iter, i64 total_substeps,
  *   i32 slack[n_droppers] (first n_slack used, rest 0),
- *   f64 q[n], u_prev[n], w_prev[n]   (the kernel's own state representation: v and a
- *   follow from them, and the next step's history is recomputed bit for bit).
+ *   f64 q[n], u_prev[n], w_prev[n], u_cur[n], w_cur[n]   (natural order; the kernel's own
+ *   state representation, see the header comment: v and a follow from q and the "prev"
+ *   history, the next step uses the "cur" one).
  * The factor cache is not saved: its contents never change results. */
 #define STATE_MAGIC 0x53544143u   /* "CATS" little-endian */
-#define STATE_VERSION 2u
+#define STATE_VERSION 3u
+#define STATE_VECS 5
 
 size_t cat_system_state_size(const cat_system *S)
 {
-    return 2 * 4 + 8 * 4 + 6 * 8 + 3 * 8 + (size_t)S->n_drop * 4 + 3 * (size_t)S->n * 8;
+    return 2 * 4 + 8 * 4 + 6 * 8 + 3 * 8 + (size_t)S->n_drop * 4 + STATE_VECS * (size_t)S->n * 8;
 }
 
 size_t cat_state_size(const cat_integrator *I) { return cat_system_state_size(I->sys); }
@@ -1417,11 +1682,12 @@ static const unsigned char *get(const unsigned char *p, void *dst, size_t n) { m
 int cat_state_save(const cat_integrator *I, void *buf, size_t len)
 {
     unsigned char *p = buf;
+    const double *vecs[STATE_VECS];
     uint32_t u;
     int32_t hd[8];
     double dd[6];
     int64_t ll[3];
-    int i;
+    int i, k;
     if (!buf || len < cat_state_size(I)) return CAT_ERR_ARG;
     u = STATE_MAGIC; p = put(p, &u, 4);
     u = STATE_VERSION; p = put(p, &u, 4);
@@ -1437,20 +1703,21 @@ int cat_state_save(const cat_integrator *I, void *buf, size_t len)
         int32_t s = i < I->nslack ? I->slack[i] : 0;
         p = put(p, &s, 4);
     }
-    p = put(p, I->q, (size_t)I->n * 8);
-    p = put(p, I->Up, (size_t)I->n * 8);
-    put(p, I->Wp, (size_t)I->n * 8);
+    vecs[0] = I->q; vecs[1] = I->Up; vecs[2] = I->Wp; vecs[3] = I->Uc; vecs[4] = I->Wc;
+    for (k = 0; k < STATE_VECS; k++)
+        for (i = 0; i < I->n; i++) p = put(p, &vecs[k][I->pos[i]], 8);
     return CAT_OK;
 }
 
 int cat_state_restore(cat_integrator *I, const void *buf, size_t len)
 {
     const unsigned char *p = buf, *ps;
+    double *vecs[STATE_VECS];
     uint32_t magic, ver;
     int32_t hd[8], prev = -1, s;
     double dd[6];
     int64_t ll[3];
-    int i;
+    int i, k;
     I->err[0] = '\0';
     if (!buf || len != cat_state_size(I))
         return seterr(I, CAT_ERR_STATE, "state buffer has %lu bytes, expected %lu",
@@ -1481,9 +1748,8 @@ int cat_state_restore(cat_integrator *I, const void *buf, size_t len)
         p = get(p, &s, 4);
         if (i < I->nslack) I->slack[i] = s;
     }
-    p = get(p, I->q, (size_t)I->n * 8);
-    p = get(p, I->Up, (size_t)I->n * 8);
-    get(p, I->Wp, (size_t)I->n * 8);
-    rederive(I);
+    vecs[0] = I->q; vecs[1] = I->Up; vecs[2] = I->Wp; vecs[3] = I->Uc; vecs[4] = I->Wc;
+    for (k = 0; k < STATE_VECS; k++)
+        for (i = 0; i < I->n; i++) p = get(p, &vecs[k][I->pos[i]], 8);
     return CAT_OK;
 }

@@ -131,9 +131,9 @@ long long cat_n_factorisations(const cat_integrator *integ);
 int cat_fast_path(const cat_integrator *integ);
 long long cat_n_fallbacks(const cat_integrator *integ);
 double cat_time(const cat_integrator *integ);
-/* Read-only views of the state vectors (length n_dof).  v and a are formed on demand into
- * internal buffers (valid until the next call on the integrator). */
-const double *cat_q(const cat_integrator *integ);
+/* The state vectors (length n_dof, natural DOF order), formed on demand into an internal
+ * buffer that the next call on the integrator may overwrite. */
+const double *cat_q(cat_integrator *integ);
 const double *cat_v(cat_integrator *integ);
 const double *cat_a(cat_integrator *integ);
 
