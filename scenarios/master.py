@@ -25,6 +25,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ctypes import byref, c_bool, c_double, c_int32, c_uint32, c_void_p
+
 import numpy as np
 from fmpy import extract, read_model_description
 
@@ -46,6 +48,9 @@ class FmuInstance:
         self.log: list[str] = []
         self._cb = None
         self._slave = None
+        self.step_time = 0.0          # wall time spent inside doStep
+        self._state = c_void_p()      # reusable FMU state slot (FMI: overwritten in place)
+        self._b1, self._b2, self._b3, self._d1 = c_bool(), c_bool(), c_bool(), c_double()
         common = dict(unzipDirectory=self.unzipdir, modelIdentifier=self.md.coSimulation.modelIdentifier,
                       instanceName=instance_name)
         if self.version == 2:
@@ -132,6 +137,51 @@ class FmuInstance:
         fn = s.getReal if self.version == 2 else s.getFloat64
         return self._call("get outputs", lambda: fn(vrs), t)
 
+    # -- the per-step fast path: raw FMI calls on preallocated buffers ---------------------
+    def _check(self, status: int, what: str, t):
+        if status > 1:
+            self._call(what, lambda: (_ for _ in ()).throw(
+                RuntimeError(f"{what} returned status {status} "
+                             f"({['OK', 'Warning', 'Discard', 'Error', 'Fatal'][min(status, 4)]})")), t)
+
+    def real_port(self, names, integer: bool = False) -> "RealPort":
+        return RealPort(self, self.vr(names), integer)
+
+    def fast_step(self, t: float, H: float, rollback_possible: bool):
+        """doStep without fmpy's per-call wrapping (its cost is the master's, not the FMU's)."""
+        s = self._slave
+        t_in = time.perf_counter()
+        if self.version == 2:
+            st = s._functions["fmi2DoStep"](s.component, t, H, 0 if rollback_possible else 1)
+        else:
+            st = s._functions["fmi3DoStep"](s.component, t, H, 0 if rollback_possible else 1,
+                                            byref(self._b1), byref(self._b2), byref(self._b3), byref(self._d1))
+        self.step_time += time.perf_counter() - t_in
+        if st > 1:
+            self._check(st, "doStep", t)
+
+    def save_state(self, t):
+        """Save the FMU state into this instance's one reusable state slot."""
+        s = self._slave
+        fn = s._functions["fmi2GetFMUstate" if self.version == 2 else "fmi3GetFMUState"]
+        st = fn(s.component, byref(self._state))
+        if st > 1:
+            self._check(st, "getFMUstate", t)
+
+    def restore_state(self, t):
+        s = self._slave
+        fn = s._functions["fmi2SetFMUstate" if self.version == 2 else "fmi3SetFMUState"]
+        st = fn(s.component, self._state)
+        if st > 1:
+            self._check(st, "setFMUstate", t)
+
+    def release_state(self):
+        if self._state.value is not None and self._slave is not None:
+            s = self._slave
+            fn = s._functions["fmi2FreeFMUstate" if self.version == 2 else "fmi3FreeFMUState"]
+            fn(s.component, byref(self._state))
+            self._state = c_void_p()
+
     # -- life cycle ------------------------------------------------------------------------
     def enter_initialization(self, t0: float):
         s = self._slave
@@ -176,6 +226,38 @@ class FmuInstance:
                 pass
 
 
+class RealPort:
+    """A fixed list of Real/Float64 (or Integer/Int32) variables read or written in one raw
+    FMI call on preallocated buffers."""
+
+    def __init__(self, inst: FmuInstance, vrs, integer: bool = False):
+        self.inst = inst
+        self.n = len(vrs)
+        self.vr = (c_uint32 * self.n)(*vrs)
+        self.buf = ((c_int32 if integer else c_double) * self.n)()
+        s = inst._slave
+        if inst.version == 2:
+            kind = "Integer" if integer else "Real"
+            self._get, self._set = s._functions[f"fmi2Get{kind}"], s._functions[f"fmi2Set{kind}"]
+            self._args = (s.component, self.vr, self.n, self.buf)
+        else:
+            kind = "Int32" if integer else "Float64"
+            self._get, self._set = s._functions[f"fmi3Get{kind}"], s._functions[f"fmi3Set{kind}"]
+            self._args = (s.component, self.vr, self.n, self.buf, self.n)
+
+    def get(self, t=None):
+        st = self._get(*self._args)
+        if st > 1:
+            self.inst._check(st, "get outputs", t)
+        return self.buf
+
+    def set(self, values, t=None):
+        self.buf[:] = values
+        st = self._set(*self._args)
+        if st > 1:
+            self.inst._check(st, "set inputs", t)
+
+
 @dataclass
 class CosimResult:
     t: np.ndarray
@@ -188,7 +270,7 @@ class CosimResult:
     coupling_iterations: np.ndarray
     catenary_iterations: np.ndarray
     wall_time: float
-    fmu_time: float          # wall time spent inside FMU calls that step (doStep)
+    fmu_time: float          # wall time spent inside the FMUs' doStep (the rest is the master's)
     coupling: str
     communication_step: float
     extra: dict = field(default_factory=dict)
@@ -264,36 +346,39 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         lo, hi = section if section is not None else (-np.inf, np.inf)
         n_sup = len(support_x) if support_x is not None else 0
 
-        vr_F = cat.vr([f"F_contact_{J + 1}" for J in range(P)])
-        vr_x = cat.vr([f"x_{J + 1}" for J in range(P)])
-        vr_zw = cat.vr([f"z_wire_{J + 1}" for J in range(P)] + [f"v_wire_{J + 1}" for J in range(P)])
-        vr_up = cat.vr([f"uplift_support_{K + 1}" for K in range(n_sup)])
-        vr_it = cat.vr(["iterations"])
-        pvr_in = [pi.vr(["z_wire", "v_wire"]) for pi in pans]
-        pvr_out = [pi.vr(["F_contact", "z_head"]) for pi in pans]
-        pvr_x = [pi.vr(["x"]) for pi in pans]
         for pi, p in zip(pans, pantographs):
             pi.set({"speed": p.speed})
+        # raw, preallocated ports: the per-step exchange costs a few µs, not fmpy's wrapping
+        cat_in = cat.real_port([f"F_contact_{J + 1}" for J in range(P)] + [f"x_{J + 1}" for J in range(P)])
+        cat_out = cat.real_port([f"z_wire_{J + 1}" for J in range(P)] + [f"v_wire_{J + 1}" for J in range(P)]
+                                + [f"uplift_support_{K + 1}" for K in range(n_sup)])
+        cat_iters = cat.real_port(["iterations"], integer=True)
+        pan_in = [pi.real_port(["z_wire", "v_wire"]) for pi in pans]
+        pan_out = [pi.real_port(["F_contact", "z_head", "x"]) for pi in pans]
+        x_top = float(np.nextafter(hi, lo))
+        rng = range(P)
 
         def on_section(xs):
-            return (xs >= lo) & (xs < hi)
+            return [lo <= x < hi for x in xs]
 
         def set_cat_inputs(F, xs, t):
-            on = on_section(xs)
-            cat.set_real(vr_F + vr_x, list(np.where(on, F, 0.0)) + list(np.clip(xs, lo, np.nextafter(hi, lo))), t)
+            cat_in.set([F[J] if lo <= xs[J] < hi else 0.0 for J in rng]
+                       + [min(max(x, lo), x_top) for x in xs], t)
 
         def wire(t):
-            v = cat.get_real(vr_zw, t)
-            return np.array(v[:P]), np.array(v[P:])
+            b = cat_out.get(t)
+            return b[:P], b[P:2 * P]
 
         def set_pan_inputs(z, v, xs, t):
-            on = on_section(xs)
-            for J, pi in enumerate(pans):
-                pi.set_real(pvr_in[J], [z[J] if on[J] else 0.0, v[J] if on[J] else 0.0], t)
+            for J in rng:
+                if lo <= xs[J] < hi:
+                    pan_in[J].set((z[J], v[J]), t)
+                else:
+                    pan_in[J].set((0.0, 0.0), t)
 
         def pan_outputs(t):
-            out = np.array([pi.get_real(pvr_out[J], t) for J, pi in enumerate(pans)])
-            return out[:, 0], out[:, 1]
+            out = [pan_out[J].get(t) for J in rng]
+            return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
         speeds = np.array([p.speed for p in pantographs], float)
         if positions == "scenario":
@@ -304,7 +389,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                 return _positions(pantographs, t1)
         else:
             def xs_at(n, t):
-                return np.array([pi.get_real(pvr_x[J], t)[0] for J, pi in enumerate(pans)])
+                return np.array([pan_out[J].get(t)[2] for J in rng])
 
             def xs_next(x_now, t1):      # the pantograph FMU's own update: x += speed * step
                 return x_now + speeds * step_box[0]
@@ -334,97 +419,108 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         out_F = np.full((P, nt), np.nan)
         out_zh = np.zeros((P, nt)); out_zw = np.full((P, nt), np.nan); out_x = np.zeros((P, nt))
         uplift = np.zeros((n_sup, nt)); c_it = np.zeros(nt, int); cat_it = np.zeros(nt, int)
-        fmu_time = 0.0
 
         def record(n, t, xs):
-            z, _ = wire(t)
+            b = cat_out.get(t)
             F_o, zh = pan_outputs(t)
-            on = on_section(xs)
-            out_x[:, n] = xs
-            out_F[:, n] = np.where(on, F_o, np.nan)
-            out_zh[:, n] = zh
-            out_zw[:, n] = np.where(on, z, np.nan)
+            for J in rng:
+                on = lo <= xs[J] < hi
+                out_x[J, n] = xs[J]
+                out_F[J, n] = F_o[J] if on else np.nan
+                out_zh[J, n] = zh[J]
+                out_zw[J, n] = b[J] if on else np.nan
             if n_sup:
-                uplift[:, n] = cat.get_real(vr_up, t)
-            cat_it[n] = int(cat.get_integer(vr_it, t)[0]) if n else 0
+                uplift[:, n] = b[2 * P:]
+            cat_it[n] = cat_iters.get(t)[0] if n else 0
             return F_o
 
         F_now = record(0, 0.0, xs0)
         x_prev = xs0
-        jac = None                      # interface Jacobian dR/dF for the iterative scheme
+        jinv = None                     # inverse interface Jacobian (dR/dF)⁻¹, iterative scheme
+        F_prev = F_now
         for n in range(1, nt):
             t0 = t_of(n - 1)
             t1 = t_of(n)
             Hn = step_box[0] = H if time_grid == "float" else t1 - t0
             x0s = x_prev
             x1s = xs_next(x0s, t1)
-            ts = time.perf_counter()
             if coupling == "jacobi":
                 z, v = wire(t0)
                 set_cat_inputs(F_now, x0s, t0)
                 set_pan_inputs(z, v, x0s, t0)
-                cat.do_step(t0, Hn)
+                cat.fast_step(t0, Hn, False)
                 for pi in pans:
-                    pi.do_step(t0, Hn)
+                    pi.fast_step(t0, Hn, False)
                 iters = 1
             elif coupling == "gauss-seidel":
                 z, v = wire(t0)
                 set_pan_inputs(z, v, x0s, t0)
                 for pi in pans:
-                    pi.do_step(t0, Hn)
+                    pi.fast_step(t0, Hn, False)
                 F_new, _ = pan_outputs(t1)
                 set_cat_inputs(F_new, x1s, t0)
-                cat.do_step(t0, Hn)
+                cat.fast_step(t0, Hn, False)
                 iters = 1
             else:
-                states = [inst.get_state(t0) for inst in instances]
-                on = on_section(x1s)
+                for inst in instances:
+                    inst.save_state(t0)
+                on = np.array(on_section(x1s))
+                fresh = [True]
 
                 def G(Fg):
                     """One coupled step from the saved states with contact forces Fg."""
-                    for inst, s in zip(instances, states):
-                        inst.set_state(s, t0)
+                    if not fresh[0]:
+                        for inst in instances:
+                            inst.restore_state(t0)
+                    fresh[0] = False
                     set_cat_inputs(Fg, x1s, t0)
-                    cat.do_step(t0, Hn)
+                    cat.fast_step(t0, Hn, True)
                     z, v = wire(t1)
                     set_pan_inputs(z, v, x1s, t0)
                     for pi in pans:
-                        pi.do_step(t0, Hn)
+                        pi.fast_step(t0, Hn, True)
                     return np.where(on, pan_outputs(t1)[0], 0.0)
 
-                Fg = np.where(on, F_now, 0.0)
+                # first guess: the forces extrapolated linearly from the last two steps
+                Fg = np.where(on, 2.0 * F_now - F_prev, 0.0)
                 R = G(Fg) - Fg
                 iters = 1
+                fd_done = False
                 while np.max(np.abs(R), initial=0.0) > tolerance:
                     if iters >= max_iterations:
                         raise CosimError(f"iterative coupling did not converge at t = {t1:.6g} s: "
                                          f"|F_out − F| = {np.max(np.abs(R)):.3g} N after {iters} iterations")
-                    if jac is None or iters > 4:
-                        # finite-difference interface Jacobian (re-estimated when Broyden stalls)
+                    if jinv is None or (iters > 3 and not fd_done):
+                        # finite-difference interface Jacobian (again when Broyden stalls)
                         jac = -np.eye(P)
                         for J in np.flatnonzero(on):
                             d = 1e-3 * max(1.0, abs(Fg[J]))
                             e = np.zeros(P); e[J] = d
                             jac[:, J] = (G(Fg + e) - (Fg + e) - R) / d
                             iters += 1
-                    step = -np.linalg.solve(jac, R)
+                        jinv = np.linalg.inv(jac)
+                        fd_done = True
+                    step = -(jinv @ R)
                     F_try = Fg + step
                     R_try = G(F_try) - F_try
                     iters += 1
                     dR = R_try - R
-                    jac = jac + np.outer(dR - jac @ step, step) / max(float(step @ step), 1e-300)
+                    # "good" Broyden update of the inverse Jacobian (Sherman–Morrison form)
+                    u = jinv @ dR
+                    den = float(step @ u)
+                    if abs(den) > 1e-300:
+                        jinv = jinv + np.outer(step - u, step @ jinv) / den
                     Fg, R = F_try, R_try
-                for s, inst in zip(states, instances):
-                    inst.free_state(s)
-            fmu_time += time.perf_counter() - ts
             c_it[n] = iters
             x_prev = xs_at(n, t1)
-            F_now = record(n, t1, x_prev)
+            F_prev, F_now = F_now, record(n, t1, x_prev)
             if progress is not None and n % 100 == 0:
                 progress(t1, t_end, time.perf_counter() - wall0)
         for inst in instances:
+            inst.release_state()
             inst._call("terminate", inst._slave.terminate)
         wall = time.perf_counter() - wall0
+        fmu_time = sum(inst.step_time for inst in instances)
         return CosimResult(t=np.array([t_of(n) for n in range(nt)]), x=out_x, force=out_F, z_head=out_zh, z_wire=out_zw,
                            uplift=uplift, support_x=np.asarray(support_x if support_x is not None else []),
                            coupling_iterations=c_it, catenary_iterations=cat_it, wall_time=wall,
@@ -433,6 +529,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         for inst in instances:
             if inst._slave is not None:
                 try:
+                    inst.release_state()
                     inst._slave.freeInstance()
                 except Exception:
                     pass
