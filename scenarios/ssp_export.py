@@ -35,7 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = ["SspComponent", "SspSystem", "OSP_NAMESPACE", "scenario_system", "write_ssp", "validate_ssp",
-           "read_parameter_sets", "build_container_fmu", "export_ssp", "add_parser", "component_names"]
+           "read_parameter_sets", "build_container_fmu", "export_ssp", "off_wire_warnings", "add_parser",
+           "component_names", "scenario_t_end"]
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_ANNOTATION = "com.opensimulationplatform"
@@ -434,23 +435,50 @@ def build_container_fmu(ssp: str | Path, out: str | Path, outputs: list[tuple[st
 
 # ============================================================================ scenario export / CLI
 
+def off_wire_warnings(sc, system, t_end: float, step: float) -> list[str]:
+    """Pantographs whose position leaves the contact wire while a step is taken (at the
+    start of the first to the last step).  The catenary FMU refuses such a position
+    (exitInitializationMode fails, doStep discards): a master has to hold the pantograph
+    off the catenary there (F_contact_J = 0, x_J on the wire, z_wire = v_wire = 0), which
+    plain SSP connections cannot express."""
+    lo, hi = float(system.wire_x[0]), float(system.wire_x[-1])
+    out = []
+    for name, p in zip(component_names(sc), sc.pantographs):
+        first, last = p.start_position, p.start_position + sc.run.speed * (t_end - step)
+        if first < lo or last > hi:
+            out.append(f"pantograph {name!r} runs from x = {first:g} m to {last:g} m, outside the contact wire "
+                       f"[{lo:g}, {hi:g}] m: libcosim and other SSP importers will fail there "
+                       f"(docs/using-the-fmus.md, limits)")
+    return out
+
+
 def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = None,
-               communication_step: float | None = None, fmus: tuple[Path, Path] | None = None) -> Path:
-    """The scenario's system as an SSP package at `out` (FMUs built/cached on first use)."""
+               communication_step: float | None = None, fmus: tuple[Path, Path] | None = None,
+               warn=None) -> Path:
+    """The scenario's system as an SSP package at `out` (FMUs built/cached on first use).
+    warn(message) is called for every pantograph that leaves the wire during the default
+    experiment (default: warnings.warn)."""
+    import warnings
+    from catenary_model.discretise import discretise
+    system = discretise(sc.catenary)
     if fmus is None:
-        from catenary_model.discretise import discretise
         from catenary_model.export import cached_fmus
         from .runner import solver_options
-        fmus = cached_fmus(discretise(sc.catenary), solver_options(sc), fmi_version)
+        fmus = cached_fmus(system, solver_options(sc), fmi_version)
     cat, pan = fmus
-    return write_ssp(scenario_system(sc, cat, pan, t_end, communication_step), out)
+    ssp_system = scenario_system(sc, cat, pan, t_end, communication_step)
+    for message in off_wire_warnings(sc, system, ssp_system.stop_time, ssp_system.step_size):
+        (warn or (lambda m: warnings.warn(m, stacklevel=3)))(message)
+    return write_ssp(ssp_system, out)
 
 
 def _export(args) -> int:
+    import sys
     from .cli import _scenario_path
     from .scenario import load_scenario
     sc = load_scenario(_scenario_path(args.scenario))
-    out = export_ssp(sc, args.output, args.fmi, args.t_end, args.communication_step)
+    out = export_ssp(sc, args.output, args.fmi, args.t_end, args.communication_step,
+                     warn=lambda m: print(f"warning: {m}", file=sys.stderr))
     print(out)
     return 0
 

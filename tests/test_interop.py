@@ -223,7 +223,9 @@ def test_ssp_says_what_the_scenario_says(ssp2, sc, fmus, t_end):
 
 def test_ssp_of_two_pantographs_wires_each_to_its_port(tmp_path, fmus):
     sc2 = load_scenario(SCEN / "en50318_300_dual.toml")
-    out = export_ssp(sc2, tmp_path / "dual.ssp", 2, t_end=1.0, fmus=fmus[2])
+    with pytest.warns(UserWarning, match=r"'trailing' runs from x = -200 m .* outside the contact wire") as w:
+        out = export_ssp(sc2, tmp_path / "dual.ssp", 2, t_end=1.0, fmus=fmus[2])
+    assert len(w) == 1                          # the leading one stays on the wire for 1 s
     assert validate_ssp(out) == []
     params = read_parameter_sets(out)
     assert set(params) == {"catenary", "leading", "trailing"}
