@@ -48,8 +48,9 @@ def _check(p, cmd):
 def build(tmp_path_factory):
     """The driver with the product flags; the sanitizer build starts in the background."""
     d = tmp_path_factory.mktemp("catenary_kernel")
-    # -O1 for the sanitizer build: it only has to catch memory/UB errors, and compiles fast
-    asan_cmd = _cmd(d / "driver_asan", CFLAGS[:-1] + ["-O1"] + ASAN)
+    # -O0 for the sanitizer build: it only has to catch memory/UB errors, and instrumented
+    # -O1/-O2 compiles of the kernel's inlined sweeps take several times longer
+    asan_cmd = _cmd(d / "driver_asan", CFLAGS[:-1] + ["-O0"] + ASAN)
     asan = subprocess.Popen(asan_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     cmd = _cmd(d / "driver", CFLAGS)
     _check(subprocess.run(cmd, capture_output=True, text=True), cmd)
@@ -161,6 +162,41 @@ def test_moving_force_matches_python(build, system, system_file, tmp_path, algor
         assert np.max(py[:, -1]) > 0, "history should slacken droppers"
 
 
+@pytest.mark.parametrize("algorithm", ["MK", "MI"])
+@pytest.mark.parametrize("law", ["continuous", "paper"])
+def test_factorising_path_matches_python(build, system, system_file, tmp_path, algorithm, law):
+    """The path used for long steps / large slack sets (a corrected factorisation and a
+    solve per iteration) agrees as well."""
+    driver = build[1]
+    rows = moving_history(t_end=0.2)
+    c, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0.0", "--law", law,
+                        "--algorithm", algorithm, "--factorising")
+    assert "dropper-space off" in err
+    py = run_python(system, rows, kappa=0.0, law=law, algorithm=algorithm)
+    assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9
+    assert np.mean(c[:, -2] == py[:, -2]) >= 0.99
+
+
+@pytest.mark.parametrize("variant", ["bending", "elastic_supports", "no_ea"])
+def test_system_variants_match_python(build, tmp_path, variant):
+    """Bandwidth 4 (contact-wire bending), messenger on springs, no EA rank-1 term."""
+    import dataclasses
+    from catenary_model.design import MessengerSupport
+    base = design(3)
+    d = {"bending": dataclasses.replace(base, contact_wire=Wire(1.35, 20000.0, 0.0, 195.0)),
+         "elastic_supports": dataclasses.replace(base, messenger_support=MessengerSupport(5e5)),
+         "no_ea": dataclasses.replace(base, messenger_ea_coupling=False)}[variant]
+    s = discretise(d)
+    assert s.bandwidth == (4 if variant == "bending" else 2)
+    f = tmp_path / "sys.txt"
+    f.write_text(system_text(s))
+    rows = moving_history(t_end=0.2)
+    for alg in ("MK", "MI"):
+        c, _ = run_driver(build[1], f, rows, tmp_path, "--kappa", "0.01", "--algorithm", alg)
+        py = run_python(s, rows, kappa=0.01, algorithm=alg)
+        assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9, (variant, alg)
+
+
 def test_substeps_and_short_last_step_match_python(build, system, system_file, tmp_path):
     """Communication steps of 3h (multiple) and 2.5h (shorter last sub-step)."""
     driver = build[1]
@@ -187,6 +223,9 @@ def test_restore_is_bit_identical_and_failed_steps_roll_back(build, system_file,
     assert "bit-identical" in err
     n_failed = int(err.split("rollback check: ")[1].split()[0])
     assert n_failed > 0, err      # max_iter = 1 must fail whenever droppers slacken
+    _, err = run_driver(driver, system_file, rows, tmp_path, "--kappa", "0.0", "--check-restore",
+                        "--check-rollback", "--factorising")
+    assert "bit-identical" in err
 
 
 def test_rollback_over_substeps(build, system_file, tmp_path):

@@ -133,7 +133,7 @@ struct cat_integrator {
     unsigned long long clock;
 
     /* dropper space */
-    int fast;
+    int fast, no_fast;
     zcol_t *zc;
     double *zpool, *gpool;
     double *ey;                    /* e_j = b_j^T y */
@@ -1219,7 +1219,7 @@ static int substep(cat_integrator *I, const nm_coef *c, factor_slot *lin, int ir
             I->Ux[i] = c->a0 * I->q[i] + c->a2 * I->xa[i] + c->a3 * I->xb[i];
             I->Wx[i] = c->a1 * I->q[i] + c->a4 * I->xa[i] + c->a5 * I->xb[i];
         }
-    } else if (I->fast || I->omk == 0.0) {
+    } else if ((I->fast || I->omk == 0.0) && !I->no_fast) {
         loads_into_E(I, F);
         rc = regular_sweeps(I);            /* q1 and its history in qn, Un, Wn */
         if (rc == CAT_OK) {
@@ -1639,7 +1639,8 @@ long long cat_total_iterations(const cat_integrator *I) { return I->total_iter; 
 long long cat_total_substeps(const cat_integrator *I) { return I->total_sub; }
 long long cat_n_factorisations(const cat_integrator *I) { return I->n_fact; }
 long long cat_n_fallbacks(const cat_integrator *I) { return I->n_fallback; }
-int cat_fast_path(const cat_integrator *I) { return I->fast; }
+int cat_fast_path(const cat_integrator *I) { return I->fast && !I->no_fast; }
+void cat_use_fast_path(cat_integrator *I, int on) { I->no_fast = !on; }
 double cat_time(const cat_integrator *I) { return I->t; }
 
 static const double *natural(cat_integrator *I, const double *layout)

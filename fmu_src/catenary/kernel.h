@@ -130,6 +130,10 @@ long long cat_total_substeps(const cat_integrator *integ);
 long long cat_n_factorisations(const cat_integrator *integ);
 int cat_fast_path(const cat_integrator *integ);
 long long cat_n_fallbacks(const cat_integrator *integ);
+/* Testing: 0 forces the factorising path (cached corrected factorisations, a solve per
+ * iteration) for every step; 1 restores the dropper-space path if it was set up.  Both
+ * paths give the same iterates to rounding. */
+void cat_use_fast_path(cat_integrator *integ, int on);
 double cat_time(const cat_integrator *integ);
 /* The state vectors (length n_dof, natural DOF order), formed on demand into an internal
  * buffer that the next call on the integrator may overwrite. */

@@ -17,6 +17,7 @@
  * Options (defaults from the system file's `defaults` line):
  *   --kappa K  --law continuous|paper  --algorithm MK|MI  --h H  --beta B  --gamma G
  *   --tol T  --max-iter N  --no-static
+ *   --factorising     force the factorising path for every step (testing)
  *   --repeat R        run the history R times (timing; output from the first run)
  *   --check-restore   after the run, restore the state saved at the middle line, re-run the
  *                     second half and require bit-identical rows (exit 4 otherwise)
@@ -173,7 +174,7 @@ int main(int argc, char **argv)
     FILE *fo;
     unsigned char *mid_state = NULL, *sb1 = NULL, *sb2 = NULL;
     size_t ssz;
-    int mid = 0, n_rollback_fail = 0;
+    int mid = 0, n_rollback_fail = 0, factorising = 0;
 
     if (argc >= 2 && !strcmp(argv[1], "--check-load")) {
         for (i = 2; i < argc; i++) {
@@ -201,6 +202,7 @@ int main(int argc, char **argv)
         const char *o = argv[i];
         const char *val = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(o, "--no-static")) { no_static = 1; continue; }
+        if (!strcmp(o, "--factorising")) { factorising = 1; continue; }
         if (!strcmp(o, "--check-restore")) { check_restore = 1; continue; }
         if (!strcmp(o, "--check-rollback")) { check_rollback = 1; continue; }
         if (!val) return usage();
@@ -234,10 +236,12 @@ int main(int argc, char **argv)
         free(T.v);
         return 2;
     }
+    if (factorising) cat_use_fast_path(I, 0);
     if (check_rollback) {
         cat_params pb = p;
         pb.max_iter = 1;
         if (cat_integrator_new(sys, &pb, &B, err, sizeof err)) { fprintf(stderr, "integrator B: %s\n", err); return 2; }
+        if (factorising) cat_use_fast_path(B, 0);
     }
     R.I = I;
     R.P = p.n_loads;
