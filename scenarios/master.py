@@ -39,11 +39,16 @@ class FmuInstance:
     """One FMU instance behind a version-independent, name-based interface."""
 
     def __init__(self, fmu_path: Path, instance_name: str, unzip_root: Path):
+        base, k = instance_name, 1
+        while instance_name in FmuInstance._by_name:      # unique while alive in this process
+            k += 1
+            instance_name = f"{base}#{k}"
         self.name = instance_name
+        FmuInstance._by_name[instance_name] = self
         self.path = Path(fmu_path)
         self.md = read_model_description(str(self.path))
         self.version = 3 if self.md.fmiVersion.startswith("3") else 2
-        self.unzipdir = extract(str(self.path), unzipdir=str(unzip_root / instance_name))
+        self.unzipdir = extract(str(self.path), unzipdir=str(unzip_root / instance_name.replace("#", "_")))
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.log: list[str] = []
         self._cb = None
@@ -76,9 +81,15 @@ class FmuInstance:
             self._call("instantiate", lambda: self._slave.instantiate(loggingOn=True, logMessage=self._log3))
 
     # -- logging -----------------------------------------------------------------------
+    # fmpy's FMI 2 logger proxy (it formats the variadic message) keeps one callback per
+    # process, so messages are routed to their instance by the instanceName they carry.
+    _by_name: dict = {}
+
     def _log2(self, env, instance, status, category, message):
-        self.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
-                        f"{message.decode(errors='replace') if message else ''}")
+        name = instance.decode(errors="replace") if instance else ""
+        target = FmuInstance._by_name.get(name, self)
+        target.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
+                          f"{message.decode(errors='replace') if message else ''}")
 
     def _log3(self, env, status, category, message):
         self.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
@@ -213,17 +224,19 @@ class FmuInstance:
         self._call("freeFMUstate", lambda: fn(state))
 
     def close(self):
-        """Terminate and free, whatever state the instance is in."""
-        s, self._slave = self._slave, None
+        """Free the instance (and its saved state), whatever state it is in."""
+        s = self._slave
         if s is not None:
             try:
-                s.terminate()
+                self.release_state()
             except Exception:
                 pass
             try:
                 s.freeInstance()
             except Exception:
                 pass
+            self._slave = None
+        FmuInstance._by_name.pop(self.name, None)
 
 
 class RealPort:
@@ -527,11 +540,5 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                            fmu_time=fmu_time, coupling=coupling, communication_step=H)
     finally:
         for inst in instances:
-            if inst._slave is not None:
-                try:
-                    inst.release_state()
-                    inst._slave.freeInstance()
-                except Exception:
-                    pass
-                inst._slave = None
+            inst.close()
         shutil.rmtree(root, ignore_errors=True)
