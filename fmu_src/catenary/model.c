@@ -116,7 +116,8 @@ static Status validate_parameters(ModelInstance *comp, const CatenaryValues *v)
     return StatusOK;
 }
 
-static Status check_positions(ModelInstance *comp, const CatenaryValues *v)
+/* status: what to return (Error at initialization, Discard for a step) */
+static Status check_positions(ModelInstance *comp, const CatenaryValues *v, Status status)
 {
     const CatenaryData *d = data_of(comp);
     double x0, x1;
@@ -124,9 +125,9 @@ static Status check_positions(ModelInstance *comp, const CatenaryValues *v)
     cat_system_wire_range(d->sys, &x0, &x1);
     for (j = 0; j < v->n_pantographs; j++)
         if (!(v->x[j] >= x0 && v->x[j] <= x1)) {
-            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s = %.17g m: outside the contact wire [%.17g, %.17g] m",
+            fmu_log(comp, status, FMU_LOG_BY_STATUS, "%s = %.17g m: outside the contact wire [%.17g, %.17g] m",
                     fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j), v->x[j], x0, x1);
-            return StatusError;
+            return status;
         }
     return StatusOK;
 }
@@ -171,7 +172,7 @@ static Status initial_state(ModelInstance *comp)
     Status status;
     if (d->static_valid && d->integ && same_values(&d->static_for, &d->v)) return StatusOK;
     if ((status = validate_parameters(comp, &d->v)) > StatusWarning) return status;
-    if ((status = check_positions(comp, &d->v)) > StatusWarning) return status;
+    if ((status = check_positions(comp, &d->v, StatusError)) > StatusWarning) return status;
     p = params_of(&d->v);
     if ((status = make_integrator(comp, &p)) > StatusWarning) return status;
     cat_reset(d->integ, comp->start_time);
@@ -392,6 +393,7 @@ Status model_do_step(ModelInstance *comp, double dt)
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "doStep: no initial state (exitInitializationMode failed?)");
         return StatusError;
     }
+    if (check_positions(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
     if (cat_step(d->integ, dt, d->v.F, d->v.x) != CAT_OK) {
         /* the kernel left its state as before the call: the importer may restore/retry */
         fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g, h = %.17g): %s", comp->time, dt,
