@@ -52,16 +52,19 @@ def build(tmp_path_factory):
     # -O1/-O2 compiles of the kernel's inlined sweeps take several times longer
     asan_cmd = _cmd(d / "driver_asan", CFLAGS[:-1] + ["-O0"] + ASAN)
     asan = subprocess.Popen(asan_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    nosimd_cmd = _cmd(d / "driver_nosimd", CFLAGS + ["-DCAT_NO_SIMD"])
+    nosimd = subprocess.Popen(nosimd_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     cmd = _cmd(d / "driver", CFLAGS)
     _check(subprocess.run(cmd, capture_output=True, text=True), cmd)
-    yield d, d / "driver", (asan, asan_cmd)
-    if asan.poll() is None:
-        asan.kill()
+    yield d, d / "driver", (asan, asan_cmd), (nosimd, nosimd_cmd)
+    for proc in (asan, nosimd):
+        if proc.poll() is None:
+            proc.kill()
 
 
 @pytest.fixture(scope="module")
 def asan_driver(build):
-    d, _, (proc, cmd) = build
+    d, _, (proc, cmd), _ = build
     _, err = proc.communicate()
     if proc.returncode != 0 and "asan" in err.lower():
         pytest.skip("sanitizer runtime not available")
@@ -213,6 +216,18 @@ def test_substeps_and_short_last_step_match_python(build, system, system_file, t
             expected += n_full + (dt - n_full * h > 1e-9 * h)
         assert expected > 2 * (len(times) - 1)
         assert f"sub-steps {expected}," in err, err
+
+
+def test_portable_arithmetic_gives_the_same_bits(build, system_file, tmp_path):
+    """simd.h: the SSE2 and the portable two-lane arithmetic must agree bit for bit."""
+    proc, cmd = build[3]
+    _, err = proc.communicate()
+    _check(subprocess.CompletedProcess(cmd, proc.returncode, "", err), cmd)
+    rows = moving_history(t_end=0.1)
+    for opts in (("--kappa", "0.01"), ("--kappa", "0.0", "--algorithm", "MI"), ("--kappa", "0.01", "--factorising")):
+        a, _ = run_driver(build[1], system_file, rows, tmp_path, *opts)
+        b, _ = run_driver(build[0] / "driver_nosimd", system_file, rows, tmp_path, *opts)
+        assert np.array_equal(a, b), opts
 
 
 def test_restore_is_bit_identical_and_failed_steps_roll_back(build, system_file, tmp_path):

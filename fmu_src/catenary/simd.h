@@ -12,7 +12,8 @@
 #endif
 
 /* ---- two-lane arithmetic: SSE2 where available, else a struct (same results) ---- */
-#if defined(__SSE2__) || defined(_M_X64) || (defined(_M_IX86_FP) && _M_IX86_FP >= 2)
+/* CAT_NO_SIMD forces the portable version (tests check that both give the same bits). */
+#if !defined(CAT_NO_SIMD) && (defined(__SSE2__) || defined(_M_X64) || (defined(_M_IX86_FP) && _M_IX86_FP >= 2))
 #include <emmintrin.h>
 typedef __m128d v2d;
 CAT_INLINE v2d v_ld(const double *p) { return _mm_loadu_pd(p); }
