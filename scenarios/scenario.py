@@ -81,7 +81,7 @@ SCHEMA: dict[str, list[tuple]] = {
     "cosim": [("coupling", "str", ("jacobi", "gauss-seidel", "iterative"), "iterative"),
               ("communication_step", "float", (1e-6, 1.0, False, False), 1e-3),
               ("fmi_version", "int", (2, 3, False, False), 2),
-              ("coupling_tolerance", "float", (0.0, 1.0, True, False), 1e-10),
+              ("coupling_tolerance", "float", (0.0, 1.0, True, False), 1e-6),
               ("max_coupling_iterations", "int", (1, 1000, False, False), 20)],
 }
 TABLES = {"scenario", "catenary", "pantographs", "run", "evaluation", "cosim"}
