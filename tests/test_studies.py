@@ -35,9 +35,11 @@ def kappa_study(short):
 
 @pytest.fixture(scope="module")
 def algorithm_study(short):
-    # h = 2 ms and h/10 = 0.2 ms instead of the paper's 1 ms / 0.1 ms: the same relations, 2x cheaper
-    return sa.run_algorithm_study(short, kappas=(0.01, 0.0), laws=("paper",),
-                                  runs=("MI h", "MK h", "MI h/10"), h=2e-3, workers=2)
+    # h = 4 ms and h/10 = 0.4 ms instead of the paper's 1 ms / 0.1 ms (the same relations,
+    # 4x cheaper), and a shorter tail
+    sc = shortened(short, extra_time=0.1)
+    return sa.run_algorithm_study(sc, kappas=(0.01, 0.0), laws=("paper",),
+                                  runs=("MI h", "MK h", "MI h/10"), h=4e-3, workers=2)
 
 
 def test_only_wire_builder_statics(short):
