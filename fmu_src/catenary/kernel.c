@@ -616,7 +616,7 @@ static int update_history(cat_integrator *I, const double *x, double sig, const 
     return chk != 0.0;
 }
 
-/* v and a of the current state (natural order unless layout), from q and its history. */
+/* v and a of the current state (pair layout), from q and the history that produced it. */
 static void velocity_acceleration(const cat_integrator *I, double *v, double *a)
 {
     const int n = I->n;
