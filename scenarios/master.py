@@ -9,8 +9,9 @@ position ``x_J``.  Coupling schemes:
 * ``gauss-seidel``: pantographs first (wire state at t_n), then the catenary with their new
   forces and positions at t_{n+1};
 * ``iterative``: per step, roll both back with get/setFMUstate and iterate on the contact
-  forces, F ↦ Pan(Cat(F)), with a quasi-Newton (Broyden) update of the interface Jacobian
-  (first estimated by finite differences) until |F_out − F| ≤ tolerance.  With H equal to
+  forces, F ↦ Pan(Cat(F)), by secant (quasi-Newton) steps per pantograph — the slope is
+  measured once by a finite difference and then updated from every iterate and carried
+  over from step to step — until |F_out − F| ≤ tolerance.  With H equal to
   the FMUs' internal step this is the monolithic Newmark solution.
 
 A pantograph outside the section gets z_wire = v_wire = 0 (the anchored wire end) and the
@@ -449,7 +450,8 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
 
         F_now = record(0, 0.0, xs0)
         x_prev = xs0
-        jinv = None                     # inverse interface Jacobian (dR/dF)⁻¹, iterative scheme
+        slope = None                    # dR_J/dF_J of the iterative scheme, carried over steps
+        on_slope = None
         F_prev = F_now
         for n in range(1, nt):
             t0 = t_of(n - 1)
@@ -498,31 +500,26 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                 Fg = np.where(on, 2.0 * F_now - F_prev, 0.0)
                 R = G(Fg) - Fg
                 iters = 1
-                fd_done = False
                 while np.max(np.abs(R), initial=0.0) > tolerance:
                     if iters >= max_iterations:
                         raise CosimError(f"iterative coupling did not converge at t = {t1:.6g} s: "
                                          f"|F_out − F| = {np.max(np.abs(R)):.3g} N after {iters} iterations")
-                    if jinv is None or (iters > 3 and not fd_done):
-                        # finite-difference interface Jacobian (again when Broyden stalls)
-                        jac = -np.eye(P)
-                        for J in np.flatnonzero(on):
-                            d = 1e-3 * max(1.0, abs(Fg[J]))
-                            e = np.zeros(P); e[J] = d
-                            jac[:, J] = (G(Fg + e) - (Fg + e) - R) / d
-                            iters += 1
-                        jinv = np.linalg.inv(jac)
-                        fd_done = True
-                    step = -(jinv @ R)
-                    F_try = Fg + step
+                    if slope is None or not np.array_equal(on, on_slope):
+                        # dR_J/dF_J by one finite difference (all pantographs perturbed at once:
+                        # they are far apart, their cross-coupling within a step is negligible)
+                        d = np.where(on, 1e-3 * np.maximum(1.0, np.abs(Fg)), 0.0)
+                        R_d = G(Fg + d) - (Fg + d)
+                        iters += 1
+                        slope = np.where(on, (R_d - R) / np.where(on, d, 1.0), -1.0)
+                        on_slope = on
+                    F_try = Fg - R / slope
                     R_try = G(F_try) - F_try
                     iters += 1
-                    dR = R_try - R
-                    # "good" Broyden update of the inverse Jacobian (Sherman–Morrison form)
-                    u = jinv @ dR
-                    den = float(step @ u)
-                    if abs(den) > 1e-300:
-                        jinv = jinv + np.outer(step - u, step @ jinv) / den
+                    # secant update per pantograph: the slope drifts as the head moves along the
+                    # wire and jumps when a dropper or the contact changes state
+                    dF = F_try - Fg
+                    ok = np.abs(dF) > 1e-12 * np.maximum(1.0, np.abs(Fg))
+                    slope = np.where(ok, (R_try - R) / np.where(ok, dF, 1.0), slope)
                     Fg, R = F_try, R_try
             c_it[n] = iters
             x_prev = xs_at(n, t1)
