@@ -126,7 +126,7 @@ def tables(study: AlgorithmStudy) -> str:
                              d["force_filtered_max_N"], d["force_filtered_rms_N"],
                              d["force_max_N"], d["force_rms_N"]])
         out.append(f"\n**law = {law}: history differences**\n")
-        out.append(markdown_table(["κ [%]", "pair", "uplift max|Δ| [mm]", "uplift RMS [mm]",
-                                   "force (20 Hz) max|Δ| [N]", "force (20 Hz) RMS [N]",
-                                   "raw force max|Δ| [N]", "raw force RMS [N]"], rows))
+        out.append(markdown_table(["κ [%]", "pair", r"uplift max\|Δ\| [mm]", "uplift RMS [mm]",
+                                   r"force (20 Hz) max\|Δ\| [N]", "force (20 Hz) RMS [N]",
+                                   r"raw force max\|Δ\| [N]", "raw force RMS [N]"], rows))
     return "\n".join(out)

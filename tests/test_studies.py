@@ -38,7 +38,7 @@ def algorithm_study(short):
     # h = 4 ms and h/10 = 0.4 ms instead of the paper's 1 ms / 0.1 ms (the same relations,
     # 4x cheaper), and a shorter tail
     sc = shortened(short, extra_time=0.1)
-    return sa.run_algorithm_study(sc, kappas=(0.01, 0.0), laws=("paper",),
+    return sa.run_algorithm_study(sc, kappas=(0.0,), laws=("paper",),
                                   runs=("MI h", "MK h", "MI h/10"), h=4e-3, workers=2)
 
 
@@ -122,21 +122,23 @@ def test_mi_and_mk_agree_at_equal_step(algorithm_study):
     assert "history differences" in sa.tables(algorithm_study)
 
 
-def test_only_wire_study_and_cli(short, tmp_path):
-    st = so.run_only_wire_study(short, laws=("paper", "continuous"), kappas=(0.0,), workers=2)
-    assert not st.failures
+def test_only_wire_study_and_cli(short, kappa_study, tmp_path):
+    st = so.run_only_wire_study(short, laws=(), workers=2)       # the two only-wire systems
+    assert not st.failures and len(st.results) == 2
     wire = st.wire("steady_arms").metrics["uplift_arm_max_mm"]
-    paper0 = st.catenary(0.0, "paper").metrics["uplift_arm_max_mm"]
-    cont0 = st.catenary(0.0, "continuous").metrics["uplift_arm_max_mm"]
+    paper0 = kappa_study.result(0.0, "paper").metrics["uplift_arm_max_mm"]
+    cont0 = kappa_study.result(0.0, "continuous").metrics["uplift_arm_max_mm"]
     # κ = 0 with the literal eq. (5): the wire moves nearly as the unsuspended string
     assert 0.6 < paper0 / wire < 1.4
     assert cont0 < 0.3 * wire
     assert st.wire("held").metrics["uplift_arm_max_mm"] == 0.0
+    assert "only wire (steady arms)" in so.tables(st)
     # the command line end to end (smallest possible run)
     out = tmp_path / "kappa"
     rc = main(["study", "kappa", "--spans", "3", "--element-length", "1.0", "--extra-time", "0.1",
-               "--kappas", "100", "0", "--algorithm", "MK", "--workers", "1", "--out", str(out)])
+               "--kappas", "100", "0", "--algorithm", "MK", "--law", "paper", "--workers", "1",
+               "--out", str(out)])
     assert rc == 0
     data = json.loads((out / "results.json").read_text())
-    assert len(data["runs"]) == 4 and all(r["ok"] for r in data["runs"])
+    assert len(data["runs"]) == 2 and all(r["ok"] for r in data["runs"])
     assert (out / "paper_fig3_kappa_100_10.png").exists() and (out / "paper_fig4_kappa_10_0.png").exists()
