@@ -36,6 +36,19 @@ class CosimError(RuntimeError):
     pass
 
 
+_LOGGER2 = []
+
+
+def _process_logger2():
+    """One FMI 2 logger callback for the whole process, never freed: fmpy's native proxy
+    keeps a pointer to the last one registered, which must stay valid after our instances
+    are gone (another importer in the same process may still log through it)."""
+    if not _LOGGER2:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+        _LOGGER2.append(fmi2CallbackLoggerTYPE(FmuInstance._dispatch2))
+    return _LOGGER2[0]
+
+
 class FmuInstance:
     """One FMU instance behind a version-independent, name-based interface."""
 
@@ -61,11 +74,11 @@ class FmuInstance:
                       instanceName=instance_name)
         if self.version == 2:
             from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                                   fmi2CallbackFunctions)
             from fmpy.fmi2 import calloc, free
             self._slave = FMU2Slave(guid=self.md.guid, **common)
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+            cb.logger = _process_logger2()
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             try:
@@ -86,11 +99,13 @@ class FmuInstance:
     # process, so messages are routed to their instance by the instanceName they carry.
     _by_name: dict = {}
 
-    def _log2(self, env, instance, status, category, message):
+    @staticmethod
+    def _dispatch2(env, instance, status, category, message):
         name = instance.decode(errors="replace") if instance else ""
-        target = FmuInstance._by_name.get(name, self)
-        target.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
-                          f"{message.decode(errors='replace') if message else ''}")
+        target = FmuInstance._by_name.get(name)
+        if target is not None:
+            target.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
+                              f"{message.decode(errors='replace') if message else ''}")
 
     def _log3(self, env, status, category, message):
         self.log.append(f"[{status}] {category.decode(errors='replace') if category else ''}: "
