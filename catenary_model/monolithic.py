@@ -168,7 +168,7 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
             out_F[J, n] = forces[i]
             out_zh[J, n] = pan.z[J][0]
             out_zw[J, n] = float(system.wire_vector(xs[J]) @ cat.q) + system.local_compliance(xs[J]) * forces[i]
-        uplift[:, n] = cat.q[system.support_dof_c]
+        uplift[:, n] = cat.support_uplift()
         slack_n[n] = int(cat.slack.sum())
 
     def advance_pantographs(c, on, parts, static=False):

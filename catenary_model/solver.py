@@ -214,4 +214,5 @@ class CatenaryIntegrator:
         return float(z), float(v)
 
     def support_uplift(self) -> np.ndarray:
-        return self.q[self.system.support_dof_c].copy()
+        d = self.system.support_dof_c
+        return np.where(d >= 0, self.q[np.maximum(d, 0)], 0.0)     # a fixed support does not move
