@@ -1,0 +1,64 @@
+"""Helpers shared by the FMU tests: the external checker (fmutool) and sanitizer runs of an
+ASan/UBSan FMU build from Python.
+
+The pantograph tests (tests/test_pantograph_fmu.py) do the same inline; these are the
+shared versions for new tests.  Import as ``from fmu_helpers import ...`` (pytest puts
+tests/ on sys.path: the directory has no __init__.py).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SANITIZER_OK = "SANITIZED RUN OK"
+
+
+def assert_fmutool_compliant(fmu: str | os.PathLike) -> str:
+    """`fmutool -input X.fmu -check` (fmu-manipulation-toolbox) finds nothing; skips the
+    test if fmutool is not installed.  Returns its output."""
+    exe = shutil.which("fmutool")
+    if exe is None:
+        pytest.skip("fmutool not installed")
+    result = subprocess.run([exe, "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
+    output = result.stdout + result.stderr
+    # fmutool exits with 7 when -check finds errors, and logs them at level ERROR.
+    assert result.returncode == 0, output
+    assert "ERROR" not in output, output
+    assert "seems to be compliant with FMI-" in output, output
+    assert "No semantic error" in output, output
+    return output
+
+
+def libasan_path() -> str | None:
+    """The C compiler's libasan.so (to LD_PRELOAD into a Python host), or None."""
+    try:
+        out = subprocess.run(["cc", "-print-file-name=libasan.so"], capture_output=True, text=True,
+                             timeout=30).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out if out and out != "libasan.so" and Path(out).exists() else None
+
+
+def run_python_sanitized(script: str, timeout: float = 300) -> str:
+    """Run `script` in a fresh Python with libasan preloaded (for FMUs built with
+    sanitize=True) and require a clean exit, the marker line ``SANITIZED RUN OK`` printed by
+    the script, and no AddressSanitizer / UBSan report.  Leak detection is off (the Python
+    host itself is not leak-free).  Skips if libasan is not available.  Returns the output."""
+    libasan = libasan_path()
+    if libasan is None:
+        pytest.skip("libasan not available")
+    env = {"LD_PRELOAD": libasan, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1", "PATH": "/usr/bin:/bin",
+           "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env,
+                            timeout=timeout)
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output[-6000:]
+    assert SANITIZER_OK in result.stdout, output[-6000:]
+    assert "ERROR: AddressSanitizer" not in output and "runtime error" not in output, output[-6000:]
+    return output
