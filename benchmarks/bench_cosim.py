@@ -3,10 +3,9 @@
     python benchmarks/bench_cosim.py [--quick]
 
 For en50318_300 (single) and en50318_300_dual, every coupling scheme at H = 1 ms: wall time,
-real-time factor (simulated / wall), time inside the FMUs' doStep (the FMU work, including
-FMU-state save/restore for the iterative scheme is counted on the master side) and the
-master's share of the wall time (everything that is not doStep: input/output exchange, the
-coupling iteration, recording).  Also the Python monolithic solver on the same case, so
+real-time factor (simulated / wall), time inside the FMUs (doStep, and FMU-state
+save/restore for the iterative scheme) and the master's share of the wall time (everything
+else: input/output exchange through fmpy/ctypes, the coupling iteration, recording).  Also the Python monolithic solver on the same case, so
 the ratio co-simulation / monolithic is from the same run.  Writes
 benchmarks/results/cosim.json.
 """
@@ -60,7 +59,7 @@ def main(argv=None) -> int:
                              iterations=out["summary"]["mean_coupling_iterations"]))
             print(rows[-1], flush=True)
     print()
-    print("| scenario | mode | coupling | wall [s] | real-time factor | in FMU doStep [s] | master share | coupling it./step |")
+    print("| scenario | mode | coupling | wall [s] | real-time factor | in the FMUs [s] | master share | coupling it./step |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         fmu = f"{r['fmu_s']:.2f}" if r["fmu_s"] is not None else "–"

@@ -67,7 +67,7 @@ class FmuInstance:
         self.log: list[str] = []
         self._cb = None
         self._slave = None
-        self.step_time = 0.0          # wall time spent inside doStep
+        self.step_time = 0.0          # wall time inside doStep and FMU-state save/restore
         self._state = c_void_p()      # reusable FMU state slot (FMI: overwritten in place)
         self._b1, self._b2, self._b3, self._d1 = c_bool(), c_bool(), c_bool(), c_double()
         common = dict(unzipDirectory=self.unzipdir, modelIdentifier=self.md.coSimulation.modelIdentifier,
@@ -191,14 +191,18 @@ class FmuInstance:
         """Save the FMU state into this instance's one reusable state slot."""
         s = self._slave
         fn = s._functions["fmi2GetFMUstate" if self.version == 2 else "fmi3GetFMUState"]
+        t_in = time.perf_counter()
         st = fn(s.component, byref(self._state))
+        self.step_time += time.perf_counter() - t_in
         if st > 1:
             self._check(st, "getFMUstate", t)
 
     def restore_state(self, t):
         s = self._slave
         fn = s._functions["fmi2SetFMUstate" if self.version == 2 else "fmi3SetFMUState"]
+        t_in = time.perf_counter()
         st = fn(s.component, self._state)
+        self.step_time += time.perf_counter() - t_in
         if st > 1:
             self._check(st, "setFMUstate", t)
 
@@ -299,7 +303,7 @@ class CosimResult:
     coupling_iterations: np.ndarray
     catenary_iterations: np.ndarray
     wall_time: float
-    fmu_time: float          # wall time spent inside the FMUs' doStep (the rest is the master's)
+    fmu_time: float          # wall time inside the FMUs' doStep and state save/restore (the rest is the master's)
     coupling: str
     communication_step: float
     extra: dict = field(default_factory=dict)
