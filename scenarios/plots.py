@@ -27,9 +27,12 @@ def plot_run(out_dir: Path, name: str, t, x, force, z_head, uplift, support_x, w
         idx = np.flatnonzero(on)
         seg = slice(idx[0], idx[-1] + 1)
         ax[0].plot(x[J][seg], force[J][seg], lw=0.5, color="0.6", label="raw")
-        ax[0].plot(x[J][seg], lowpass(np.nan_to_num(force[J][seg]), dt, cutoff_hz, filter_kind),
-                   lw=1.2, label=f"low-pass {cutoff_hz:g} Hz")
+        filt = lowpass(np.nan_to_num(force[J][seg]), dt, cutoff_hz, filter_kind)
+        ax[0].plot(x[J][seg], filt, lw=1.2, label=f"low-pass {cutoff_hz:g} Hz")
         ax[0].set_ylabel("contact force [N]")
+        # the head running into the anchored end makes a spike that would flatten the plot
+        lo_f, hi_f = np.percentile(filt, [0.2, 99.8])
+        ax[0].set_ylim(min(0.0, lo_f) - 20.0, hi_f + 0.3 * (hi_f - lo_f))
         ax[1].plot(x[J][seg], 1e3 * z_head[J][seg], lw=1.0)
         ax[1].set_ylabel("head displacement [mm]")
         ax[1].set_xlabel("pantograph position [m]")
