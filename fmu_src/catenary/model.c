@@ -275,7 +275,6 @@ static Status ready_for_outputs(ModelInstance *comp)
 Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
 {
     CatenaryData *d = data_of(comp);
-    double *field;
     const bool is_z = in_group(vr, FMU_GROUP_z_FIRST, FMU_GROUP_z_COUNT);
     const bool is_v = in_group(vr, FMU_GROUP_v_FIRST, FMU_GROUP_v_COUNT);
 #if N_UPLIFT > 0
@@ -306,84 +305,53 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
         return StatusOK;
     }
 #endif
-    field = real_parameter_or_input(d, vr);
-    if (field == NULL) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Real variable with value reference %u", (unsigned)vr);
-        return StatusError;
-    }
-    *value = *field;
-    return StatusOK;
+    return fmu_get_real_field(comp, vr, real_parameter_or_input(d, vr), value);
 }
 
 Status model_set_real(ModelInstance *comp, ValueReference vr, double value)
 {
-    double *field = real_parameter_or_input(data_of(comp), vr);
-    if (field == NULL) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "'%s' (value reference %u) cannot be set",
-                fmu_variable_name(vr), (unsigned)vr);
-        return StatusError;
-    }
-    *field = value;
-    return StatusOK;
+    return fmu_set_real_field(comp, vr, real_parameter_or_input(data_of(comp), vr), value);
 }
 
 Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
 {
     CatenaryData *d = data_of(comp);
-    int *field;
     if (vr == VR_slack_droppers || vr == VR_iterations) {
         Status status = ready_for_outputs(comp);
         if (status > StatusWarning) return status;
         *value = vr == VR_slack_droppers ? cat_n_slack(d->integ) : cat_last_iterations(d->integ);
         return StatusOK;
     }
-    field = integer_parameter(d, vr);
-    if (field == NULL) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Integer variable with value reference %u", (unsigned)vr);
-        return StatusError;
-    }
-    *value = *field;
-    return StatusOK;
+    return fmu_get_integer_field(comp, vr, integer_parameter(d, vr), value);
 }
 
 Status model_set_integer(ModelInstance *comp, ValueReference vr, int value)
 {
-    int *field = integer_parameter(data_of(comp), vr);
-    if (field == NULL) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "'%s' (value reference %u) cannot be set",
-                fmu_variable_name(vr), (unsigned)vr);
-        return StatusError;
-    }
-    *field = value;   /* ranges checked at exitInitializationMode */
-    return StatusOK;
+    return fmu_set_integer_field(comp, vr, integer_parameter(data_of(comp), vr), value);   /* ranges checked at exitInitializationMode */
 }
 
 Status model_get_boolean(ModelInstance *comp, ValueReference vr, bool *value)
 {
     (void)value;
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Boolean variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "Boolean", vr);
 }
 
 Status model_set_boolean(ModelInstance *comp, ValueReference vr, bool value)
 {
     (void)value;
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Boolean variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "Boolean", vr);
 }
 
 Status model_get_string(ModelInstance *comp, ValueReference vr, const char **value)
 {
     (void)value;
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "String", vr);
 }
 
 Status model_set_string(ModelInstance *comp, ValueReference vr, const char *value)
 {
     (void)value;
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "String", vr);
 }
 
 Status model_do_step(ModelInstance *comp, double dt)

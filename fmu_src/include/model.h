@@ -162,6 +162,16 @@ void fmu_free(const ModelInstance *comp, void *pointer);
 /* Name of a variable for messages ("?" for an unknown value reference). */
 const char *fmu_variable_name(ValueReference vr);
 
+/* Get/set helpers for models that map a value reference to a field of their data
+ * (field == NULL: the model has no such variable of that type, or it cannot be set); they
+ * log the reason and return StatusError, so every model words these errors alike. */
+Status fmu_get_real_field(const ModelInstance *comp, ValueReference vr, const double *field, double *value);
+Status fmu_set_real_field(const ModelInstance *comp, ValueReference vr, double *field, double value);
+Status fmu_get_integer_field(const ModelInstance *comp, ValueReference vr, const int *field, int *value);
+Status fmu_set_integer_field(const ModelInstance *comp, ValueReference vr, int *field, int value);
+/* "no <type> variable with value reference vr" (StatusError) */
+Status fmu_no_variable(const ModelInstance *comp, const char *type, ValueReference vr);
+
 /* Read a whole resource file into a NUL-terminated buffer (fmu_free it).  Returns NULL
  * and logs why if comp->resource_dir is unknown or the file cannot be read. */
 char *fmu_read_resource(const ModelInstance *comp, const char *file_name, size_t *size);

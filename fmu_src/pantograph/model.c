@@ -334,7 +334,6 @@ Status model_terminate(ModelInstance *comp)
 Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
 {
     PantographData *d = data_of(comp);
-    double *field;
 
     /* In initialization mode the outputs follow the inputs: an importer may iterate the
      * initial equilibrium with the catenary. */
@@ -355,25 +354,12 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
     case VR_x:         *value = d->x; return StatusOK;
     default:           break;
     }
-    field = real_parameter_or_input(d, vr);
-    if (field == NULL) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Real variable with value reference %u", (unsigned)vr);
-        return StatusError;
-    }
-    *value = *field;
-    return StatusOK;
+    return fmu_get_real_field(comp, vr, real_parameter_or_input(d, vr), value);
 }
 
 Status model_set_real(ModelInstance *comp, ValueReference vr, double value)
 {
-    double *field = real_parameter_or_input(data_of(comp), vr);
-    if (field == NULL) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "'%s' (value reference %u) cannot be set",
-                fmu_variable_name(vr), (unsigned)vr);
-        return StatusError;
-    }
-    *field = value;
-    return StatusOK;
+    return fmu_set_real_field(comp, vr, real_parameter_or_input(data_of(comp), vr), value);
 }
 
 Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
@@ -382,8 +368,7 @@ Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
         *value = data_of(comp)->n_masses;
         return StatusOK;
     }
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Integer variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "Integer", vr);
 }
 
 Status model_set_integer(ModelInstance *comp, ValueReference vr, int value)
@@ -392,8 +377,7 @@ Status model_set_integer(ModelInstance *comp, ValueReference vr, int value)
         data_of(comp)->n_masses = value; /* range checked at exitInitializationMode */
         return StatusOK;
     }
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Integer variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "Integer", vr);
 }
 
 Status model_get_boolean(ModelInstance *comp, ValueReference vr, bool *value)
@@ -408,8 +392,7 @@ Status model_get_boolean(ModelInstance *comp, ValueReference vr, bool *value)
         *value = data_of(comp)->F > 0.0;
         return StatusOK;
     }
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no Boolean variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "Boolean", vr);
 }
 
 Status model_set_boolean(ModelInstance *comp, ValueReference vr, bool value)
@@ -423,15 +406,13 @@ Status model_set_boolean(ModelInstance *comp, ValueReference vr, bool value)
 Status model_get_string(ModelInstance *comp, ValueReference vr, const char **value)
 {
     (void)value;
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "String", vr);
 }
 
 Status model_set_string(ModelInstance *comp, ValueReference vr, const char *value)
 {
     (void)value;
-    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no String variable with value reference %u", (unsigned)vr);
-    return StatusError;
+    return fmu_no_variable(comp, "String", vr);
 }
 
 Status model_do_step(ModelInstance *comp, double dt)

@@ -184,6 +184,47 @@ const char *fmu_variable_name(ValueReference vr)
     return vr < fmu_variable_count ? fmu_variables[vr].name : "?";
 }
 
+Status fmu_no_variable(const ModelInstance *comp, const char *type, ValueReference vr)
+{
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "no %s variable with value reference %u", type, (unsigned)vr);
+    return StatusError;
+}
+
+static Status not_settable(const ModelInstance *comp, ValueReference vr)
+{
+    fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "'%s' (value reference %u) cannot be set",
+            fmu_variable_name(vr), (unsigned)vr);
+    return StatusError;
+}
+
+Status fmu_get_real_field(const ModelInstance *comp, ValueReference vr, const double *field, double *value)
+{
+    if (field == NULL) return fmu_no_variable(comp, "Real", vr);
+    *value = *field;
+    return StatusOK;
+}
+
+Status fmu_set_real_field(const ModelInstance *comp, ValueReference vr, double *field, double value)
+{
+    if (field == NULL) return not_settable(comp, vr);
+    *field = value;
+    return StatusOK;
+}
+
+Status fmu_get_integer_field(const ModelInstance *comp, ValueReference vr, const int *field, int *value)
+{
+    if (field == NULL) return fmu_no_variable(comp, "Integer", vr);
+    *value = *field;
+    return StatusOK;
+}
+
+Status fmu_set_integer_field(const ModelInstance *comp, ValueReference vr, int *field, int value)
+{
+    if (field == NULL) return not_settable(comp, vr);
+    *field = value;
+    return StatusOK;
+}
+
 static const char *type_name(const ModelInstance *comp, VariableType type)
 {
     const bool fmi2 = comp->fmi_version == 2;
