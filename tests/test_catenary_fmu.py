@@ -10,15 +10,17 @@ Input convention: the inputs set before doStep(t_n, H) are the loads at t_{n+1};
 held over the step (as CatenaryIntegrator.step applies them), and the outputs read after
 the step are at x(t_{n+1}) with the local deflection under F(t_{n+1}).
 
-The builds (FMI 2, FMI 3, an FMU with a truncated resource and, if the sanitizer test is
+The builds (FMI 2, FMI 3, an FMU with a truncated resource and, if a sanitizer test is
 selected, an ASan/UBSan build) run in background threads as soon as the first test needs
-one.
+one.  The sanitizer build is driven twice: from Python with libasan preloaded (the fmpy
+path), and by fmu_src/tests/catenary_fmu_driver.c (a C host, so LeakSanitizer runs too).
 """
 from __future__ import annotations
 
 import math
 import shutil
 import struct
+import subprocess
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
@@ -659,3 +661,43 @@ for data in (text[: len(text) // 2], text[: len(text) - 5], b"", None):
 print({SANITIZER_OK!r})
 """
     run_python_sanitized(script, timeout=600)
+
+
+def test_sanitizer_c_driver_with_leak_check(builds, system, options, tmp_path):
+    """The same ASan/UBSan build under fmu_src/tests/catenary_fmu_driver.c, an instrumented
+    C host, so that LeakSanitizer runs too and every byte allocated through the FMI 2
+    callbacks is accounted for (failed instantiations included)."""
+    from catenary_model.fmu_build import FMU_SRC, fmi_include_dir
+    cc = shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    fmu = builds["asan"].result()
+    root = tmp_path / "with space"
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(root)
+    driver = tmp_path / "driver"
+    cmd = [cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-g", "-O1", "-fsanitize=address,undefined",
+           "-fno-sanitize-recover=undefined", "-DFMI_VERSION=2", f"-I{root / 'sources'}", f"-I{fmi_include_dir()}",
+           str(FMU_SRC / "tests" / "catenary_fmu_driver.c"), "-o", str(driver), "-ldl", "-lm"]
+    built = subprocess.run(cmd, capture_output=True, text=True)
+    if built.returncode != 0 and "asan" in built.stderr.lower():
+        pytest.skip("sanitizer runtime not available")
+    assert built.returncode == 0 and not built.stderr, built.stderr
+    truncated = tmp_path / "truncated" / "resources"
+    truncated.mkdir(parents=True)
+    (truncated / RESOURCE).write_bytes(truncated_resource(system, options))
+    empty = tmp_path / "empty" / "resources"
+    empty.mkdir(parents=True)
+    so = next((root / "binaries").glob("*/catenary.so"))
+    result = subprocess.run([str(driver), str(so), (root / "resources").as_uri(), truncated.as_uri(), empty.as_uri()],
+                            capture_output=True, text=True, timeout=300,
+                            env={"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0",
+                                 "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1", "DRIVER_VERBOSE": "1"})
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output[-6000:]
+    assert "DRIVER OK" in result.stdout
+    assert "Sanitizer" not in output and "runtime error" not in output, output[-6000:]
+    # the failures were the intended ones, each with its reason
+    for words in ("resource catenary_system.txt: line", "cannot open resource file", "kappa = 1.5",
+                  "outside the contact wire", "not settled after 1 iterations", "is not finite"):
+        assert words in output, words
