@@ -123,7 +123,8 @@ static Status check_positions(ModelInstance *comp, const CatenaryValues *v, Stat
     double x0, x1;
     int j;
     cat_system_wire_range(d->sys, &x0, &x1);
-    for (j = 0; j < v->n_pantographs; j++)
+    /* bounded by the compiled ports: v may come from a restored (importer-supplied) state */
+    for (j = 0; j < v->n_pantographs && j < MAX_PANTOGRAPHS; j++)
         if (!(v->x[j] >= x0 && v->x[j] <= x1)) {
             fmu_log(comp, status, FMU_LOG_BY_STATUS, "%s = %.17g m: outside the contact wire [%.17g, %.17g] m",
                     fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j), v->x[j], x0, x1);
@@ -400,15 +401,25 @@ Status model_state_restore(ModelInstance *comp, const void *buffer)
 {
     CatenaryData *d = data_of(comp);
     const unsigned char *p = (const unsigned char *)buffer;
+    CatenaryValues values;
     int has;
     cat_params made;
     Status status;
-    memcpy(&d->v, p, sizeof d->v);
-    p += sizeof d->v;
+    memcpy(&values, p, sizeof values);
+    p += sizeof values;
     memcpy(&has, p, sizeof has);
     p += sizeof has;
     memcpy(&made, p, sizeof made);
     p += sizeof made;
+    /* A deserialized state is importer-supplied bytes, and the layer's checks (token, sizes)
+     * do not cover the values inside: the kernel reads n_loads entries of F and x. */
+    if (has && (made.n_loads < 1 || made.n_loads > MAX_PANTOGRAPHS)) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                "FMU state: not a state of this FMU (%d loads, this FMU has %d pantograph ports)", made.n_loads,
+                MAX_PANTOGRAPHS);
+        return StatusError;
+    }
+    d->v = values;
     d->static_valid = 0;
     if (!has) {
         cat_integrator_free(d->integ);
