@@ -44,11 +44,28 @@ def libasan_path() -> str | None:
     return out if out and out != "libasan.so" and Path(out).exists() else None
 
 
-def run_python_sanitized(script: str, timeout: float = 300) -> str:
+# fmpy hands FMI 2 FMUs `CDLL(find_library("c")).calloc/free` as the host allocator: a
+# dlsym on libc's own handle, which bypasses the preloaded libasan's interposition, so the
+# model's heap blocks would have no redzones and overflows in them would go unnoticed.  The
+# preamble points fmpy at the process-wide (interposed) calloc/free before any FMU is loaded.
+ASAN_HOST_ALLOCATOR = """
+import ctypes as _ctypes, fmpy as _fmpy
+_process = _ctypes.CDLL(None)
+_fmpy.calloc, _fmpy.free = _process.calloc, _process.free
+_fmpy.calloc.argtypes, _fmpy.calloc.restype = [_ctypes.c_size_t, _ctypes.c_size_t], _ctypes.c_void_p
+_fmpy.free.argtypes, _fmpy.free.restype = [_ctypes.c_void_p], None
+"""
+
+
+def run_python_sanitized(script: str, timeout: float = 300, asan_host_allocator: bool = True) -> str:
     """Run `script` in a fresh Python with libasan preloaded (for FMUs built with
     sanitize=True) and require a clean exit, the marker line ``SANITIZED RUN OK`` printed by
     the script, and no AddressSanitizer / UBSan report.  Leak detection is off (the Python
-    host itself is not leak-free).  Skips if libasan is not available.  Returns the output."""
+    host itself is not leak-free).  With `asan_host_allocator` the script is preceded by
+    ASAN_HOST_ALLOCATOR (FMI 2 host allocations checked by ASan too).  Skips if libasan is
+    not available.  Returns the output."""
+    if asan_host_allocator:
+        script = ASAN_HOST_ALLOCATOR + script
     libasan = libasan_path()
     if libasan is None:
         pytest.skip("libasan not available")

@@ -34,7 +34,7 @@ from fmpy.validation import validate_fmu
 from catenary_model.discretise import discretise
 from catenary_model.export import build_fmus, system_text
 from catenary_model.fmu_build import build_fmu
-from catenary_model.fmu_spec import ALGORITHMS, LAWS, RESOURCE
+from catenary_model.fmu_spec import ALGORITHMS, LAWS, MAX_PANTOGRAPHS, RESOURCE
 from catenary_model.solver import CatenaryIntegrator, SolverError
 from fmu_helpers import SANITIZER_OK, assert_fmutool_compliant, run_python_sanitized
 from pantograph_model.fmu_runner import FmuInstance
@@ -272,6 +272,18 @@ def test_ragged_communication_steps_match_python(fmus, system, options, algorith
     assert np.array_equal(out[2], out[3])
 
 
+@pytest.mark.parametrize("internal_step", [4e-4, 2.5e-3])
+def test_internal_step_parameter_matches_python(fmus, system, options, internal_step):
+    """internal_step other than the resource's default: H = 1 ms is 2 steps of 0.4 ms and a
+    0.2 ms rest, or (h > H) one short step per doStep."""
+    steps = [H] * 200
+    py = python_run(system, options, one_port, steps, h=internal_step, kappa=0.0)
+    out = {v: run_fmu(path, one_port, steps, kappa=0.0, internal_step=internal_step) for v, path in fmus.items()}
+    for v in VERSIONS:
+        compare(out[v], py, 1)
+    assert np.array_equal(out[2], out[3])
+
+
 def test_initialization_mode_outputs_are_the_static_solution(fmu, system, options):
     """In initialization mode the outputs follow the inputs (static solve on demand)."""
     with FmuInstance(fmu) as inst:
@@ -318,6 +330,53 @@ def test_serialize_into_other_instance(fmu, tmp_path):
         b.set_state(b.deserialize(data))
         assert b.get("n_pantographs", "algorithm", "dropper_law", "kappa") == [2, 1, 1, 0.0]
         assert np.array_equal(drive(b, two_ports, steps, t0=0.15), reference)
+
+
+# Layout of the catenary's part of an FMU state (fmu_src/catenary/model.c, model_state_save):
+# CatenaryValues (4 ints, 5 doubles, F and x of MAX_PANTOGRAPHS ports), int has_state,
+# cat_params made_with (n_loads at byte 52), then the kernel state; after the layer's header.
+STATE_HEADER = 80
+VALUES_SIZE = 16 + 8 * (5 + 2 * MAX_PANTOGRAPHS)
+N_LOADS_AT = STATE_HEADER + VALUES_SIZE + 4 + 52
+
+
+def test_corrupt_serialized_state_is_rejected(fmu):
+    """Truncated or foreign bytes are refused by the layer; a state whose (checksum-free)
+    model image says it has more loads than the FMU has ports is refused too, instead of
+    letting the next doStep read past the input arrays."""
+    with FmuInstance(fmu) as inst:
+        start(inst, two_ports, n_ports=2)
+        drive(inst, two_ports, [H] * 10)
+        data = inst.serialize(inst.get_state())
+        assert struct.unpack_from("<iii", data, STATE_HEADER)[0] == 2, "state layout changed"
+        assert struct.unpack_from("<i", data, STATE_HEADER + VALUES_SIZE)[0] == 1, "state layout changed"
+        assert struct.unpack_from("<i", data, N_LOADS_AT)[0] == 2, "state layout changed"
+        reference = drive(inst, two_ports, [H] * 10, t0=0.01)
+        for bad in (data[:-8], b"\xff" + data[1:]):
+            with pytest.raises(FMICallException) as info:
+                inst.set_state(inst.deserialize(bad))
+            assert info.value.status == 3
+            assert status_logged(inst, 3, "cannot use the FMU state"), inst.messages
+            inst.reset()
+        for loads in (60, MAX_PANTOGRAPHS + 1, -1):
+            forged = bytearray(data)
+            struct.pack_into("<i", forged, N_LOADS_AT, loads)
+            with pytest.raises(FMICallException) as info:
+                inst.set_state(inst.deserialize(bytes(forged)))
+            assert info.value.status == 3, loads
+            assert status_logged(inst, 3, "FMU state"), inst.messages
+            inst.reset()
+        # a forged port count in the values is harmless: only the compiled ports are read
+        forged = bytearray(data)
+        struct.pack_into("<i", forged, STATE_HEADER, 99)
+        try:
+            inst.set_state(inst.deserialize(bytes(forged)))
+            inst.do_step(0.01, H)
+        except FMICallException as e:
+            assert e.status in (2, 3)
+        inst.reset()
+        inst.set_state(inst.deserialize(data))       # the genuine state still works
+        assert np.array_equal(drive(inst, two_ports, [H] * 10, t0=0.01), reference)
 
 
 def test_two_instances_do_not_disturb_each_other(fmu, tmp_path):
@@ -444,6 +503,19 @@ def test_bad_parameter_in_initialization_mode_output(fmu):
         assert status_logged(inst, 3, "kappa = 1.5"), inst.messages
 
 
+@pytest.mark.parametrize("name, value", [("kappa", 0.5), ("n_pantographs", 1), ("internal_step", 2e-3),
+                                         ("algorithm", 1)])
+def test_fixed_parameter_cannot_change_after_initialization(fmu, name, value):
+    with FmuInstance(fmu) as inst:
+        start(inst, two_ports, n_ports=2)
+        drive(inst, two_ports, [H] * 3)
+        assert inst.get("z_wire_3", "v_wire_3", "z_wire_4") == [0.0, 0.0, 0.0]     # unused ports
+        with pytest.raises(FMICallException) as info:
+            inst.set({name: value})
+        assert info.value.status == 3
+        assert status_logged(inst, 3, f"'{name}'", "cannot be set"), inst.messages
+
+
 def test_do_step_before_initialization(fmu):
     with FmuInstance(fmu) as inst:
         with pytest.raises(FMICallException) as info:
@@ -554,7 +626,7 @@ def test_sanitizer_run_through_fmpy(builds, system, tmp_path):
     fmu = builds["asan"].result()
     n_passage = int(math.ceil(float(system.wire_x[-1]) / SPEED / H))
     script = f"""
-import math, shutil, zipfile
+import math, shutil, struct, zipfile
 from pathlib import Path
 from fmpy.fmi1 import FMICallException
 from pantograph_model.fmu_runner import FmuInstance
@@ -604,6 +676,19 @@ with FmuInstance(FMU, "a", unzip_dir=TMP / "shared") as a, FmuInstance(FMU, "b",
     t = run(a, 20, t=t, x0=50.0, dt=2.5e-3, second=True)
     t = run(a, 20, t=t, x0=50.0, dt=7e-4, second=True)
     expect(3, lambda: b.deserialize(data[:-8]))
+    # forged model images: too many loads (refused), too many ports in the values (harmless)
+    forged = bytearray(data)
+    struct.pack_into("<i", forged, {N_LOADS_AT}, 60)
+    expect(3, lambda: b.set_state(b.deserialize(bytes(forged))))
+    b.reset()
+    forged = bytearray(data)
+    struct.pack_into("<i", forged, {STATE_HEADER}, 99)
+    b.set_state(b.deserialize(bytes(forged)))
+    try:
+        run(b, 3, t=t, x0=50.0, second=True)
+    except FMICallException:
+        pass
+    b.reset()
     # position off the wire: Discard, then restore
     s = a.get_state()
     a.set({{"x_1": 181.0}})
