@@ -19,11 +19,12 @@ SANITIZER_OK = "SANITIZED RUN OK"
 
 
 def assert_fmutool_compliant(fmu: str | os.PathLike) -> str:
-    """`fmutool -input X.fmu -check` (fmu-manipulation-toolbox) finds nothing; skips the
-    test if fmutool is not installed.  Returns its output."""
+    """`fmutool -input X.fmu -check` (fmu-manipulation-toolbox) finds nothing.  The test
+    command installs fmu-manipulation-toolbox, so a missing fmutool is a failure, not a skip.
+    Returns its output."""
     exe = shutil.which("fmutool")
     if exe is None:
-        pytest.skip("fmutool not installed")
+        pytest.fail("fmutool (fmu-manipulation-toolbox) is not installed: run the README's test command")
     result = subprocess.run([exe, "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
     output = result.stdout + result.stderr
     # fmutool exits with 7 when -check finds errors, and logs them at level ERROR.
