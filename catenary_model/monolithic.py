@@ -24,16 +24,23 @@ from pantograph_model.design import PantographDesign
 from pantograph_model.model import matrices as pantograph_matrices
 
 from .discretise import CatenarySystem
+from .kinematics import Motion
 from .newmark import NewmarkCoefficients, coefficients, static_coefficients, update
 from .solver import CatenaryIntegrator, SolverError, SolverOptions, solve_step
 
 
 @dataclass(frozen=True)
 class PantographRun:
-    """A pantograph on the line: x(t) = x0 + speed·t (x0 < 0: it enters later)."""
+    """A pantograph on the line: x(t) = x0 + speed·t, or along a speed profile ((t, v) pairs,
+    see ``kinematics.Motion``); x0 < 0: it enters later."""
     design: PantographDesign
     x0: float
     speed: float
+    speed_profile: tuple[tuple[float, float], ...] | None = None
+
+    @property
+    def motion(self) -> Motion:
+        return Motion(self.x0, self.speed, self.speed_profile)
 
 
 @dataclass
@@ -84,6 +91,7 @@ class _Pantographs:
         self.v = [np.zeros_like(z) for z in self.z]
         self.a = [np.zeros_like(z) for z in self.z]
         self._inv = {}
+        self.speeds = [r.speed for r in runs]      # at the current step (aerodynamic force)
 
     def inverse(self, J, c: NewmarkCoefficients):
         key = (J, c.a0, c.a1)
@@ -98,7 +106,7 @@ class _Pantographs:
         M, C, K = self.mats[J]
         r = (M @ (c.a0 * self.z[J] + c.a2 * self.v[J] + c.a3 * self.a[J])
              + C @ (c.a1 * self.z[J] + c.a4 * self.v[J] + c.a5 * self.a[J]))
-        r[0] += d.static_force + d.aero_coefficient * self.runs[J].speed ** 2
+        r[0] += d.static_force + d.aero_coefficient * self.speeds[J] ** 2
         Si = self.inverse(J, c)
         return Si @ r, -Si[:, 0]   # the contact force acts downward on the head (DOF 0)
 
@@ -114,11 +122,12 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
     P = len(runs)
     x_lo, x_hi = float(system.wire_x[0]), float(system.wire_x[-1])
     if t_end is None:
-        t_end = max((x_hi - r.x0) / r.speed for r in runs) + extra_time
+        t_end = max(r.motion.time_to_reach(x_hi) for r in runs) + extra_time
     h = options.h
     nt = int(round(t_end / h)) + 1
     cat = CatenaryIntegrator(system, options)
     pan = _Pantographs(runs)
+    motions = [r.motion for r in runs]
 
     out_F = np.full((P, nt), np.nan)
     out_zh = np.zeros((P, nt))
@@ -129,7 +138,8 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
     slack_n = np.zeros(nt, int)
 
     def coupled(c: NewmarkCoefficients, t: float, rhs: np.ndarray, opts: SolverOptions):
-        xs = np.array([r.x0 + r.speed * t for r in runs])
+        xs = np.array([m.position(t) for m in motions])
+        pan.speeds = [m.speed_at(t) for m in motions]
         on = [J for J in range(P) if x_lo <= xs[J] < x_hi]
         for J in range(P):
             if J not in on:

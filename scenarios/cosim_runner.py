@@ -39,9 +39,10 @@ def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None
     fmi_version = fmi_version or sc.cosim.fmi_version
     H = communication_step or sc.cosim.communication_step
     cat_fmu, pan_fmu = fmus or cached_fmus(system, runner.solver_options(sc), fmi_version)
-    pans = [PantographSpec(p.design.name, p.start_position, sc.run.speed, pantograph_parameters(sc, p))
-            for p in sc.pantographs]
-    t_end = max((sc.catenary.length - p.x0) / p.speed for p in pans) + sc.run.extra_time
+    pans = [PantographSpec(p.design.name, p.start_position, sc.run.speed, pantograph_parameters(sc, p),
+                           sc.run.speed_profile) for p in sc.pantographs]
+    t_end = max(r.motion.time_to_reach(sc.catenary.length) for r in runner.pantograph_runs(sc)) \
+        + sc.run.extra_time
     bar = cb = None
     if progress:
         bar, cb = runner._progress_bar(t_end, f"{sc.name} [{coupling}]")

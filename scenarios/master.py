@@ -31,6 +31,8 @@ from ctypes import byref, c_bool, c_double, c_int32, c_uint32, c_void_p
 import numpy as np
 from fmpy import extract, read_model_description
 
+from catenary_model.kinematics import Motion
+
 
 class CosimError(RuntimeError):
     pass
@@ -315,10 +317,11 @@ class PantographSpec:
     x0: float
     speed: float
     parameters: dict         # FMU parameter name → value
+    speed_profile: tuple[tuple[float, float], ...] | None = None   # (t [s], v [m/s]) pairs
 
 
 def _positions(pans, t):
-    return np.array([p.x0 + p.speed * t for p in pans])
+    return np.array([Motion(p.x0, p.speed, p.speed_profile).position(t) for p in pans])
 
 
 def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[PantographSpec],
@@ -380,7 +383,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         n_sup = len(support_x) if support_x is not None else 0
 
         for pi, p in zip(pans, pantographs):
-            pi.set({"speed": p.speed})
+            pi.set({"speed": Motion(p.x0, p.speed, p.speed_profile).speed_at(0.0)})
         # raw, preallocated ports: the per-step exchange costs a few µs, not fmpy's wrapping
         cat_in = cat.real_port([f"F_contact_{J + 1}" for J in range(P)] + [f"x_{J + 1}" for J in range(P)])
         cat_out = cat.real_port([f"z_wire_{J + 1}" for J in range(P)] + [f"v_wire_{J + 1}" for J in range(P)]
@@ -414,6 +417,9 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
         speeds = np.array([p.speed for p in pantographs], float)
+        motions = [Motion(p.x0, p.speed, p.speed_profile) for p in pantographs]
+        profiled = [J for J, p in enumerate(pantographs) if p.speed_profile is not None]
+        pvr_speed = [pi.vr(["speed"]) for pi in pans]
         if positions == "scenario":
             def xs_at(n, t):
                 return _positions(pantographs, t)
@@ -478,6 +484,12 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             Hn = step_box[0] = H if time_grid == "float" else t1 - t0
             x0s = x_prev
             x1s = xs_next(x0s, t1)
+            if profiled:
+                # the pantograph's speed input (aerodynamic force, its x): at the end of the step
+                # for the schemes that use end-of-step interface values, at its start for Jacobi
+                ts_ = t0 if coupling == "jacobi" else t1
+                for J in profiled:
+                    pans[J].set_real(pvr_speed[J], [motions[J].speed_at(ts_)], t0)
             if coupling == "jacobi":
                 z, v = wire(t0)
                 set_cat_inputs(F_now, x0s, t0)

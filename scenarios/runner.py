@@ -36,7 +36,8 @@ def with_overrides(sc: Scenario, kappa=None, law=None, **catenary) -> Scenario:
 
 
 def pantograph_runs(sc: Scenario) -> list[PantographRun]:
-    return [PantographRun(p.design, p.start_position, sc.run.speed) for p in sc.pantographs]
+    return [PantographRun(p.design, p.start_position, sc.run.speed, sc.run.speed_profile)
+            for p in sc.pantographs]
 
 
 def evaluation_window(sc: Scenario) -> tuple[float, float]:
@@ -63,7 +64,7 @@ def run_monolithic(sc: Scenario, progress: bool = False, system: CatenarySystem 
     bar, cb = (None, None)
     runs = pantograph_runs(sc)
     if progress:
-        t_end = max((sc.catenary.length - r.x0) / r.speed for r in runs) + sc.run.extra_time
+        t_end = max(r.motion.time_to_reach(sc.catenary.length) for r in runs) + sc.run.extra_time
         bar, cb = _progress_bar(t_end, sc.name)
     try:
         return simulate(system, runs, opts, extra_time=sc.run.extra_time, progress=cb)

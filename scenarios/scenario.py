@@ -66,6 +66,7 @@ SCHEMA: dict[str, list[tuple]] = {
                     ("contact_stiffness", "float", POS, 50e3), ("contact_damping", "float", NONNEG, 0.0),
                     ("start_position", "float", (-1e6, 1e6, False, False), 0.0)],
     "run": [("speed_kmh", "float", (0.0, 1000.0, True, False), MISSING),
+            ("speed_profile_kmh", "floatss", (0.0, 1e6, False, False), None),
             ("algorithm", "str", ("MK", "MI"), "MK"),
             ("time_step", "float", (1e-6, 0.1, False, False), 1e-3),
             ("beta", "float", (0.0, 0.5, True, False), 0.25),
@@ -89,7 +90,7 @@ TABLES = {"scenario", "catenary", "pantographs", "run", "evaluation", "cosim"}
 
 @dataclass(frozen=True)
 class RunOptions:
-    speed: float                 # m/s
+    speed: float                 # m/s (nominal; the profile, if any, moves the pantographs)
     algorithm: str
     time_step: float
     beta: float
@@ -97,6 +98,7 @@ class RunOptions:
     tolerance: float
     max_iterations: int
     extra_time: float
+    speed_profile: tuple[tuple[float, float], ...] | None = None   # (t [s], v [m/s])
 
 
 @dataclass(frozen=True)
@@ -280,6 +282,15 @@ def load_scenario(path: str | Path) -> Scenario:
             raise ScenarioError(path, f"pantographs[{i}]", p, msg) from None
     run = _table(path, raw.get("run", {}), "run")
     speed = run.pop("speed_kmh") / 3.6
+    prof = run.pop("speed_profile_kmh")
+    if prof is not None:
+        ok = (all(isinstance(p, list) and len(p) == 2 for p in prof) and len(prof) >= 2
+              and prof[0][0] == 0.0 and all(b[0] > a[0] for a, b in zip(prof, prof[1:]))
+              and all(p[1] > 0.0 for p in prof))
+        if not ok:
+            raise ScenarioError(path, "run.speed_profile_kmh", prof,
+                                "[[t, v], ...] pairs: t in s ascending from 0, v > 0 km/h, two or more")
+        run["speed_profile"] = tuple((float(t), float(v) / 3.6) for t, v in prof)
     ev = _table(path, raw.get("evaluation", {}), "evaluation")
     if ev["window"] is not None and (len(ev["window"]) != 2 or ev["window"][0] >= ev["window"][1]):
         raise ScenarioError(path, "evaluation.window", ev["window"], "[x_start, x_end] in m, ascending")
