@@ -128,9 +128,9 @@ def main(argv=None) -> int:
     b.add_argument("--fmi", type=int, choices=[2, 3], default=None)
     b.add_argument("--out", default="build/fmus")
     b.set_defaults(func=_build)
-    from . import ssp_export, studies
+    from . import ssp_export, study_commands
     ssp_export.add_parser(sub)
-    studies.add_parsers(sub)
+    study_commands.add_parsers(sub)
     args = ap.parse_args(argv)
     try:
         return args.func(args)
