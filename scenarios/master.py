@@ -156,16 +156,6 @@ class FmuInstance:
         fn = s.setReal if self.version == 2 else s.setFloat64
         self._call("set inputs", lambda: fn(vrs, list(values)), t)
 
-    def get_integer(self, vrs, t=None) -> list[int]:
-        s = self._slave
-        fn = s.getInteger if self.version == 2 else s.getInt32
-        return self._call("get outputs", lambda: fn(vrs), t)
-
-    def get_real(self, vrs, t=None) -> list[float]:
-        s = self._slave
-        fn = s.getReal if self.version == 2 else s.getFloat64
-        return self._call("get outputs", lambda: fn(vrs), t)
-
     # -- the per-step fast path: raw FMI calls on preallocated buffers ---------------------
     def _check(self, status: int, what: str, t):
         if status > 1:
