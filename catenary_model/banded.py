@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cho_solve_banded, cholesky_banded
+from scipy.linalg.lapack import dpbtrs
 
 
 def from_sparse(A: sp.spmatrix) -> np.ndarray:
@@ -63,7 +64,9 @@ class BandedFactor:
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         """Solve for one right-hand side (1-D) or several (columns of a 2-D array)."""
-        x = cho_solve_banded((self.cb, True), r, check_finite=False)
+        x, info = dpbtrs(self.cb, r, lower=1)        # cho_solve_banded's LAPACK call, unwrapped
+        if info != 0:
+            raise ValueError(f"dpbtrs failed (info = {info})")
         if self.g is not None:
             if x.ndim == 1:
                 x = x - self.y * (self.c * float(self.g @ x) / self.s)

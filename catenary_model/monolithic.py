@@ -67,6 +67,8 @@ class SimulationResult:
 def _contact_lcp(g0: np.ndarray, Kw: np.ndarray) -> np.ndarray:
     """F ≥ 0 with F_J = max(0, g_J(F)), g(F) = g0 − Kw F (Kw: contact stiffness × compliance)."""
     P = len(g0)
+    if P == 1:                      # one pantograph: the closed form of the same problem
+        return np.array([g0[0] / (1.0 + Kw[0, 0]) if g0[0] > 0.0 else 0.0])
     active = g0 > 0.0
     for _ in range(2 ** P + 4):
         F = np.zeros(P)
