@@ -26,16 +26,7 @@
 #include "fmi3Functions.h"
 #endif
 
-static int failures = 0;
-static int error_messages = 0;
-
-#define CHECK(condition)                                                          \
-    do {                                                                          \
-        if (!(condition)) {                                                       \
-            fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
-            failures++;                                                           \
-        }                                                                         \
-    } while (0)
+#include "driver_common.h"
 
 static void *library;
 
@@ -93,34 +84,7 @@ typedef fmi2FMUstate State;
 #define OK fmi2OK
 #define ERROR fmi2Error
 
-static long allocations = 0; /* live blocks allocated through the host callbacks */
-
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...)
-{
-    char text[4096];
-    va_list args;
-    (void)env;
-    va_start(args, message);
-    vsnprintf(text, sizeof text, message, args);
-    va_end(args);
-    if (status >= fmi2Error) error_messages++;
-    if (getenv("DRIVER_VERBOSE")) fprintf(stderr, "[%s %d %s] %s\n", name, (int)status, category, text);
-}
-
-static void *counting_calloc(size_t n, size_t size)
-{
-    allocations++;
-    return calloc(n, size);
-}
-
-static void counting_free(void *p)
-{
-    if (p != NULL) allocations--;
-    free(p);
-}
-
-static const fmi2CallbackFunctions callbacks = {logger, counting_calloc, counting_free, NULL, NULL};
+/* host callbacks: driver_common.h */
 
 static fmi2InstantiateTYPE *instantiate_;
 static fmi2FreeInstanceTYPE *free_instance_;
