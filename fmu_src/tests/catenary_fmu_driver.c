@@ -32,7 +32,6 @@
 #define DRIVER_FAILURE_STATUS fmi2Discard   /* a Discard must say why, too */
 #include "driver_common.h"
 
-static void *library;
 static fmi2InstantiateTYPE *instantiate_;
 static fmi2FreeInstanceTYPE *free_instance;
 static fmi2SetupExperimentTYPE *setup;
@@ -52,15 +51,6 @@ static fmi2SerializedFMUstateSizeTYPE *state_size;
 static fmi2SerializeFMUstateTYPE *serialize;
 static fmi2DeSerializeFMUstateTYPE *deserialize;
 
-static void *symbol(const char *name)
-{
-    void *p = dlsym(library, name);
-    if (p == NULL) {
-        fprintf(stderr, "missing symbol %s\n", name);
-        failures++;
-    }
-    return p;
-}
 
 static void bind(void)
 {

@@ -10,6 +10,7 @@
 #ifndef DRIVER_COMMON_H
 #define DRIVER_COMMON_H
 
+#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -24,6 +25,18 @@ static int error_messages = 0;
             failures++;                                                                       \
         }                                                                                     \
     } while (0)
+
+static void *library;        /* the FMU binary, dlopen()ed by the driver */
+
+static void *symbol(const char *name)
+{
+    void *p = dlsym(library, name);
+    if (p == NULL) {
+        fprintf(stderr, "missing symbol %s\n", name);
+        failures++;
+    }
+    return p;
+}
 
 #if FMI_VERSION == 2
 #ifndef DRIVER_FAILURE_STATUS

@@ -28,17 +28,7 @@
 
 #include "driver_common.h"
 
-static void *library;
 
-static void *symbol(const char *name)
-{
-    void *p = dlsym(library, name);
-    if (p == NULL) {
-        fprintf(stderr, "missing symbol %s\n", name);
-        failures++;
-    }
-    return p;
-}
 
 /* Every function of the standard must be exported. */
 static const char *const required[] = {
