@@ -24,7 +24,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
-from ctypes import byref, c_bool, c_double, c_int32, c_uint32, c_void_p
+from ctypes import byref, c_bool, c_double, c_int, c_int32, c_size_t, c_uint32, c_void_p
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +104,8 @@ class FmuInstance:
         self.step_time = 0.0          # wall time inside doStep and FMU-state save/restore
         self._state = c_void_p()      # the fast path's reusable FMU-state slot (overwritten in place)
         self._flags = (c_bool(), c_bool(), c_bool(), c_double())   # FMI 3 doStep out-arguments
+        self._component = None        # c_void_p of the instance (``component``)
+        self._do_step = None          # the bare doStep of ``fast_step``
         self._freed = True
         identifier = self.md.coSimulation.modelIdentifier
         common = dict(unzipDirectory=str(self.unzip_dir), modelIdentifier=identifier, instanceName=instance_name)
@@ -287,22 +289,36 @@ class FmuInstance:
         self.checked(what, fail, t)
 
     def _raw(self, name2: str, name3: str):
-        return self._fmu._functions[name2 if self.version == 2 else name3]
+        """The FMI function ``name2`` (FMI 2) or ``name3`` (FMI 3) for the fast path, bare:
+        without fmpy's ``argtypes``, so ctypes converts nothing and the caller passes ctypes
+        objects of the exact C types (``self.component``, ``c_size_t``, ``c_double``, ...).  A
+        call then costs ≈ 0.8 µs instead of ≈ 3 (benchmarks/README.md, "Start-up"); this path
+        makes ≈ 18 calls per communication step."""
+        f = self._fmu.dll[name2 if self.version == 2 else name3]     # a new function object
+        f.restype = c_int
+        return f
+
+    @property
+    def component(self) -> c_void_p:
+        """The instance pointer as a ctypes object, for the bare calls of ``_raw``."""
+        if self._component is None or self._component.value != self._fmu.component:
+            self._component = c_void_p(self._fmu.component)
+        return self._component
 
     def real_port(self, names, integer: bool = False) -> "RealPort":
         return RealPort(self, self.value_references(names), integer)
 
     def fast_step(self, t: float, H: float, rollback_possible: bool) -> None:
         """doStep without fmpy's per-call wrapping (its cost is the master's, not the FMU's)."""
-        f = self._fmu
-        no_rollback = 0 if rollback_possible else 1
+        if self._do_step is None:
+            self._do_step = self._raw("fmi2DoStep", "fmi3DoStep")
         t_in = time.perf_counter()
         if self.version == 2:
-            st = f._functions["fmi2DoStep"](f.component, t, H, no_rollback)
+            st = self._do_step(self.component, c_double(t), c_double(H), c_int(0 if rollback_possible else 1))
         else:
             b1, b2, b3, d1 = self._flags
-            st = f._functions["fmi3DoStep"](f.component, t, H, no_rollback, byref(b1), byref(b2), byref(b3),
-                                            byref(d1))
+            st = self._do_step(self.component, c_double(t), c_double(H), c_bool(not rollback_possible),
+                               byref(b1), byref(b2), byref(b3), byref(d1))
         self.step_time += time.perf_counter() - t_in
         if st > 1:
             self._raise_status(st, "doStep", t)
@@ -311,7 +327,7 @@ class FmuInstance:
         """Save the FMU state into this instance's one reusable state slot."""
         fn = self._raw("fmi2GetFMUstate", "fmi3GetFMUState")
         t_in = time.perf_counter()
-        st = fn(self._fmu.component, byref(self._state))
+        st = fn(self.component, byref(self._state))
         self.step_time += time.perf_counter() - t_in
         if st > 1:
             self._raise_status(st, "getFMUstate", t)
@@ -319,7 +335,7 @@ class FmuInstance:
     def restore_state(self, t) -> None:
         fn = self._raw("fmi2SetFMUstate", "fmi3SetFMUState")
         t_in = time.perf_counter()
-        st = fn(self._fmu.component, self._state)
+        st = fn(self.component, self._state)
         self.step_time += time.perf_counter() - t_in
         if st > 1:
             self._raise_status(st, "setFMUstate", t)
@@ -327,7 +343,7 @@ class FmuInstance:
     def release_state(self) -> None:
         if self._state.value is not None and not self._freed:
             fn = self._raw("fmi2FreeFMUstate", "fmi3FreeFMUState")
-            fn(self._fmu.component, byref(self._state))
+            fn(self.component, byref(self._state))
             self._state = c_void_p()
 
 
@@ -340,15 +356,11 @@ class RealPort:
         self.n = len(vrs)
         self.vr = (c_uint32 * self.n)(*vrs)
         self.buf = ((c_int32 if integer else c_double) * self.n)()
-        f = inst.fmu
-        if inst.version == 2:
-            kind = "Integer" if integer else "Real"
-            self._get, self._set = f._functions[f"fmi2Get{kind}"], f._functions[f"fmi2Set{kind}"]
-            self._args = (f.component, self.vr, self.n, self.buf)
-        else:
-            kind = "Int32" if integer else "Float64"
-            self._get, self._set = f._functions[f"fmi3Get{kind}"], f._functions[f"fmi3Set{kind}"]
-            self._args = (f.component, self.vr, self.n, self.buf, self.n)
+        k2, k3 = ("Integer", "Int32") if integer else ("Real", "Float64")
+        self._get = inst._raw(f"fmi2Get{k2}", f"fmi3Get{k3}")
+        self._set = inst._raw(f"fmi2Set{k2}", f"fmi3Set{k3}")
+        n = c_size_t(self.n)
+        self._args = (inst.component, self.vr, n, self.buf) + ((n,) if inst.version == 3 else ())
 
     def get(self, t=None):
         st = self._get(*self._args)

@@ -35,13 +35,13 @@ def lowpass(force: np.ndarray, dt: float, cutoff_hz: float = CUTOFF_HZ, kind: st
         f = np.fft.rfftfreq(len(force), dt)
         spec[f > cutoff_hz] = 0.0
         return np.fft.irfft(spec, len(force)) + force.mean()
-    from scipy import signal      # lazily: the import costs a noticeable part of a run's start
+    # scipy.signal's design, applied without importing it on a warm run (evaluation.filters)
+    from .filters import butterworth, causal, zero_phase
     order = {"butter4-zero-phase": 4, "butter2-zero-phase": 2, "butter4-causal": 4}[kind]
-    sos = signal.butter(order, cutoff_hz, btype="low", fs=fs, output="sos")
+    sos, zi = butterworth(order, cutoff_hz, fs)
     if kind.endswith("causal"):
-        zi = signal.sosfilt_zi(sos) * force[0]
-        return signal.sosfilt(sos, force, zi=zi)[0]
-    return signal.sosfiltfilt(sos, force)
+        return causal(sos, zi, force)
+    return zero_phase(sos, zi, force)
 
 
 @dataclass

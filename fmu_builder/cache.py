@@ -13,6 +13,8 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from numerics.defaults import cache_folder
+
 from .build import FMU_SRC, build_fmu
 from .resource import system_text
 
@@ -46,11 +48,6 @@ def build_fmus(system: "CatenarySystem", options: "SolverOptions", out_dir, fmi_
     pan = build_fmu("pantograph", out_dir, fmi_version, sanitize=sanitize, file_name="pantograph.fmu",
                     platforms=platforms)
     return cat, pan
-
-
-def cache_folder(cache_root=None) -> Path:
-    """The cache (``CATENARY_COSIM_CACHE``, default ``~/.cache/catenary-cosim``)."""
-    return Path(cache_root or os.environ.get("CATENARY_COSIM_CACHE", Path.home() / ".cache" / "catenary-cosim"))
 
 
 def _cached_build(root: Path, name: str, files: tuple[str, ...], build) -> Path:

@@ -6,6 +6,9 @@ into a tuple (``dropper_law``, ``algorithm``).
 """
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 # --- enumerations -----------------------------------------------------------------------
 DROPPER_LAWS = ("continuous", "paper")     # FMU parameter dropper_law = index
 ALGORITHMS = ("MK", "MI")                  # FMU parameter algorithm = index
@@ -32,3 +35,12 @@ MAX_COUPLING_ITERATIONS = 20
 
 CUTOFF_HZ = 20.0               # EN 50318 low-pass
 FILTER = "butter4-zero-phase"
+
+
+# --- where the product keeps what it builds once (FMUs, statics checks, filter designs) ---
+CACHE_ENV = "CATENARY_COSIM_CACHE"
+
+
+def cache_folder(cache_root=None) -> Path:
+    """The cache (``CATENARY_COSIM_CACHE``, default ``~/.cache/catenary-cosim``)."""
+    return Path(cache_root or os.environ.get(CACHE_ENV, Path.home() / ".cache" / "catenary-cosim"))

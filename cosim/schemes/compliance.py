@@ -335,13 +335,13 @@ def _raw_pantograph(pi, pan_in, pan_out):
     """eval(z, v, t0, H, restore) -> F_contact of pantograph instance pi: optionally restore
     its saved state, set z_wire, v_wire, doStep, read F — raw FMI calls on the ports'
     preallocated buffers (the scheme's inner loop; failures become CosimError)."""
-    from ctypes import byref
-    f = pi.fmu
-    comp = f.component
+    from ctypes import byref, c_bool, c_double, c_int
+    comp = pi.component
     v2 = pi.version == 2
-    set_state = f._functions["fmi2SetFMUstate" if v2 else "fmi3SetFMUState"]
-    do_step = f._functions["fmi2DoStep" if v2 else "fmi3DoStep"]
+    set_state = pi._raw("fmi2SetFMUstate", "fmi3SetFMUState")
+    do_step = pi._raw("fmi2DoStep", "fmi3DoStep")
     flags = tuple(byref(x) for x in pi._flags)
+    rollback = c_int(0) if v2 else c_bool(False)
     state = pi._state
     set_in, in_args, in_buf = pan_in._set, pan_in._args, pan_in.buf
     get_out, out_args, out_buf = pan_out._get, pan_out._args, pan_out.buf
@@ -359,7 +359,8 @@ def _raw_pantograph(pi, pan_in, pan_out):
         st = set_in(*in_args)
         if st > 1:
             fail(st, "set inputs", t0)
-        st = do_step(comp, t0, H, 0) if v2 else do_step(comp, t0, H, 0, *flags)
+        st = (do_step(comp, c_double(t0), c_double(H), rollback) if v2
+              else do_step(comp, c_double(t0), c_double(H), rollback, *flags))
         if st > 1:
             fail(st, "doStep", t0)
         st = get_out(*out_args)
@@ -372,9 +373,8 @@ def _raw_pantograph(pi, pan_in, pan_out):
 def _raw_save(pi):
     """save(t) of pantograph instance pi into its one state slot (as FmuInstance.save_state)."""
     from ctypes import byref
-    f = pi.fmu
-    fn = f._functions["fmi2GetFMUstate" if pi.version == 2 else "fmi3GetFMUState"]
-    comp, ref = f.component, byref(pi._state)
+    fn = pi._raw("fmi2GetFMUstate", "fmi3GetFMUState")
+    comp, ref = pi.component, byref(pi._state)
 
     def save(t):
         st = fn(comp, ref)
