@@ -24,8 +24,8 @@ from .schemes import StepContext, make_scheme
 __all__ = ["run_cosim_fmus", "PantographSpec", "VehicleSpec", "CosimError"]
 
 
-def _positions(pans, t):
-    return np.array([p.motion.position(t) for p in pans])
+def _positions(motions, t):
+    return np.array([m.position(t) for m in motions])
 
 
 def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[PantographSpec],
@@ -98,7 +98,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
 
         # ---- initialisation: static equilibrium of the coupled system ------------------
         fmus.enter_initialization(0.0)
-        xs0 = _positions(pantographs, 0.0)
+        xs0 = _positions(motions, 0.0)
         if initial_equilibrium and has_vehicles:
             fmus.couple_vehicles(0.0)       # roof state to the pantographs (F_base set again below)
         if initial_equilibrium:
@@ -155,7 +155,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             t0 = t_of(n - 1)
             t1 = t_of(n)
             Hn = H if time_grid == "float" else t1 - t0
-            x1s = (_positions(pantographs, t1) if positions == "scenario"
+            x1s = (_positions(motions, t1) if positions == "scenario"
                    else x_prev + speeds * Hn)       # the pantograph FMU's own update: x += speed * step
             if profiled:
                 # the pantograph's speed input (aerodynamic force, its x): at the end of the step
@@ -168,7 +168,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             c_it[n] = scheme.step(fmus, StepContext(t0, t1, Hn, x_prev, x1s, F_now, F_prev))
             if has_vehicles:
                 fmus.step_vehicles(t0, Hn)
-            x_prev = _positions(pantographs, t1) if positions == "scenario" else fmus.pantograph_positions(t1)
+            x_prev = x1s if positions == "scenario" else fmus.pantograph_positions(t1)
             F_prev, F_now = F_now, record(n, t1, x_prev)
             if progress is not None and n % 100 == 0:
                 progress(t1, t_end, time.perf_counter() - wall0)
