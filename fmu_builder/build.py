@@ -41,7 +41,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Union
-from xml.sax.saxutils import quoteattr
 
 __all__ = [
     "Variable",
@@ -404,7 +403,7 @@ def model_description_xml(spec: ModelSpec, table: Sequence[Variable], token: str
     """modelDescription.xml for FMI 2.0 or 3.0 co-simulation."""
     if fmi_version not in (2, 3):
         raise BuildError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
-    q = quoteattr
+    from xml.sax.saxutils import quoteattr as q    # here: it imports urllib (≈ 40 ms a run)
     fmi2 = fmi_version == 2
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     head = (f'<fmiModelDescription fmiVersion="{"2.0" if fmi2 else "3.0"}" modelName={q(spec.name)} '
@@ -513,7 +512,7 @@ def model_description_xml(spec: ModelSpec, table: Sequence[Variable], token: str
 
 
 def build_description_xml(spec: ModelSpec, source_files: Sequence[str], fmi_version: int) -> str:
-    q = quoteattr
+    from xml.sax.saxutils import quoteattr as q
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', '<fmiBuildDescription fmiVersion="3.0">',
              f"  <BuildConfiguration modelIdentifier={q(spec.name)}>",
              '    <SourceFileSet language="C99">']

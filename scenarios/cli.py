@@ -154,6 +154,18 @@ def _version() -> str:
         return "(not installed)"
 
 
+class _VersionAction(argparse.Action):
+    """--version, looked up only when asked (importlib.metadata costs a run ≈ 20–90 ms)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0,
+                         help=help or "show the program's version number and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"{parser.prog} {_version()}")
+        parser.exit()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="catenary-cosim", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -206,7 +218,7 @@ def main(argv=None) -> int:
     add_evaluate_parser(sub)
     from sweeps.cli import add_parser as add_sweep_parser
     add_sweep_parser(sub)
-    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    ap.add_argument("--version", action=_VersionAction)
     args = ap.parse_args(argv)
     from .runner import OutputError
     previous = _on_sigterm()
