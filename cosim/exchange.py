@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_builder.cache import unzipped_in_cache
 from numerics.kinematics import Motion
 
 from .host import FmuInstance
@@ -84,7 +85,7 @@ class CoupledFmus:
         for J, vs in enumerate(vehicles or []):
             if vs is None:
                 continue
-            vi = FmuInstance(vs.fmu, f"vehicle_{J + 1}_{pantographs[J].name}")
+            vi = FmuInstance(vs.fmu, f"vehicle_{J + 1}_{pantographs[J].name}", unzip_dir=unzipped_in_cache(vs.fmu))
             self.vehicles.append((J, vi))
             vi.checked("set parameters", lambda: vi.set(vs.parameters))
             pan = self.pantographs[J]
@@ -92,7 +93,7 @@ class CoupledFmus:
                                     pan.real_port(list(VEHICLE_OUTPUTS)), pan.real_port(["F_base"])))
 
     def _add(self, fmu: Path, name: str) -> FmuInstance:
-        inst = FmuInstance(fmu, name)
+        inst = FmuInstance(fmu, name, unzip_dir=unzipped_in_cache(fmu))
         self.instances.append(inst)
         return inst
 

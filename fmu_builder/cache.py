@@ -118,3 +118,16 @@ def cached_model_fmu(model: str, fmi_version: int = 2, cache_root=None) -> Path:
     d = _cached_build(root, f"{model}-fmi{fmi_version}-{key}", (f"{model}.fmu",),
                       lambda tmp: build_fmu(model, tmp, fmi_version, file_name=f"{model}.fmu"))
     return d / f"{model}.fmu"
+
+
+def unzipped_in_cache(fmu, cache_root=None) -> Path | None:
+    """An FMU of the cache, unzipped once beside it (``<name>.unzipped/``, made atomically) so
+    that a run does not extract it into a temporary folder and delete it again (≈ 20 ms a
+    run); None for an FMU outside the cache (the host then unzips it for the instance)."""
+    fmu = Path(fmu).resolve()
+    root = cache_folder(cache_root).resolve()
+    if root not in fmu.parents or not fmu.is_file():
+        return None
+    from fmpy import extract
+    return _cached_build(fmu.parent, fmu.stem + ".unzipped", ("modelDescription.xml",),
+                         lambda tmp: extract(str(fmu), str(tmp)))
