@@ -53,7 +53,7 @@ class CoupledFmus:
 
     def __init__(self, catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[PantographSpec],
                  catenary_parameters: dict, section: tuple[float, float] | None, n_supports: int,
-                 vehicles: list[VehicleSpec | None] | None = None):
+                 vehicles: list[VehicleSpec | None] | None = None, around_masts: int = 0):
         self.specs = pantographs
         self.P = P = len(pantographs)
         self.instances: list[FmuInstance] = []
@@ -68,10 +68,16 @@ class CoupledFmus:
         self.lo, self.hi = section if section is not None else (-np.inf, np.inf)
         self.x_top = float(np.nextafter(self.hi, self.lo))   # the last position on the line
         self.n_sup = n_supports
+        # a line (moving window): no output per support but ``around_masts`` masts around each
+        # pantograph, uplift_J_k and their abscissae uplift_x_J_k (after z and v in the buffer)
+        self.around_masts = around_masts
         cat = self.catenary
         self._cat_in = cat.real_port([f"F_contact_{J + 1}" for J in range(P)] + [f"x_{J + 1}" for J in range(P)])
+        uplift = ([f"uplift_{J + 1}_{k}" for J in range(P) for k in range(around_masts)]
+                  + [f"uplift_x_{J + 1}_{k}" for J in range(P) for k in range(around_masts)]) if around_masts \
+            else [f"uplift_support_{K + 1}" for K in range(n_supports)]
         self._cat_out = cat.real_port([f"z_wire_{J + 1}" for J in range(P)] + [f"v_wire_{J + 1}" for J in range(P)]
-                                      + [f"uplift_support_{K + 1}" for K in range(n_supports)])
+                                      + uplift)
         self._cat_iters = cat.real_port(["iterations"], integer=True)
         self._pan_in = [pi.real_port(["z_wire", "v_wire"]) for pi in self.pantographs]
         self._pan_out = [pi.real_port(["F_contact", "z_head", "x"]) for pi in self.pantographs]
@@ -132,7 +138,8 @@ class CoupledFmus:
             else self.pantographs[J].fmu.setFloat64(self._pan_speed[J], [speed]), t)
 
     def catenary_outputs(self, t):
-        """The catenary's whole output buffer: z_wire_J, v_wire_J, uplift_support_K."""
+        """The catenary's whole output buffer: z_wire_J, v_wire_J, uplift_support_K (a line:
+        uplift_J_k, then uplift_x_J_k)."""
         return self._cat_out.get(t)
 
     def catenary_iterations(self, t) -> int:

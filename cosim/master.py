@@ -35,7 +35,8 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                    max_iterations: int = MAX_COUPLING_ITERATIONS,
                    initial_equilibrium: bool = True, progress=None,
                    positions: str = "scenario", time_grid: str = "float",
-                   vehicles: list[VehicleSpec | None] | None = None) -> RunResult:
+                   vehicles: list[VehicleSpec | None] | None = None, line: bool = False,
+                   uplift_series_masts: int = 50) -> RunResult:
     """Run the coupled FMUs from t = 0 to t_end with communication step H.
 
     initial_equilibrium: True: iterate the coupled static equilibrium in initialization mode
@@ -64,6 +65,12 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         scheme); its PantographSpec still gives the positions of positions="scenario".  The
         result's details get "F_base" and "z_base" (P, nt; NaN for a pantograph without
         vehicle).  Without vehicles the run is unchanged.
+    line: the catenary FMU is built for a line (moving window; ``support_x`` = the line's
+        interior masts): it has the uplift outputs of the three masts around each pantograph
+        (uplift_J_k, uplift_x_J_k) instead of one per support; the result's ``uplift_max``
+        is the largest of them per mast over the run, ``uplift`` their time series (0 at a
+        mast while no pantograph is near it) on a line of at most ``uplift_series_masts``
+        interior masts, else 0 rows (as catenary_model.window.simulate_line).
     """
     if coupling not in COUPLINGS:
         raise ValueError(f"coupling must be one of {list(COUPLINGS)}, got {coupling!r}")
@@ -90,7 +97,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
     wall0 = time.perf_counter()
     try:
         fmus = CoupledFmus(catenary_fmu, pantograph_fmu, pantographs, catenary_parameters, section, n_sup,
-                           vehicles)
+                           vehicles, around_masts=3 if line else 0)
         has_vehicles = bool(fmus.vehicles)
         speeds = np.array([p.speed for p in pantographs], float)
         motions = [p.motion for p in pantographs]
@@ -125,7 +132,10 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
 
         out_F = np.full((P, nt), np.nan)
         out_zh = np.zeros((P, nt)); out_zw = np.full((P, nt), np.nan); out_x = np.zeros((P, nt))
-        uplift = np.zeros((n_sup, nt)); c_it = np.zeros(nt, int); cat_it = np.zeros(nt, int)
+        series = not line or n_sup <= uplift_series_masts
+        uplift = np.zeros((n_sup if series else 0, nt)); c_it = np.zeros(nt, int); cat_it = np.zeros(nt, int)
+        sup_arr = np.asarray(support_x if support_x is not None else [], float)
+        uplift_max = np.zeros(n_sup) if line else None
         out_Fb = np.full((P, nt), np.nan) if has_vehicles else None
         out_zb = np.full((P, nt), np.nan) if has_vehicles else None
 
@@ -138,7 +148,16 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                 out_F[J, n] = F_o[J] if on else np.nan
                 out_zh[J, n] = zh[J]
                 out_zw[J, n] = b[J] if on else np.nan
-            if n_sup:
+            if line and n_sup:
+                m = 3 * P
+                u, ux = np.asarray(b[2 * P:2 * P + m]), np.asarray(b[2 * P + m:2 * P + 2 * m])
+                idx = np.searchsorted(sup_arr, ux)
+                ok = (idx < n_sup) & (sup_arr[np.minimum(idx, n_sup - 1)] == ux)
+                for i, v in zip(idx[ok], u[ok]):
+                    uplift_max[i] = max(uplift_max[i], v)
+                    if series:
+                        uplift[i, n] = v
+            elif n_sup:
                 uplift[:, n] = b[2 * P:]
             cat_it[n] = fmus.catenary_iterations(t) if n else 0
             if has_vehicles:
@@ -177,12 +196,15 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         details = {"coupling": coupling, "communication_step": H}
         if has_vehicles:
             details.update(F_base=out_Fb, z_base=out_zb)
-        return RunResult(mode="cosim", t=np.array([t_of(n) for n in range(nt)]), x=out_x, force=out_F,
-                         z_head=out_zh, z_wire=out_zw, uplift=uplift,
-                         support_x=np.asarray(support_x if support_x is not None else []),
-                         iterations=cat_it, wall_time=wall, coupling_iterations=c_it,
-                         fmu_time=fmus.fmu_time,
-                         details=details)
+        r = RunResult(mode="cosim", t=np.array([t_of(n) for n in range(nt)]), x=out_x, force=out_F,
+                      z_head=out_zh, z_wire=out_zw, uplift=uplift,
+                      support_x=np.asarray(support_x if support_x is not None else []),
+                      iterations=cat_it, wall_time=wall, coupling_iterations=c_it,
+                      fmu_time=fmus.fmu_time,
+                      details=details)
+        if line:
+            r.uplift_max = uplift_max
+        return r
     finally:
         if fmus is not None:
             fmus.close()

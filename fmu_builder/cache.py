@@ -121,3 +121,36 @@ def cached_model_fmu(model: str, fmi_version: int = 2, cache_root=None) -> Path:
     d = _cached_build(root, f"{model}-fmi{fmi_version}-{key}", (f"{model}.fmu",),
                       lambda tmp: build_fmu(model, tmp, fmi_version, file_name=f"{model}.fmu"))
     return d / f"{model}.fmu"
+
+
+def build_line_fmus(window, options: "SolverOptions", out_dir, fmi_version: int = 2, sanitize: bool = False,
+                    platforms=None) -> tuple[Path, Path]:
+    """``catenary.fmu`` for a line in a moving window (``catenary_model.window.MovingWindow``:
+    its resource is ``catenary_windows.txt``, fmu_builder.resource.windows_text) and
+    ``pantograph.fmu`` into ``out_dir``."""
+    from .resource import WINDOWS_RESOURCE, windows_text
+    out_dir = Path(out_dir)
+    res = {WINDOWS_RESOURCE: windows_text(window, options).encode("ascii")}
+    cat = build_fmu("catenary", out_dir, fmi_version, resources=res, sanitize=sanitize,
+                    file_name="catenary.fmu", platforms=platforms)
+    pan = build_fmu("pantograph", out_dir, fmi_version, sanitize=sanitize, file_name="pantograph.fmu",
+                    platforms=platforms)
+    return cat, pan
+
+
+def cached_line_fmus(window, options: "SolverOptions", fmi_version: int = 2,
+                     cache_root=None) -> tuple[Path, Path, dict]:
+    """The FMUs of a line in a moving window, built on first use: keyed by the sources, the
+    line's design, the window's settings and width and the solver options (building means
+    forming every window system of the line, so the key is not the resource itself)."""
+    import json
+    root = cache_folder(cache_root)
+    ident = (f"{_source_digest()}\0{window.line!r}\0{window.settings!r}\0{window.width}\0{options!r}"
+             f"\0fmi{fmi_version}\0line")
+    key = hashlib.sha256(ident.encode()).hexdigest()[:20]
+    d = _cached_build(root, f"line-fmi{fmi_version}-{key}", ("catenary.fmu", "pantograph.fmu"),
+                      lambda tmp: build_line_fmus(window, options, tmp, fmi_version))
+    sup = window.line.support_positions_array
+    meta = {"folder": d.name, "section": [0.0, float(window.line.length)],
+            "support_x": [float(x) for x in sup[1:-1]]}
+    return d / "catenary.fmu", d / "pantograph.fmu", meta

@@ -18,6 +18,8 @@ from .build import ModelSpec, Variable
 
 MAX_PANTOGRAPHS = 4
 RESOURCE = "catenary_system.txt"
+WINDOWS_RESOURCE = "catenary_windows.txt"     # an FMU built for a line (moving window)
+UPLIFT_MASTS = 3        # a line: uplift_J_k, k = 0 the mast behind pantograph J, 1 and 2 the next two ahead
 
 
 def _resource_info(resources: Mapping[str, bytes]) -> dict:
@@ -26,6 +28,8 @@ def _resource_info(resources: Mapping[str, bytes]) -> dict:
             "h": D.TIME_STEP, "beta": D.BETA, "gamma": D.GAMMA, "tol": D.TOLERANCE,
             "max_iter": D.MAX_ITERATIONS, "x_first": 0.0, "x_last": 0.0}
     text = resources.get(RESOURCE)
+    if not text and resources.get(WINDOWS_RESOURCE):
+        return _windows_info(resources[WINDOWS_RESOURCE], info)
     if not text:
         return info
     first_x = None
@@ -41,6 +45,21 @@ def _resource_info(resources: Mapping[str, bytes]) -> dict:
             info.update(kappa=float(t[1]), law=t[2], algorithm=t[3], h=float(t[4]), beta=float(t[5]),
                         gamma=float(t[6]), tol=float(t[7]), max_iter=int(t[8]))
     info["x_first"] = first_x or 0.0
+    return info
+
+
+def _windows_info(text: bytes, info: dict) -> dict:
+    """A line's window resource: the line's extent and the defaults of its first system."""
+    info = dict(info, line=True)
+    for line in text.decode("ascii", errors="replace").splitlines():
+        if line.startswith("supports "):
+            t = line.split()
+            info.update(x_first=float(t[1]), x_last=float(t[-1]), n_spans=len(t) - 2)
+        elif line.startswith("defaults "):
+            t = line.split()
+            info.update(kappa=float(t[1]), law=t[2], algorithm=t[3], h=float(t[4]), beta=float(t[5]),
+                        gamma=float(t[6]), tol=float(t[7]), max_iter=int(t[8]))
+            break
     return info
 
 
@@ -75,7 +94,7 @@ def variables(resources: Mapping[str, bytes]) -> list[Variable]:
                             start=0.0, unit="N", group="F"))
     for j in range(1, MAX_PANTOGRAPHS + 1):
         out.append(Variable(f"x_{j}", "Real", "input", "continuous",
-                            f"Position of pantograph {j} along the section "
+                            f"Position of pantograph {j} along the {'line' if r.get('line') else 'section'} "
                             f"[{r['x_first']:g}, {r['x_last']:g}] m", start=r["x_first"], unit="m", group="x"))
     for j in range(1, MAX_PANTOGRAPHS + 1):
         out.append(Variable(f"z_wire_{j}", "Real", "output", "continuous",
@@ -90,6 +109,19 @@ def variables(resources: Mapping[str, bytes]) -> list[Variable]:
         out.append(Variable(f"uplift_support_{k}", "Real", "output", "continuous",
                             f"Contact-wire uplift at the steady arm of interior support {k}", unit="m",
                             group="uplift", dependencies=()))
+    if r.get("line"):
+        names = ("the mast behind it (start of its span)", "the first mast ahead of it", "the second mast ahead of it")
+        for j in range(1, MAX_PANTOGRAPHS + 1):
+            for k in range(UPLIFT_MASTS):
+                out.append(Variable(f"uplift_{j}_{k}", "Real", "output", "continuous",
+                                    f"Contact-wire uplift at the steady arm of {names[k]} of pantograph {j} "
+                                    f"(mast abscissa uplift_x_{j}_{k}; 0 at a line end, an anchor)", unit="m",
+                                    group="upw", dependencies=(f"x_{j}",)))
+        for j in range(1, MAX_PANTOGRAPHS + 1):
+            for k in range(UPLIFT_MASTS):
+                out.append(Variable(f"uplift_x_{j}_{k}", "Real", "output", "continuous",
+                                    f"Abscissa of the mast of uplift_{j}_{k} along the line", unit="m",
+                                    group="upx", dependencies=(f"x_{j}",)))
     out += [
         Variable("slack_droppers", "Integer", "output", "discrete", "Droppers slack after the last step",
                  dependencies=()),

@@ -43,7 +43,8 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
             toks.append(s)
         lines.append(" ".join(([words] if words else []) + toks))
 
-    lines.append(f"CATENARY_SYSTEM {FORMAT_VERSION}")
+    multi = np.ndim(system.ea_coefficient) > 0       # a window over several sections: k EA terms
+    lines.append(f"CATENARY_SYSTEM {2 if multi else FORMAT_VERSION}")
     lines.append(f"# {system.design.n_spans} spans, {system.n_dof} DOFs, written by fmu_builder.resource")
     rec("n_dof", int(system.n_dof))
     rec("bandwidth", int(system.bandwidth))
@@ -51,8 +52,16 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
         lines.append(f"matrix {name}")
         for d in range(system.bandwidth + 1):
             rec("", *ab[d, : system.n_dof - d])
-    rec("ea_coefficient", system.ea_coefficient)
-    rec("ea_vector", *system.ea_vector)
+    if multi:          # version 2: `ea_terms k`, then k pairs (one term per tensioning section)
+        cs = np.asarray(system.ea_coefficient, float)
+        gs = np.asarray(system.ea_vector, float).reshape(system.n_dof, len(cs))
+        rec("ea_terms", len(cs))
+        for i in range(len(cs)):
+            rec("ea_coefficient", cs[i])
+            rec("ea_vector", *gs[:, i])
+    else:
+        rec("ea_coefficient", system.ea_coefficient)
+        rec("ea_vector", *system.ea_vector)
     rec("n_droppers", len(system.dropper_k))
     for m, c, k, R0, x in zip(system.dropper_dof_m, system.dropper_dof_c, system.dropper_k,
                               system.dropper_R0, system.dropper_x):
@@ -73,3 +82,63 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
     lines.append("checksum " + "%.17g" % total)
     lines.append("END")
     return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------
+WINDOWS_RESOURCE = "catenary_windows.txt"
+WINDOWS_VERSION = 1
+
+
+def window_placements(window) -> tuple[list[tuple[int, int, int, int, int]], list]:
+    """Every placement of a ``catenary_model.window.MovingWindow`` over its line, one per span
+    of the trailing pantograph (``placement`` depends on x only through ``line.span_of(x)``),
+    as (e0, e1, f0, f1, key index), and one placement per key (first appearance)."""
+    ln = window.line
+    sup = ln.support_positions_array
+    keys: dict = {}
+    rows, reps = [], []
+    for s in range(ln.n_spans):
+        pl = window.placement(float(sup[s]))
+        k = window.key(pl)
+        if k not in keys:
+            keys[k] = len(keys)
+            reps.append(pl)
+        rows.append((*pl, keys[k]))
+    return rows, reps
+
+
+def windows_text(window, options: "SolverOptions | None" = None) -> str:
+    """The moving window of a line as the catenary FMU's second resource
+    (``resources/catenary_windows.txt``, docs/architecture.md, "Window resource format"):
+    the line's masts, the placement of the window for every span of the trailing pantograph,
+    and one system per window key (a version 1 or 2 ``catenary_system.txt`` text embedded
+    by its byte length, followed by its messenger DOF per wire node)."""
+    rows, reps = window_placements(window)
+    sup = window.line.support_positions_array
+    lines: list[str] = []
+    total = 0.0
+
+    def rec(words, *values):
+        nonlocal total
+        toks = []
+        for v in values:
+            s = _num(v)
+            total += abs(float(s))
+            toks.append(s)
+        lines.append(" ".join(([words] if words else []) + toks))
+
+    lines.append(f"CATENARY_WINDOWS {WINDOWS_VERSION}")
+    lines.append(f"# {window.line.n_spans} spans, {len(reps)} window systems, written by fmu_builder.resource")
+    rec("n_spans", len(sup) - 1)
+    rec("supports", *sup)
+    rec("n_windows", len(reps))
+    for s, r in enumerate(rows):
+        rec("placement", s, *r)
+    lines.append("checksum " + "%.17g" % total)
+    out = "\n".join(lines) + "\n"
+    for k, pl in enumerate(reps):
+        sys = window.system(pl)
+        body = system_text(sys, options).encode("ascii")
+        out += f"window {k} {len(body)}\n" + body.decode("ascii")
+        out += "messenger_dof " + " ".join(str(int(d)) for d in sys.messenger_dof) + "\n"
+    return out + "END\n"

@@ -449,7 +449,7 @@ static int trial_new(cat_integrator *I, lookahead *L, const double *F, const dou
 {
     int rc;
     L->valid = 0;
-    if (!((I->ds.ready || I->one_minus_kappa == 0.0) && !I->ds.disabled))
+    if (!((I->ds.ready || I->one_minus_kappa == 0.0) && !I->ds.disabled && !I->n_multi))
         return cat_seterr(I, CAT_ERR_UNAVAILABLE, "look-ahead: the dropper-space path is not available");
     if ((rc = cat_set_loads(I, F, x)) != 0) return rc;
     if ((rc = load_responses(I, L, x)) != 0) return rc;

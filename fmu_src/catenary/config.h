@@ -11,6 +11,19 @@
 
 #include "fmu_variables.h"
 #include "kernel.h"
+#include "window.h"
+
+/* An FMU built for a line (resources/catenary_windows.txt) has the around-the-pantograph
+ * uplift outputs (groups upw, upx) instead of one per support: docs/using-the-fmus.md. */
+#ifdef FMU_GROUP_upw_COUNT
+#define WINDOWED 1
+#define UPLIFT_MASTS 3          /* per pantograph: the mast behind it and the next two ahead */
+#if FMU_GROUP_upw_COUNT != FMU_CONST_MAX_PANTOGRAPHS * UPLIFT_MASTS || FMU_GROUP_upx_COUNT != FMU_CONST_MAX_PANTOGRAPHS * UPLIFT_MASTS
+#error "the upw and upx groups must have MAX_PANTOGRAPHS * 3 entries"
+#endif
+#else
+#define WINDOWED 0
+#endif
 
 #define MAX_PANTOGRAPHS FMU_CONST_MAX_PANTOGRAPHS
 #ifdef FMU_GROUP_uplift_COUNT
@@ -59,6 +72,12 @@ typedef struct {
     double good_F[MAX_PANTOGRAPHS];
     double good_x[MAX_PANTOGRAPHS];
     cat_allocator alloc;        /* the host's allocator, for the kernel */
+    /* a line (WINDOWED): the window resource and the moving window over it; sys and integ
+     * are then the current window's (owned by line / win) */
+    cat_line *line;
+    cat_window *win;
+    unsigned char *rebase_save; /* the state before a re-basing that reuses the same integrator */
+    double local_x[MAX_PANTOGRAPHS];   /* positions in the current window's abscissa */
 } CatenaryData;
 
 #endif /* CATENARY_CONFIG_H */

@@ -54,6 +54,7 @@ int cat_ds_setup(cat_integrator *I)
     int k, i, j;
     d->ready = 0;
     if (nd == 0 || I->one_minus_kappa == 0.0) return 0;      /* nothing to correct */
+    if (I->n_multi) return 0;                 /* k >= 2 EA terms: the factorising path only */
 #define DS_ALLOC(ptr, cnt) if (!((ptr) = cat_mem_calloc(a, (size_t)(cnt), sizeof *(ptr)))) return 1
     DS_ALLOC(d->col, nd);
     DS_ALLOC(d->ea_y_elong, nd);

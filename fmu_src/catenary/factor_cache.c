@@ -18,8 +18,78 @@
 /* x = (A + c g g^T)^-1 r in the form q = x - sigma y; returns sigma (0 without EA). */
 double cat_factor_solve(const cat_integrator *I, factor_slot *s, const double *r, double *x)
 {
+    if (I->n_multi) {
+        /* k >= 2 EA terms (Woodbury): x = A^-1 r - Y W G^T A^-1 r, formed here (sigma = 0) */
+        const int n = I->n_dof, k = I->n_multi;
+        double *gx = I->multi_gx, *sw = I->multi_gx + k;
+        int a, b, i;
+        cat_tw_solve(&s->fac, r, x, NULL);
+        for (a = 0; a < k; a++) {
+            const double *g = I->multi_g + (size_t)a * n;
+            double t = 0.0;
+            for (i = 0; i < n; i++) t += g[i] * x[i];
+            gx[a] = t;
+        }
+        for (a = 0; a < k; a++) {
+            double t = 0.0;
+            for (b = 0; b < k; b++) t += s->multi_w[a * k + b] * gx[b];
+            sw[a] = t;
+        }
+        for (a = 0; a < k; a++) {
+            const double *y = s->multi_y + (size_t)a * n, f = sw[a];
+            for (i = 0; i < n; i++) x[i] -= f * y[i];
+        }
+        return 0.0;
+    }
+    {
     const double gx = cat_tw_solve(&s->fac, r, x, I->has_ea ? I->ea_g : NULL);
     return I->has_ea ? s->ea_scale * gx : 0.0;
+    }
+}
+
+/* W = (diag(1/c) + G^T Y)^-1 of the k >= 2 EA terms, Y = A^-1 G (Gauss-Jordan with partial
+ * pivoting on the small k x k matrix; the assembly buffer holds the work copy). */
+static int multi_build(cat_integrator *I, factor_slot *s)
+{
+    const cat_system *S = I->sys;
+    const int n = I->n_dof, k = I->n_multi;
+    double *A = I->cache.assembly, *W = s->multi_w;   /* assembly: (b+1) n >= k^2 doubles (checked) */
+    int a, b, i, c;
+    if ((size_t)(I->bandwidth + 1) * (size_t)n < (size_t)k * (size_t)k)
+        return cat_seterr(I, CAT_ERR_SINGULAR, "EA terms: %d terms on %d DOFs", k, n);
+    for (a = 0; a < k; a++) {
+        if (!(S->ea_multi_c[a] > 0.0))
+            return cat_seterr(I, CAT_ERR_SINGULAR, "EA term %d: coefficient %.6g must be > 0", a, S->ea_multi_c[a]);
+        cat_tw_solve(&s->fac, I->multi_g + (size_t)a * n, s->multi_y + (size_t)a * n, NULL);
+    }
+    for (a = 0; a < k; a++)
+        for (b = 0; b < k; b++) {
+            const double *g = I->multi_g + (size_t)a * n, *y = s->multi_y + (size_t)b * n;
+            double t = 0.0;
+            for (i = 0; i < n; i++) t += g[i] * y[i];
+            A[a * k + b] = t + (a == b ? 1.0 / S->ea_multi_c[a] : 0.0);
+            W[a * k + b] = a == b ? 1.0 : 0.0;
+        }
+    for (c = 0; c < k; c++) {
+        int p = c;
+        double piv, t;
+        for (a = c + 1; a < k; a++) if (fabs(A[a * k + c]) > fabs(A[p * k + c])) p = a;
+        if (!(fabs(A[p * k + c]) > 0.0) || !isfinite(A[p * k + c]))
+            return cat_seterr(I, CAT_ERR_SINGULAR, "EA rank-%d update makes the effective matrix singular", k);
+        if (p != c)
+            for (b = 0; b < k; b++) {
+                t = A[c * k + b]; A[c * k + b] = A[p * k + b]; A[p * k + b] = t;
+                t = W[c * k + b]; W[c * k + b] = W[p * k + b]; W[p * k + b] = t;
+            }
+        piv = A[c * k + c];
+        for (b = 0; b < k; b++) { A[c * k + b] /= piv; W[c * k + b] /= piv; }
+        for (a = 0; a < k; a++)
+            if (a != c) {
+                const double f = A[a * k + c];
+                for (b = 0; b < k; b++) { A[a * k + b] -= f * A[c * k + b]; W[a * k + b] -= f * W[c * k + b]; }
+            }
+    }
+    return CAT_OK;
 }
 
 /* Assemble a0 M + a1 C + K - sum_{j in set} (1-kappa) k_j b_j b_j^T (natural row-wise) and
@@ -53,6 +123,7 @@ int cat_factor_build(cat_integrator *I, factor_slot *s, double a0, double a1, co
                           "effective matrix (a0 = %.6g, a1 = %.6g, %d slack droppers) is not positive "
                           "definite at dof %d", a0, a1, nset, bad);
     s->ea_scale = 0.0;
+    if (I->n_multi && (bad = multi_build(I, s)) != CAT_OK) return bad;
     if (I->has_ea) {
         const double gy = cat_tw_solve(&s->fac, I->ea_g, s->ea_y, I->ea_g);
         const double den = 1.0 + S->ea_coefficient * gy;

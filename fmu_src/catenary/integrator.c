@@ -87,6 +87,7 @@ void cat_integrator_free(cat_integrator *I)
     cat_mem_free(a, I->hp.extra); cat_mem_free(a, I->hp.boundary_row); cat_mem_free(a, I->sweep.boundary_rhs);
     cat_mem_free(a, I->sweep.fwd); cat_mem_free(a, I->sweep.back);
     cat_mem_free(a, I->slack_threshold); cat_mem_free(a, I->lost_stiffness); cat_mem_free(a, I->cache.assembly); cat_mem_free(a, I->ea_g);
+    cat_mem_free(a, I->multi_g); cat_mem_free(a, I->multi_gx);
     cat_vec_free(I, I->q); cat_vec_free(I, I->q_next);
     cat_vec_free(I, I->u_prev); cat_vec_free(I, I->u_cur); cat_vec_free(I, I->u_next); cat_vec_free(I, I->u_short);
     cat_vec_free(I, I->w_prev); cat_vec_free(I, I->w_cur); cat_vec_free(I, I->w_next); cat_vec_free(I, I->w_short);
@@ -98,6 +99,7 @@ void cat_integrator_free(cat_integrator *I)
     for (i = 0; i < CAT_FACTOR_SLOTS; i++) {
         cat_mem_free(a, I->cache.slot[i].slack);
         cat_vec_free(I, I->cache.slot[i].ea_y);
+        cat_mem_free(a, I->cache.slot[i].multi_y); cat_mem_free(a, I->cache.slot[i].multi_w);
         cat_tw_free(&I->cache.slot[i].fac);
     }
     cat_ds_free(I);
@@ -167,6 +169,14 @@ int cat_integrator_new_with(const cat_system *S, const cat_params *p, const cat_
     ALLOC(I->cache.assembly, (size_t)(b + 1) * (size_t)n);
     ALLOC(I->ea_g, n);
     for (i = 0; i < n; i++) I->ea_g[I->pos[i]] = S->ea_vector[i];
+    I->n_multi = S->n_ea_multi;
+    if (I->n_multi) {
+        int k;
+        ALLOC(I->multi_g, (size_t)I->n_multi * (size_t)n);
+        ALLOC(I->multi_gx, 2 * (size_t)I->n_multi);
+        for (k = 0; k < I->n_multi; k++)
+            for (i = 0; i < n; i++) I->multi_g[(size_t)k * n + I->pos[i]] = S->ea_multi_g[(size_t)k * n + i];
+    }
     ALLOCV(I->q); ALLOCV(I->q_next);
     ALLOCV(I->u_prev); ALLOCV(I->u_cur); ALLOCV(I->u_next); ALLOCV(I->u_short);
     ALLOCV(I->w_prev); ALLOCV(I->w_cur); ALLOCV(I->w_next); ALLOCV(I->w_short);
@@ -179,6 +189,10 @@ int cat_integrator_new_with(const cat_system *S, const cat_params *p, const cat_
     for (i = 0; i < CAT_FACTOR_SLOTS; i++) {
         ALLOC(I->cache.slot[i].slack, nd);
         ALLOCV(I->cache.slot[i].ea_y);
+        if (I->n_multi) {
+            ALLOC(I->cache.slot[i].multi_y, (size_t)I->n_multi * (size_t)n);
+            ALLOC(I->cache.slot[i].multi_w, (size_t)I->n_multi * (size_t)I->n_multi);
+        }
         if (cat_tw_alloc(&I->cache.slot[i].fac, n, b, &I->alloc)) goto nomem;
     }
 #undef ALLOC
@@ -262,3 +276,42 @@ long long cat_n_factorisations(const cat_integrator *I) { return I->n_factorisat
 long long cat_n_fallbacks(const cat_integrator *I) { return I->n_fallbacks; }
 int cat_fast_path(const cat_integrator *I) { return I->ds.ready && !I->ds.disabled; }
 void cat_use_fast_path(cat_integrator *I, int on) { I->ds.disabled = !on; }
+
+void cat_get_motion(const cat_integrator *I, double *q, double *v, double *a)
+{
+    const int n = I->n_dof;
+    double *vs = I->scratch_a, *as = I->scratch_b;
+    int i;
+    cat_velocity_acceleration(I, vs, as);
+    for (i = 0; i < n; i++) {
+        const int p = I->pos[i];
+        if (q) q[i] = I->q[p];
+        if (v) v[i] = vs[p];
+        if (a) a[i] = as[p];
+    }
+}
+
+int cat_set_motion(cat_integrator *I, const double *q, const double *v, const double *a, double t)
+{
+    const int n = I->n_dof;
+    const newmark_coef c = I->step_coef;
+    int i;
+    for (i = 0; i < n; i++)
+        if (!isfinite(q[i]) || !isfinite(v[i]) || !isfinite(a[i]))
+            return cat_seterr(I, CAT_ERR_ARG, "motion to set: DOF %d is not finite", i);
+    for (i = 0; i < n; i++) {
+        const int p = I->pos[i];
+        I->q[p] = q[i];
+        I->u_prev[p] = c.a0 * q[i] - a[i];
+        I->w_prev[p] = c.a1 * q[i] - v[i];
+        I->u_cur[p] = c.a0 * q[i] + c.a2 * v[i] + c.a3 * a[i];
+        I->w_cur[p] = c.a1 * q[i] + c.a4 * v[i] + c.a5 * a[i];
+    }
+    I->q_static = 0;
+    I->q_coef = c;
+    I->t = t;
+    I->n_slack = 0;
+    I->err[0] = '\0';
+    cat_lookahead_discard(I);
+    return CAT_OK;
+}

@@ -35,6 +35,11 @@ struct cat_system {
     double *M, *C, *K;
     double ea_coefficient;       /* EA / L_e of the sliding messenger; 0 disables the rank-1 term */
     double *ea_vector;           /* g (n_dof): the rank-1 term is ea_coefficient g g^T */
+    int n_ea_multi;              /* version 2 with k >= 2 EA terms (one per tensioning section of
+                                  * a window): sum_i c_i g_i g_i^T, applied by Woodbury in the
+                                  * factorising path only (ea_coefficient is then 0) */
+    double *ea_multi_c;          /* c_i (n_ea_multi) */
+    double *ea_multi_g;          /* g_i: n_ea_multi rows of n_dof */
     int n_droppers;
     int *dropper_dof_m, *dropper_dof_c;   /* messenger and contact-wire DOF of each dropper */
     double *dropper_k, *dropper_R0, *dropper_x;
@@ -47,6 +52,17 @@ struct cat_system {
     int *support_dof_c, *support_dof_m;   /* -1: fixed */
     cat_params defaults;         /* n_loads = 1 */
     double checksum;
+    cat_allocator alloc;
+};
+
+/* The window resource of a line (catenary_windows.txt, loader.c; used by window.c). */
+struct cat_line {
+    int n_spans;
+    double *support_x;           /* n_spans + 1 mast abscissae of the line, ends included */
+    int *placement;              /* 5 per span s of the trailing pantograph: e0, e1, f0, f1, window */
+    int n_windows;
+    cat_system **systems;        /* one per window key, in window-local abscissae (0 at mast e0) */
+    int **messenger_dof;         /* per window: messenger DOF of each wire node (-1 fixed) */
     cat_allocator alloc;
 };
 
@@ -94,6 +110,8 @@ typedef struct {
     double *ea_y;                  /* y = A^-1 g (pair layout): the EA term is applied by
                                     * Sherman-Morrison, q = x - sigma y, never factorised */
     double ea_scale;               /* c / (1 + c g^T y): sigma = ea_scale g^T x */
+    double *multi_y;               /* k >= 2 EA terms: Y = A^-1 [g_1 .. g_k] (k vectors, pair layout) */
+    double *multi_w;               /* W = (C^-1 + G^T Y)^-1 (k x k): x -= Y W G^T x in cat_factor_solve */
     unsigned long long lru_stamp;  /* last use; ~0 pins slot 0 (S_lin(h), used every step) */
 } factor_slot;
 
@@ -195,6 +213,9 @@ struct cat_integrator {
     cat_params par;
     int n_dof, bandwidth, n_droppers;
     int has_ea;                    /* the EA rank-1 term c g g^T is present */
+    int n_multi;                   /* k >= 2 EA terms (sys->n_ea_multi): factorising path only */
+    double *multi_g;               /* their g_i in pair layout (k n) */
+    double *multi_gx;              /* 2 k scratch */
     int n_pairs, n_middle;         /* chain pairs and middle rows of the pair layout */
     int pad;                       /* zero doubles before element 0 of every history vector
                                     * (2 max_swept_diag): the sweep reads pair i - d for i < d */

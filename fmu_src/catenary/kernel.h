@@ -142,6 +142,14 @@ size_t cat_state_size(const cat_integrator *integ);
 int cat_state_save(const cat_integrator *integ, void *buf, size_t len);
 int cat_state_restore(cat_integrator *integ, const void *buf, size_t len);
 
+/* The motion (natural order, n_dof each; any may be NULL): q, v, a of the state. */
+void cat_get_motion(const cat_integrator *integ, double *q, double *v, double *a);
+/* The state becomes q, v, a at time t as after a regular step of h (the history vectors
+ * recomputed from them with the integrator's coefficients), slack set empty, look-ahead
+ * discarded: how the moving window (window.c) moves a state into another window.
+ * Non-finite values: CAT_ERR_ARG, state unchanged. */
+int cat_set_motion(cat_integrator *integ, const double *q, const double *v, const double *a, double t);
+
 /* ---- look-ahead of the coming step and its contact compliance (compliance.c) ----------- */
 
 /* The regular step of h from the current state with loads F at x, computed but not taken:

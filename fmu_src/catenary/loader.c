@@ -1,6 +1,7 @@
 /*
- * Loader of catenary_system.txt, version 1 (docs/architecture.md, "Catenary system
- * resource format").
+ * Loader of catenary_system.txt, versions 1 and 2 (docs/architecture.md, "Catenary system
+ * resource format"; version 2 differs only in the EA records: `ea_terms k` and then k
+ * pairs of ea_coefficient / ea_vector, one per tensioning section of a moving window).
  *
  * Robustness: the whole file is read into memory and parsed with explicit end pointers, so
  * truncated or corrupt input (NUL bytes, binary garbage, absurd counts) can only produce
@@ -31,6 +32,7 @@
  *   differently ordered summation; it is no licence to use one.
  */
 #include "internal.h"
+#include "window.h"
 
 #include <ctype.h>
 #include <float.h>
@@ -289,6 +291,7 @@ void cat_system_free(cat_system *s)
     cat_mem_free(&a, s->dropper_R0); cat_mem_free(&a, s->dropper_x);
     cat_mem_free(&a, s->wire_x); cat_mem_free(&a, s->wire_dof);
     cat_mem_free(&a, s->support_x); cat_mem_free(&a, s->support_dof_c); cat_mem_free(&a, s->support_dof_m);
+    cat_mem_free(&a, s->ea_multi_c); cat_mem_free(&a, s->ea_multi_g);
     cat_mem_free(&a, s);
 }
 
@@ -350,6 +353,24 @@ static int read_matrix(parser *P, const char *name, int n, int b, double *A)
     return CAT_OK;
 }
 
+/* `ea_coefficient c` and `ea_vector <n values>` into c, g (g: n doubles, NULL = no memory). */
+static int read_ea_term(parser *P, int n, double *c, double *g, char *err, size_t errlen)
+{
+    int rc, i;
+    char msg[96];
+    if (!g) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+    if ((rc = expect_line(P, "ea_coefficient")) != 0) return rc;
+    if ((rc = read_real(P, "ea_coefficient", c, 0)) != 0) return rc;
+    if (*c < 0.0) return fail(P, "ea_coefficient must be >= 0");
+    if ((rc = expect_eol(P, "ea_coefficient")) != 0) return rc;
+    if ((rc = expect_line(P, "ea_vector")) != 0) return rc;
+    for (i = 0; i < n; i++) {
+        snprintf(msg, sizeof msg, "ea_vector value %d of %d", i, n);
+        if ((rc = read_real(P, msg, &g[i], 0)) != 0) return rc;
+    }
+    return expect_eol(P, "the ea_vector values");
+}
+
 int cat_parse(const char *text, size_t len, cat_system **out, char *err, size_t errlen)
 {
     return cat_parse_with(text, len, NULL, out, err, errlen);
@@ -381,8 +402,8 @@ int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat
     TRY(expect_line(&P, "CATENARY_SYSTEM"));
     TRY(read_int(&P, "format version", 0, 1000000, &version));
     P.sum = 0.0;                       /* the version is not part of the checksum */
-    if (version != 1) {
-        snprintf(msg, sizeof msg, "format version %d not supported (this loader reads version 1)", version);
+    if (version != 1 && version != 2) {
+        snprintf(msg, sizeof msg, "format version %d not supported (this loader reads versions 1 and 2)", version);
         TRY(fail(&P, msg));
     }
     TRY(expect_eol(&P, "the version"));
@@ -405,17 +426,28 @@ int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat
     TRY(read_matrix(&P, "C", n, b, s->C));
     TRY(read_matrix(&P, "K", n, b, s->K));
 
-    TRY(expect_line(&P, "ea_coefficient"));
-    TRY(read_real(&P, "ea_coefficient", &s->ea_coefficient, 0));
-    if (s->ea_coefficient < 0.0) TRY(fail(&P, "ea_coefficient must be >= 0"));
-    TRY(expect_eol(&P, "ea_coefficient"));
-    TRY(expect_line(&P, "ea_vector"));
-    NEW(s->ea_vector, n);
-    for (i = 0; i < n; i++) {
-        snprintf(msg, sizeof msg, "ea_vector value %d of %d", i, n);
-        TRY(read_real(&P, msg, &s->ea_vector[i], 0));
+    if (version == 1) {
+        NEW(s->ea_vector, n);
+        TRY(read_ea_term(&P, n, &s->ea_coefficient, s->ea_vector, err, errlen));
+    } else {
+        int k, terms;
+        TRY(expect_line(&P, "ea_terms"));
+        TRY(read_int(&P, "ea_terms", 0, 64, &terms));
+        TRY(expect_eol(&P, "ea_terms"));
+        TRY(fits(&P, (double)terms * n, 1.0, "ea_terms x n_dof values"));
+        NEW(s->ea_vector, n);
+        if (terms == 1) {
+            TRY(read_ea_term(&P, n, &s->ea_coefficient, s->ea_vector, err, errlen));
+        } else if (terms > 1) {
+            /* rank-k: the kernel applies it by Woodbury in the factorising path (factor_cache.c);
+             * the rank-1 machinery stays off (ea_coefficient = 0) */
+            s->n_ea_multi = terms;
+            NEW(s->ea_multi_c, terms);
+            NEW(s->ea_multi_g, (size_t)terms * (size_t)n);
+            for (k = 0; k < terms; k++)
+                TRY(read_ea_term(&P, n, &s->ea_multi_c[k], s->ea_multi_g + (size_t)k * (size_t)n, err, errlen));
+        }
     }
-    TRY(expect_eol(&P, "the ea_vector values"));
 
     TRY(expect_line(&P, "n_droppers"));
     TRY(read_int(&P, "n_droppers", 0, 100000000L, &s->n_droppers));
@@ -564,3 +596,159 @@ void cat_system_wire_range(const cat_system *s, double *x0, double *x1)
     if (x1) *x1 = s->wire_x[s->n_wire_nodes - 1];
 }
 void cat_system_defaults(const cat_system *s, cat_params *p) { *p = s->defaults; }
+
+/* ==================================================================== the window resource */
+/*
+ * catenary_windows.txt, version 1 (docs/architecture.md, "Window resource format"): the
+ * line's masts, the window's placement for every span of the trailing pantograph, and one
+ * system per window key, each a complete catenary_system.txt text (version 1 or 2, with its
+ * own checksum) embedded by its byte length and followed by its messenger DOF per wire
+ * node.  Same rules as above: every count checked against the bytes left before anything
+ * is allocated, the checksum of the table (same definition, from n_spans up to the
+ * `checksum` line), and an error that names the line (for an embedded system: the window
+ * and the line inside it).
+ */
+void cat_line_free(cat_line *L)
+{
+    cat_allocator a;
+    int k;
+    if (!L) return;
+    a = L->alloc;
+    if (L->systems)
+        for (k = 0; k < L->n_windows; k++) cat_system_free(L->systems[k]);
+    if (L->messenger_dof)
+        for (k = 0; k < L->n_windows; k++) cat_mem_free(&a, L->messenger_dof[k]);
+    cat_mem_free(&a, L->systems); cat_mem_free(&a, L->messenger_dof);
+    cat_mem_free(&a, L->support_x); cat_mem_free(&a, L->placement);
+    cat_mem_free(&a, L);
+}
+
+#define LNEW(ptr, cnt) do { (ptr) = cat_mem_calloc(&L->alloc, (size_t)(cnt), sizeof *(ptr)); \
+        if (!(ptr)) { rc = CAT_ERR_NOMEM; cat_fmt_err(err, errlen, "out of memory"); goto out; } } while (0)
+
+int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat_line **out,
+                        char *err, size_t errlen)
+{
+    parser P;
+    cat_line *L = NULL;
+    int rc = CAT_OK, i, k, version, N, K;
+    double ck, given, dsum = 0.0;
+    char msg[256];
+    struct lconv *lc = localeconv();
+
+    if (out) *out = NULL;
+    if (err && errlen) err[0] = '\0';
+    if (!text || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
+    memset(&P, 0, sizeof P);
+    P.p = text; P.end = text + len; P.err = err; P.errlen = errlen;
+    P.dp = (lc && lc->decimal_point && lc->decimal_point[0]) ? lc->decimal_point : ".";
+    P.dplen = strlen(P.dp);
+    if (P.dplen > 4) { P.dp = "."; P.dplen = 1; }
+    L = cat_mem_calloc(alloc, 1, sizeof *L);
+    if (!L) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+    if (alloc) L->alloc = *alloc;
+
+    TRY(expect_line(&P, "CATENARY_WINDOWS"));
+    TRY(read_int(&P, "format version", 0, 1000000, &version));
+    P.sum = 0.0;
+    if (version != 1) {
+        snprintf(msg, sizeof msg, "window format version %d not supported (this loader reads version 1)", version);
+        TRY(fail(&P, msg));
+    }
+    TRY(expect_eol(&P, "the version"));
+    TRY(expect_line(&P, "n_spans"));
+    TRY(read_int(&P, "n_spans", 1, 100000000L, &L->n_spans));
+    TRY(expect_eol(&P, "n_spans"));
+    N = L->n_spans;
+    TRY(fits(&P, (double)N + 1.0, 1.0, "n_spans + 1 mast abscissae"));
+    TRY(expect_line(&P, "supports"));
+    LNEW(L->support_x, (size_t)N + 1);
+    for (i = 0; i <= N; i++) {
+        snprintf(msg, sizeof msg, "supports value %d of %d", i, N + 1);
+        TRY(read_real(&P, msg, &L->support_x[i], 0));
+        if (i > 0 && !(L->support_x[i] > L->support_x[i - 1])) TRY(fail(&P, "supports not strictly ascending"));
+    }
+    TRY(expect_eol(&P, "the supports values"));
+    TRY(expect_line(&P, "n_windows"));
+    TRY(read_int(&P, "n_windows", 1, N, &L->n_windows));
+    TRY(expect_eol(&P, "n_windows"));
+    K = L->n_windows;
+    TRY(fits(&P, (double)N, 7.0, "n_spans placement records"));
+    LNEW(L->placement, 5 * (size_t)N);
+    for (i = 0; i < N; i++) {
+        int s, *pl = L->placement + 5 * (size_t)i;
+        TRY(expect_line(&P, "placement"));
+        TRY(read_int(&P, "placement span", i, i, &s));
+        TRY(read_int(&P, "placement e0", 0, N - 1, &pl[0]));
+        TRY(read_int(&P, "placement e1", pl[0] + 1, N, &pl[1]));
+        TRY(read_int(&P, "placement f0", pl[0], pl[1] - 1, &pl[2]));
+        TRY(read_int(&P, "placement f1", pl[2] + 1, pl[1], &pl[3]));
+        TRY(read_int(&P, "placement window", 0, K - 1, &pl[4]));
+        TRY(expect_eol(&P, "the placement record"));
+    }
+    ck = P.sum;
+    TRY(expect_line(&P, "checksum"));
+    TRY(read_real(&P, "checksum", &given, 1));
+    TRY(expect_eol(&P, "the checksum"));
+    if (!(fabs(ck - given) <= 1e-12 * ck)) {
+        snprintf(msg, sizeof msg, "checksum mismatch: file says %.17g, the numbers above sum to %.17g", given, ck);
+        TRY(fail(&P, msg));
+    }
+    LNEW(L->systems, K);
+    LNEW(L->messenger_dof, K);
+    for (k = 0; k < K; k++) {
+        int idx, bytes, m;
+        long first_line;
+        const char *q;
+        char inner[300];
+        TRY(expect_line(&P, "window"));
+        TRY(read_int(&P, "window index", k, k, &idx));
+        TRY(read_int(&P, "window bytes", 1, 2000000000L, &bytes));
+        TRY(expect_eol(&P, "the window record"));
+        if ((size_t)bytes > (size_t)(P.end - P.p)) {
+            snprintf(msg, sizeof msg, "window %d: %d bytes announced, %ld left in the file", k, bytes, (long)(P.end - P.p));
+            TRY(fail(&P, msg));
+        }
+        first_line = P.line + 1;
+        rc = cat_parse_with(P.p, (size_t)bytes, &L->alloc, &L->systems[k], inner, sizeof inner);
+        if (rc) {
+            cat_fmt_err(err, errlen, "window %d (its system starts at line %ld): %s", k, first_line, inner);
+            goto out;
+        }
+        for (q = P.p; q < P.p + bytes; q++) if (*q == '\n') P.line++;
+        P.p += bytes;
+        m = L->systems[k]->n_wire_nodes;
+        TRY(expect_line(&P, "messenger_dof"));
+        /* m is the n_wire_nodes of a system just loaded (bounded by its own checks) */
+        LNEW(L->messenger_dof[k], m);
+        {
+            const double s0 = P.sum;
+            for (i = 0; i < m; i++) TRY(read_int(&P, "messenger_dof", -1, L->systems[k]->n_dof - 1, &L->messenger_dof[k][i]));
+            dsum += P.sum - s0;
+        }
+        TRY(expect_eol(&P, "the messenger_dof values"));
+    }
+    (void)dsum;
+    /* every placement's window must be as long as the spans it holds and have their masts */
+    for (i = 0; i < N; i++) {
+        const int *pl = L->placement + 5 * (size_t)i;
+        const cat_system *S = L->systems[pl[4]];
+        const double len_pl = L->support_x[pl[1]] - L->support_x[pl[0]];
+        const double len_w = S->wire_x[S->n_wire_nodes - 1] - S->wire_x[0];
+        if (S->n_supports != pl[1] - pl[0] - 1 || !(fabs(len_pl - len_w) <= 1e-9 * (1.0 + len_pl))
+            || !(fabs(S->wire_x[0]) <= 1e-9)) {
+            cat_fmt_err(err, errlen, "placement of span %d: window %d (%d interior supports, %.17g m) does not hold "
+                        "spans %d..%d (%d interior masts, %.17g m)", i, pl[4], S->n_supports, len_w, pl[0], pl[1] - 1,
+                        pl[1] - pl[0] - 1, len_pl);
+            rc = CAT_ERR_FORMAT;
+            goto out;
+        }
+    }
+    TRY(expect_line(&P, "END"));
+    TRY(expect_eol(&P, "END"));
+    if (next_line(&P)) TRY(fail(&P, "content after END"));
+out:
+    if (rc) { cat_line_free(L); return rc; }
+    *out = L;
+    return CAT_OK;
+}

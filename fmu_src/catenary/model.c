@@ -12,6 +12,12 @@
  * as CatenaryIntegrator.step); inputs are held over the step.  A step that fails (dropper
  * iteration not converged, non-finite result, position off the wire) returns Discard and
  * leaves the state exactly as before, so the importer may restore/retry.
+ *
+ * A line (WINDOWED, resources/catenary_windows.txt): the inputs x_J are line abscissae; at
+ * the start of every step (and before a look-ahead, which is of the coming step) the
+ * moving window is placed for the trailing pantograph and, if that changes the placement,
+ * the state is moved into the new window (window.c); d->sys and d->integ are then the
+ * current window's and the kernel sees window-local positions (d->local_x).
  */
 #include <math.h>
 #include <string.h>
@@ -20,6 +26,7 @@
 #include "model.h"
 
 #define RESOURCE_NAME "catenary_system.txt"
+#define WINDOWS_RESOURCE_NAME "catenary_windows.txt"   /* an FMU built for a line (WINDOWED) */
 
 static CatenaryData *data_of(const ModelInstance *comp)
 {
@@ -114,17 +121,25 @@ static Status validate_parameters(ModelInstance *comp, const CatenaryValues *v)
 }
 
 /* status: what to return (Error at initialization, Discard for a step) */
+/* The range of the x_J inputs: the contact wire of the section, or the whole line. */
+static void input_range(const CatenaryData *d, double *x0, double *x1)
+{
+    if (d->line) { *x0 = cat_line_support(d->line, 0); *x1 = cat_line_support(d->line, cat_line_n_spans(d->line)); }
+    else cat_system_wire_range(d->sys, x0, x1);
+}
+
 static Status check_positions(ModelInstance *comp, const CatenaryValues *v, Status status)
 {
     const CatenaryData *d = data_of(comp);
     double x0, x1;
     int j;
-    cat_system_wire_range(d->sys, &x0, &x1);
+    input_range(d, &x0, &x1);
     /* bounded by the compiled ports: v may come from a restored (importer-supplied) state */
     for (j = 0; j < v->n_pantographs && j < MAX_PANTOGRAPHS; j++)
         if (!(v->x[j] >= x0 && v->x[j] <= x1)) {
-            fmu_log(comp, status, FMU_LOG_BY_STATUS, "%s = %.17g m: outside the contact wire [%.17g, %.17g] m",
-                    fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j), v->x[j], x0, x1);
+            fmu_log(comp, status, FMU_LOG_BY_STATUS, "%s = %.17g m: outside the contact wire %s[%.17g, %.17g] m",
+                    fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j), v->x[j], d->line ? "of the line " : "",
+                    x0, x1);
             return status;
         }
     return StatusOK;
@@ -150,6 +165,19 @@ static Status make_integrator(ModelInstance *comp, const cat_params *p)
 {
     CatenaryData *d = data_of(comp);
     char err[512];
+    if (d->line) {                 /* a line: the window (its integrators are made on first use) */
+        if (d->win && same_params(&d->made_with, p)) return StatusOK;
+        cat_window_free(d->win);
+        d->win = NULL;
+        d->integ = NULL;
+        d->static_valid = 0;
+        if (cat_window_new(d->line, p, &d->alloc, &d->win, err, sizeof err) != CAT_OK) {
+            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "catenary window: %s", err);
+            return StatusError;
+        }
+        d->made_with = *p;
+        return StatusOK;
+    }
     if (d->integ && same_params(&d->made_with, p)) return StatusOK;
     cat_integrator_free(d->integ);
     d->integ = NULL;
@@ -159,6 +187,45 @@ static Status make_integrator(ModelInstance *comp, const cat_params *p)
         return StatusError;
     }
     d->made_with = *p;
+    return StatusOK;
+}
+
+/* The positions the kernel sees: the inputs, minus the current window's offset on a line. */
+static const double *kernel_positions(CatenaryData *d, const double *x)
+{
+    int j;
+    if (!d->line) return x;
+    for (j = 0; j < MAX_PANTOGRAPHS; j++) d->local_x[j] = x[j] - cat_window_offset(d->win);
+    return d->local_x;
+}
+
+static double trailing(const CatenaryData *d, const CatenaryValues *v)
+{
+    double trail = v->x[0];
+    int j;
+    (void)d;
+    for (j = 1; j < v->n_pantographs && j < MAX_PANTOGRAPHS; j++) if (v->x[j] < trail) trail = v->x[j];
+    return trail;
+}
+
+/* A line: place the window for the trailing pantograph of v (re-basing the state if the
+ * placement changes); d->sys and d->integ become the window's.  fresh: a new placement,
+ * the integrator at rest at the start time (initialization).  *moved: the placement
+ * changed.  status: what a failure returns. */
+static Status place_window(ModelInstance *comp, const CatenaryValues *v, int fresh, int *moved, Status status)
+{
+    CatenaryData *d = data_of(comp);
+    char err[512];
+    const double trail = trailing(d, v);
+    if (moved) *moved = 0;
+    if (!d->line) return StatusOK;
+    if (fresh) cat_window_reset(d->win);
+    if (cat_window_place(d->win, trail, comp->start_time, moved, err, sizeof err) != CAT_OK) {
+        fmu_log(comp, status, FMU_LOG_BY_STATUS, "moving window: %s", err);
+        return status;
+    }
+    d->integ = cat_window_integrator(d->win);
+    d->sys = (cat_system *)cat_window_system(d->win);
     return StatusOK;
 }
 
@@ -173,8 +240,9 @@ static Status initial_state(ModelInstance *comp)
     if ((status = check_positions(comp, &d->v, StatusError)) > StatusWarning) return status;
     p = params_of(&d->v);
     if ((status = make_integrator(comp, &p)) > StatusWarning) return status;
+    if ((status = place_window(comp, &d->v, 1, NULL, StatusError)) > StatusWarning) return status;
     cat_reset(d->integ, comp->start_time);
-    if (cat_static(d->integ, d->v.F, d->v.x) != CAT_OK) {
+    if (cat_static(d->integ, d->v.F, kernel_positions(d, d->v.x)) != CAT_OK) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "static equilibrium: %s", cat_error(d->integ));
         d->static_valid = 0;
         return StatusError;
@@ -196,7 +264,7 @@ static void remember_good(CatenaryData *d)
 static bool on_wire(const CatenaryData *d, double x)
 {
     double x0, x1;
-    cat_system_wire_range(d->sys, &x0, &x1);
+    input_range(d, &x0, &x1);
     return x >= x0 && x <= x1;
 }
 
@@ -213,6 +281,22 @@ Status model_instantiate(ModelInstance *comp)
     d->alloc.calloc_fn = host_calloc;
     d->alloc.free_fn = host_free;
     d->alloc.ctx = comp;
+#if WINDOWED
+    text = fmu_read_resource(comp, WINDOWS_RESOURCE_NAME, &size);
+    if (text == NULL) return StatusError;
+    rc = cat_line_parse_with(text, size, &d->alloc, &d->line, err, sizeof err);
+    fmu_free(comp, text);
+    if (rc != CAT_OK) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "resource %s: %s", WINDOWS_RESOURCE_NAME, err);
+        return StatusError;
+    }
+    d->sys = (cat_system *)cat_line_system(d->line, 0);
+    d->rebase_save = (unsigned char *)fmu_calloc(comp, cat_line_state_size(d->line), 1);
+    if (d->rebase_save == NULL) return StatusError;
+    fmu_log(comp, StatusOK, FMU_LOG_EVENTS, "catenary line: %d spans, %.17g m, %d window systems", cat_line_n_spans(d->line),
+            cat_line_length(d->line), cat_line_n_windows(d->line));
+    return StatusOK;
+#endif
     text = fmu_read_resource(comp, RESOURCE_NAME, &size);
     if (text == NULL) return StatusError;
     rc = cat_parse_with(text, size, &d->alloc, &d->sys, err, sizeof err);
@@ -239,8 +323,14 @@ void model_free(ModelInstance *comp)
 {
     CatenaryData *d = data_of(comp);
     if (d == NULL) return;
-    cat_integrator_free(d->integ);
-    cat_system_free(d->sys);
+    if (d->line) {
+        cat_window_free(d->win);          /* its integrators; the systems belong to the line */
+        cat_line_free(d->line);
+        fmu_free(comp, d->rebase_save);
+    } else {
+        cat_integrator_free(d->integ);
+        cat_system_free(d->sys);
+    }
     fmu_free(comp, d->uplift);
     fmu_free(comp, d);
     comp->model = NULL;
@@ -249,7 +339,11 @@ void model_free(ModelInstance *comp)
 Status model_reset(ModelInstance *comp)
 {
     CatenaryData *d = data_of(comp);
-    cat_integrator_free(d->integ);
+    if (d->line) {
+        cat_window_free(d->win);
+        d->win = NULL;
+        d->sys = (cat_system *)cat_line_system(d->line, 0);
+    } else cat_integrator_free(d->integ);
     d->integ = NULL;
     d->static_valid = 0;
     d->have_good = 0;
@@ -289,6 +383,19 @@ static Status ready_for_outputs(ModelInstance *comp)
 }
 
 /* ===================================================================== look-ahead outputs */
+/* A line: the look-ahead is of the coming step, so of the window that step will be in: the
+ * window is placed (re-based) for the current inputs first, as doStep would.  False if
+ * that fails (inputs off the line, NaN): no look-ahead. */
+static bool lookahead_window(ModelInstance *comp)
+{
+    CatenaryData *d = data_of(comp);
+    int j;
+    if (!d->line) return true;
+    for (j = 0; j < d->v.n_pantographs && j < MAX_PANTOGRAPHS; j++)
+        if (!on_wire(d, d->v.x[j])) return false;
+    return place_window(comp, &d->v, 0, NULL, StatusWarning) == StatusOK;
+}
+
 /* z_wire_next_J, v_wire_next_J, compliance_J_K, velocity_compliance_J_K (fmu_builder/
  * catenary_fmu.py: lookahead_variables): the kernel's cat_lookahead for the current inputs.
  * Returns false if vr is not one of them. */
@@ -309,7 +416,8 @@ static bool lookahead_output(ModelInstance *comp, ValueReference vr, double *val
     if (j >= P || k >= P) { *value = 0.0; return true; }                    /* port not used */
     /* after a discarded step (FMI 2 stepFailed) the state is the one before it: the same look-ahead */
     if ((comp->mode != ModeStep && comp->mode != ModeStepFailed) || d->integ == NULL
-        || cat_lookahead(d->integ, d->v.F, d->v.x, z, v, cz, cv) != CAT_OK) {
+        || !lookahead_window(comp)
+        || cat_lookahead(d->integ, d->v.F, kernel_positions(d, d->v.x), z, v, cz, cv) != CAT_OK) {
         *value = 0.0;    /* no look-ahead (lookahead_available = 0): the importer steps with FMU states */
         return true;
     }
@@ -340,7 +448,7 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
             /* After a discarded step (or an input set off the wire since the last step) the
              * outputs at the last successful time are the ones to give: never an Error,
              * which would cost the importer the instance. */
-            if (cat_wire_displacement(d->integ, d->good_x[j], d->good_F[j], &z, &v) == CAT_OK) {
+            if (cat_wire_displacement(d->integ, kernel_positions(d, d->good_x)[j], d->good_F[j], &z, &v) == CAT_OK) {
                 fmu_log(comp, StatusWarning, FMU_LOG_BY_STATUS,
                         "%s: %s = %.17g m is outside the contact wire; the value at the last valid position "
                         "%.17g m (last successful time) is returned", fmu_variable_name(vr),
@@ -349,7 +457,14 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
                 return StatusWarning;
             }
         }
-        if (cat_wire_displacement(d->integ, d->v.x[j], d->v.F[j], &z, &v) != CAT_OK) {
+        if (d->line && comp->mode != ModeInitialization && on_wire(d, d->v.x[j])
+            && cat_wire_displacement(d->integ, kernel_positions(d, d->v.x)[j], d->v.F[j], &z, &v) != CAT_OK) {
+            /* the position has left the current window since the last step: the window the
+             * next step will be in (re-based as doStep would) */
+            Status st = place_window(comp, &d->v, 0, NULL, StatusError);
+            if (st > StatusWarning) return st;
+        }
+        if (cat_wire_displacement(d->integ, kernel_positions(d, d->v.x)[j], d->v.F[j], &z, &v) != CAT_OK) {
             fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s: %s (input %s)", fmu_variable_name(vr),
                     cat_error(d->integ), fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j));
             return StatusError;
@@ -357,6 +472,25 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
         *value = is_z ? z : v;
         return StatusOK;
     }
+#if WINDOWED
+    if (fmu_in_group(vr, FMU_GROUP_upw_FIRST, FMU_GROUP_upw_COUNT) || fmu_in_group(vr, FMU_GROUP_upx_FIRST, FMU_GROUP_upx_COUNT)) {
+        const int is_x = fmu_in_group(vr, FMU_GROUP_upx_FIRST, FMU_GROUP_upx_COUNT);
+        const int i = (int)(vr - (is_x ? FMU_GROUP_upx_FIRST : FMU_GROUP_upw_FIRST)), j = i / UPLIFT_MASTS;
+        const int N = cat_line_n_spans(d->line);
+        Status status;
+        double x;
+        int mast;
+        if (j >= d->v.n_pantographs) { *value = 0.0; return StatusOK; }           /* port not used */
+        if ((status = ready_for_outputs(comp)) > StatusWarning) return status;
+        /* the masts around pantograph J: k = 0 the one behind it (start of its span), 1 and 2
+         * the next two ahead; a line end is an anchor (uplift 0), beyond it the line end */
+        x = on_wire(d, d->v.x[j]) ? d->v.x[j] : (d->have_good ? d->good_x[j] : 0.0);
+        mast = cat_line_span_of(d->line, x) + i % UPLIFT_MASTS;
+        if (is_x) *value = cat_line_support(d->line, mast > N ? N : mast);
+        else *value = (mast <= 0 || mast >= N) ? 0.0 : cat_window_uplift(d->win, mast);
+        return StatusOK;
+    }
+#endif
 #if N_UPLIFT > 0
     if (is_uplift) {
         cat_support_uplifts(d->integ, d->uplift);
@@ -379,7 +513,8 @@ Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
         double z[MAX_PANTOGRAPHS], v[MAX_PANTOGRAPHS], cz[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS],
             cv[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS];
         *value = (comp->mode == ModeStep || comp->mode == ModeStepFailed) && d->integ != NULL
-                 && cat_lookahead(d->integ, d->v.F, d->v.x, z, v, cz, cv) == CAT_OK;
+                 && lookahead_window(comp)
+                 && cat_lookahead(d->integ, d->v.F, kernel_positions(d, d->v.x), z, v, cz, cv) == CAT_OK;
         return StatusOK;
     }
     if (vr == VR_slack_droppers || vr == VR_iterations) {
@@ -430,7 +565,29 @@ Status model_do_step(ModelInstance *comp, double dt)
     /* the integrator's own step (made_with.h): the bound that matters for the work */
     if (fmu_check_substeps(comp, VR_internal_step, d->made_with.h, dt) != StatusOK) return StatusDiscard;
     if (check_positions(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
-    if (cat_step_lookahead(d->integ, dt, d->v.F, d->v.x) != CAT_OK) {   /* takes a look-ahead of this step */
+    if (d->line) {
+        /* re-base at the start of the step (before it, as the look-ahead did); a failed step
+         * puts the window back where it was */
+        const int row = cat_window_placement(d->win);
+        int moved = 0, same_key = 0;
+        if (cat_window_moves(d->win, trailing(d, &d->v), &same_key) && same_key)
+            cat_state_save(d->integ, d->rebase_save, cat_system_state_size(d->sys));
+        if (place_window(comp, &d->v, 0, &moved, StatusDiscard) != StatusOK) return StatusDiscard;
+        if (cat_step_lookahead(d->integ, dt, d->v.F, kernel_positions(d, d->v.x)) != CAT_OK) {
+            fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g, h = %.17g): %s", comp->time, dt,
+                    cat_error(d->integ));
+            if (moved) {
+                char err[256];
+                if (cat_window_set_placement(d->win, row, err, sizeof err) == CAT_OK) {
+                    d->integ = cat_window_integrator(d->win);
+                    d->sys = (cat_system *)cat_window_system(d->win);
+                    if (same_key) cat_state_restore(d->integ, d->rebase_save, cat_system_state_size(d->sys));
+                    cat_lookahead_discard(d->integ);
+                }
+            }
+            return StatusDiscard;
+        }
+    } else if (cat_step_lookahead(d->integ, dt, d->v.F, d->v.x) != CAT_OK) {   /* takes a look-ahead of this step */
         /* the kernel left its state as before the call: the importer may restore/retry */
         fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g, h = %.17g): %s", comp->time, dt,
                 cat_error(d->integ));
@@ -448,10 +605,16 @@ Status model_do_step(ModelInstance *comp, double dt)
 
 #define GOOD_SIZE (sizeof(int) + 2 * MAX_PANTOGRAPHS * sizeof(double))
 
+/* A line adds int placement (the window's placement row, -1 none) before the kernel state,
+ * which is that of the current window's integrator, zero-padded to the largest window's. */
+static size_t kernel_state_size(const CatenaryData *d)
+{
+    return d->line ? sizeof(int) + cat_line_state_size(d->line) : cat_system_state_size(d->sys);
+}
+
 size_t model_state_size(const ModelInstance *comp)
 {
-    return sizeof(CatenaryValues) + sizeof(int) + sizeof(cat_params) + GOOD_SIZE
-           + cat_system_state_size(data_of(comp)->sys);
+    return sizeof(CatenaryValues) + sizeof(int) + sizeof(cat_params) + GOOD_SIZE + kernel_state_size(data_of(comp));
 }
 
 void model_state_save(const ModelInstance *comp, void *buffer)
@@ -471,8 +634,15 @@ void model_state_save(const ModelInstance *comp, void *buffer)
     p += sizeof d->good_F;
     memcpy(p, d->good_x, sizeof d->good_x);
     p += sizeof d->good_x;
+    memset(p, 0, kernel_state_size(d));
+    if (d->line) {
+        const int row = (has && d->win) ? cat_window_placement(d->win) : -1;
+        memcpy(p, &row, sizeof row);
+        p += sizeof row;
+        if (row >= 0 && d->integ) cat_state_save(d->integ, p, cat_system_state_size(d->sys));
+        return;
+    }
     if (has) cat_state_save(d->integ, p, cat_system_state_size(d->sys));
-    else memset(p, 0, cat_system_state_size(d->sys));
 }
 
 /* What the checks of a restored state report. */
@@ -537,17 +707,49 @@ Status model_state_restore(ModelInstance *comp, const void *buffer, Mode mode)
         for (j = 0; j < values.n_pantographs; j++)
             if (!on_wire(d, good_x[j])) return corrupt_state(comp, "last valid position off the wire");
     }
-    if (has) {
+    if (has && d->line) {
+        int row, old_row;
+        char err[256];
+        memcpy(&row, p, sizeof row);
+        p += sizeof row;
+        if (row < -1 || row >= cat_line_n_spans(d->line)) return corrupt_state(comp, "window placement not a span of the line");
+        if ((status = make_integrator(comp, &made)) > StatusWarning) return status;
+        old_row = cat_window_placement(d->win);
+        if (row < 0) {
+            if (initialized) return corrupt_state(comp, "initialized but without a window placement");
+            cat_window_reset(d->win);
+            d->integ = NULL;
+        } else {
+            if (cat_window_set_placement(d->win, row, err, sizeof err) != CAT_OK) {
+                fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "FMU state: %s", err);
+                return StatusError;
+            }
+            d->integ = cat_window_integrator(d->win);
+            d->sys = (cat_system *)cat_window_system(d->win);
+            if (cat_state_restore(d->integ, p, cat_system_state_size(d->sys)) != CAT_OK) {
+                fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "FMU state: %s", cat_error(d->integ));
+                if (old_row >= 0 && cat_window_set_placement(d->win, old_row, err, sizeof err) == CAT_OK) {
+                    d->integ = cat_window_integrator(d->win);
+                    d->sys = (cat_system *)cat_window_system(d->win);
+                } else { cat_window_reset(d->win); d->integ = NULL; }
+                return StatusError;
+            }
+        }
+    } else if (has) {
         if ((status = make_integrator(comp, &made)) > StatusWarning) return status;
         if (cat_state_restore(d->integ, p, cat_system_state_size(d->sys)) != CAT_OK) {
             fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "FMU state: %s", cat_error(d->integ));
             return StatusError;
         }
+    } else if (d->line) {
+        cat_window_free(d->win);
+        d->win = NULL;
+        d->integ = NULL;
     } else {
         cat_integrator_free(d->integ);
         d->integ = NULL;
     }
-    cat_lookahead_discard(d->integ);
+    if (d->integ) cat_lookahead_discard(d->integ);
     d->v = values;
     d->static_valid = 0;
     d->have_good = have_good;

@@ -1,0 +1,70 @@
+/*
+ * The moving window of a line inside the catenary FMU (window.c): the C twin of
+ * catenary_model.window.MovingWindow's placement and transfer (docs/physics.md section 12,
+ * docs/architecture.md "Moving window" and "Window resource format").
+ *
+ * A cat_line is the loaded catenary_windows.txt (immutable); a cat_window holds one
+ * integrator per window key (made on first use, kept with its factorisations) and the
+ * current placement.  Positions given to and returned by these functions are line
+ * abscissae; the kernel's are window-local (line abscissa minus the offset of mast e0).
+ * No global state; all memory through the allocator of the cat_line / cat_window.
+ */
+#ifndef CATENARY_WINDOW_H
+#define CATENARY_WINDOW_H
+
+#include "kernel.h"
+
+typedef struct cat_line cat_line;
+typedef struct cat_window cat_window;
+
+int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat_line **out,
+                        char *err, size_t errlen);
+void cat_line_free(cat_line *line);
+int cat_line_n_spans(const cat_line *line);
+double cat_line_length(const cat_line *line);
+/* Mast i of the line (0 .. n_spans). */
+double cat_line_support(const cat_line *line, int i);
+/* The span holding x (as LineDesign.span_of: the last mast <= x, clamped to the line). */
+int cat_line_span_of(const cat_line *line, double x);
+/* Largest cat_system_state_size over the window systems. */
+size_t cat_line_state_size(const cat_line *line);
+/* Largest interior-support count and DOF count over the window systems. */
+int cat_line_max_supports(const cat_line *line);
+int cat_line_max_dofs(const cat_line *line);
+/* The first window system (its defaults line is the FMU's defaults). */
+const cat_system *cat_line_system(const cat_line *line, int k);
+
+/* A window over line with integrators of parameters p; no placement yet. */
+int cat_window_new(const cat_line *line, const cat_params *p, const cat_allocator *alloc, cat_window **out,
+                   char *err, size_t errlen);
+void cat_window_free(cat_window *w);
+/* Place the window for the trailing pantograph at x_trail (line abscissa, in [0, length]).
+ * Without a placement yet: the window's integrator is reset to t0 (at rest).  With one
+ * that differs: q, v, a move to the new window node by node (MovingWindow.transfer), t
+ * is kept.  *moved = 1 if the placement changed.  On failure (bad x, no memory, an
+ * integrator that cannot be made) the window is unchanged and err says why. */
+int cat_window_place(cat_window *w, double x_trail, double t0, int *moved, char *err, size_t errlen);
+/* Set the placement row of span s without moving any state (restoring an FMU state);
+ * the integrator of its key is made if needed. */
+int cat_window_set_placement(cat_window *w, int span, char *err, size_t errlen);
+/* The placement row (span of the trailing pantograph it was made for), -1 if none. */
+int cat_window_placement(const cat_window *w);
+/* e0, e1, f0, f1, window key of the current placement (NULL-safe: -1 if none). */
+void cat_window_extent(const cat_window *w, int out[5]);
+cat_integrator *cat_window_integrator(const cat_window *w);
+double cat_window_offset(const cat_window *w);
+/* Uplift of the contact wire at mast i of the line (0 .. n_spans): the window's support
+ * uplift there if the mast is an interior support of the window, else 0 (at rest). */
+double cat_window_uplift(const cat_window *w, int mast);
+/* Forget the placement (the next cat_window_place starts at rest). */
+void cat_window_reset(cat_window *w);
+/* The current window's system (NULL without a placement). */
+const cat_system *cat_window_system(const cat_window *w);
+/* Whether cat_window_place(x_trail) would re-base (1) and, if so, into the integrator it
+ * is in now (*same_key = 1: a line of identical sections gives the same window elsewhere). */
+int cat_window_moves(const cat_window *w, double x_trail, int *same_key);
+int cat_line_n_windows(const cat_line *line);
+/* Re-basings since creation (diagnostics). */
+long long cat_window_shifts(const cat_window *w);
+
+#endif
