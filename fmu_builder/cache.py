@@ -140,17 +140,35 @@ def build_line_fmus(window, options: "SolverOptions", out_dir, fmi_version: int 
 
 def cached_line_fmus(window, options: "SolverOptions", fmi_version: int = 2,
                      cache_root=None) -> tuple[Path, Path, dict]:
-    """The FMUs of a line in a moving window, built on first use: keyed by the sources, the
-    line's design, the window's settings and width and the solver options (building means
-    forming every window system of the line, so the key is not the resource itself)."""
+    """The FMUs of a line in a moving window, built on first use, and what a master needs to
+    know of it: keyed by the sources, the line's design, the window's settings and width and
+    the solver options (building means forming every window system of the line, so the key
+    is not the resource itself).  meta: "section" (the line's extent), "support_x" (its
+    interior masts), "placements" (e0, e1, f0, f1, window per span of the trailing
+    pantograph) and "window_dofs" (DOFs of each window system)."""
     import json
+    from .resource import window_placements
     root = cache_folder(cache_root)
     ident = (f"{_source_digest()}\0{window.line!r}\0{window.settings!r}\0{window.width}\0{options!r}"
              f"\0fmi{fmi_version}\0line")
     key = hashlib.sha256(ident.encode()).hexdigest()[:20]
+    index = root / "lines" / f"{key}.json"
+    try:
+        meta = json.loads(index.read_text())
+        cat, pan = root / meta["folder"] / "catenary.fmu", root / meta["folder"] / "pantograph.fmu"
+        if cat.exists() and pan.exists():
+            return cat, pan, meta
+    except (OSError, ValueError, KeyError):
+        pass
     d = _cached_build(root, f"line-fmi{fmi_version}-{key}", ("catenary.fmu", "pantograph.fmu"),
                       lambda tmp: build_line_fmus(window, options, tmp, fmi_version))
+    rows, reps = window_placements(window)
     sup = window.line.support_positions_array
     meta = {"folder": d.name, "section": [0.0, float(window.line.length)],
-            "support_x": [float(x) for x in sup[1:-1]]}
+            "support_x": [float(x) for x in sup[1:-1]], "placements": [list(r) for r in rows],
+            "window_dofs": [int(window.system(pl).n_dof) for pl in reps]}
+    index.parent.mkdir(parents=True, exist_ok=True)
+    tmp = index.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(meta))
+    os.replace(tmp, index)
     return d / "catenary.fmu", d / "pantograph.fmu", meta

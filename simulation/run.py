@@ -47,11 +47,8 @@ def run_line_monolithic(sc: Scenario, progress=None, **solver_overrides) -> RunR
 
 def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None = None,
               communication_step: float | None = None, progress=None, system=None, fmus=None) -> RunResult:
-    if is_line(sc):
-        from .schema import ScenarioError
-        raise ScenarioError(sc.path, "line" if sc.line_sections > 1 else "moving_window", "(mode cosim)",
-                            "mode 'monolithic' only: the catenary FMU has no moving window yet "
-                            "(issue 12); run with --mode monolithic")
+    if is_line(sc) and system is None and fmus is None:
+        return run_line_cosim(sc, coupling, fmi_version, communication_step, progress)
     from cosim.master import PantographSpec, run_cosim_fmus
     from fmu_builder.cache import cached_fmus, cached_fmus_for_design
     coupling = coupling or sc.cosim.coupling
@@ -72,6 +69,58 @@ def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None
                        section=section, support_x=support_x, tolerance=sc.cosim.coupling_tolerance,
                        max_iterations=sc.cosim.max_coupling_iterations, progress=progress)
     r.details.update(fmi_version=fmi_version, system=system)
+    return r
+
+
+def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None = None,
+                   communication_step: float | None = None, progress=None) -> RunResult:
+    """A line (issue 12) through the FMUs: with a ``[moving_window]`` the catenary FMU built
+    for the line's window (fmu_builder.cache.cached_line_fmus; x_J over the whole line, the
+    uplift outputs of the masts around each pantograph), without one the whole line as one
+    system (as ``run_line_monolithic``'s full model).  A window that covers the line is the
+    full model, as in the reference."""
+    import numpy as np
+    from catenary_model.window import MovingWindow, WindowSettings, full_line_system, resolve_settings
+    from cosim.master import PantographSpec, run_cosim_fmus
+    from fmu_builder.cache import cached_fmus, cached_line_fmus
+    coupling = coupling or sc.cosim.coupling
+    fmi_version = fmi_version or sc.cosim.fmi_version
+    H = communication_step or sc.cosim.communication_step
+    line = line_design(sc)
+    runs = pantograph_runs(sc)
+    options = solver_options(sc)
+    vmax = max(max(r.speed, *(v for _, v in (r.speed_profile or ((0.0, r.speed),)))) for r in runs)
+    ws = resolve_settings(sc.moving_window or WindowSettings(), line.section, vmax)
+    sep = max(r.x0 for r in runs) - min(r.x0 for r in runs)
+    win = MovingWindow(line, ws, sep)
+    pans = [PantographSpec(p.design.name, p.start_position, sc.run.speed, pantograph_parameters(sc, p),
+                           sc.run.speed_profile) for p in sc.pantographs]
+    kw = dict(tolerance=sc.cosim.coupling_tolerance, max_iterations=sc.cosim.max_coupling_iterations,
+              progress=progress)
+    if sc.moving_window is None or win.covers_line:
+        system = full_line_system(line)
+        cat_fmu, pan_fmu = cached_fmus(system, options, fmi_version)
+        r = run_cosim_fmus(cat_fmu, pan_fmu, pans, catenary_parameters(sc), end_time(sc), H, coupling,
+                           section=(float(system.wire_x[0]), float(system.wire_x[-1])),
+                           support_x=system.support_x, **kw)
+        r.uplift_max = np.maximum(np.max(r.uplift, axis=1), 0.0) if r.uplift.size else None
+        r.details.update(fmi_version=fmi_version, system=system, window=None)
+        return r
+    cat_fmu, pan_fmu, meta = cached_line_fmus(win, options, fmi_version)
+    r = run_cosim_fmus(cat_fmu, pan_fmu, pans, catenary_parameters(sc), end_time(sc), H, coupling,
+                       section=tuple(meta["section"]), support_x=np.asarray(meta["support_x"]), line=True, **kw)
+    # the window's facts, as simulate_line gives them: the placement of every step from the
+    # trailing pantograph (the FMU's own rule, the resource's table)
+    rows = np.asarray(meta["placements"])
+    trail = np.clip(np.min(r.x, axis=0), 0.0, line.length)
+    span = np.clip(np.searchsorted(line.support_positions_array, trail, side="right") - 1, 0, line.n_spans - 1)
+    pl = rows[span]
+    shifts = int(np.sum(np.any(pl[1:, :4] != pl[:-1, :4], axis=1)))
+    r.details.update(fmi_version=fmi_version, system=None,
+                     window={"spans": win.width, "settings": ws, "shifts": shifts,
+                             "systems": len(meta["window_dofs"]), "first_span": pl[:, 2].astype(np.int32),
+                             "dofs": int(meta["window_dofs"][pl[-1, 4]]),
+                             "window_spans_total": int(pl[-1, 1] - pl[-1, 0])})
     return r
 
 

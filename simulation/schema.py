@@ -332,10 +332,6 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
                                                      ev["cutoff_hz"], ev["filter"], ev["speed_class_kmh"]),
                         cosim=CosimOptions(**cs), line_sections=line, moving_window=window)
     check_combinations(scenario, path)
-    if mode == "cosim" and (line > 1 or window is not None):
-        raise ScenarioError(path, "line" if line > 1 else "moving_window", "(mode cosim)",
-                            "mode 'monolithic' only: the catenary FMU has no moving window yet; "
-                            "run with --mode monolithic")
     from . import budget
     budget.check(scenario, path, mode, max_memory, **({"memory_origin": memory_origin} if memory_origin else {}))
     check_statics_exist(design, path)

@@ -207,5 +207,4 @@ def test_line_scenario_runs_summarises_and_plots(tmp_path):
     out = tmp_path / "out"
     assert save_run(out, sc, r, s) == 0
     assert (out / "std_along_line.png").exists() and (out / "summary.json").exists()
-    with pytest.raises(ScenarioError, match="monolithic"):
-        run(sc, "cosim")
+    # mode cosim runs a line too (the catenary FMU's moving window): tests/test_window_fmu.py
