@@ -355,8 +355,11 @@ def test_loader_checksum_version_and_trailer(build, tmp_path):
     driver = build[1]
     rc, err = load(driver, tmp_path, tiny_system_text(checksum="1234.5"))
     assert rc == 2 and "line 31:" in err and "checksum mismatch" in err, err
+    rc, err = load(driver, tmp_path, tiny_system_text().replace("CATENARY_SYSTEM 1", "CATENARY_SYSTEM 3"))
+    assert rc == 2 and "line 1:" in err and "version 3 not supported" in err, err
+    # version 2 (a window over several sections) has `ea_terms k` where version 1 has one term
     rc, err = load(driver, tmp_path, tiny_system_text().replace("CATENARY_SYSTEM 1", "CATENARY_SYSTEM 2"))
-    assert rc == 2 and "line 1:" in err and "version 2 not supported" in err, err
+    assert rc == 2 and "expected 'ea_terms', found 'ea_coefficient'" in err, err
     rc, err = load(driver, tmp_path, tiny_system_text() + "garbage\n")
     assert rc == 2 and "after END" in err, err
     rc, err = load(driver, tmp_path, tiny_system_text().replace("END\n", ""))

@@ -296,3 +296,8 @@ def test_two_instances_are_independent(fmus):
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_validate_window_fmu(fmus, fmi):
     assert validate_fmu(str(fmus[(fmi, 0.0)] / "catenary.fmu")) == []
+
+
+def test_fmutool_check_window_fmu(fmus):
+    from fmu_helpers import assert_fmutool_compliant
+    assert_fmutool_compliant(fmus[(2, 0.0)] / "catenary.fmu")
