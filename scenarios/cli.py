@@ -99,8 +99,8 @@ def _schedule(args) -> int:
 
 def _build(args) -> int:
     from catenary_model.discretise import discretise
-    from fmu_builder.cache import build_fmus
-    from simulation.case import solver_options
+    from fmu_builder.cache import build_fmus, build_line_fmus
+    from simulation.case import is_line, line_design, line_window, solver_options
 
     from fmu_builder.build import BuildError
     from fmu_builder.platforms import resolve_platforms
@@ -112,12 +112,21 @@ def _build(args) -> int:
     except BuildError as e:
         raise ScenarioError("", "--platforms", args.platforms, str(e)) from None
     sc = load_scenario(scenario_path(args.scenario))
-    system = discretise(sc.catenary)
     versions = [args.fmi] if args.fmi else [2, 3]
+    window, system = None, None
+    if is_line(sc):          # a line: its moving window (or, without [moving_window], the whole line)
+        from catenary_model.window import full_line_system
+        window = line_window(sc)
+        if sc.moving_window is None or window.covers_line:
+            system, window = full_line_system(line_design(sc)), None
+    else:
+        system = discretise(sc.catenary)
     try:
         for v in versions:
             out = Path(args.out) if args.fmi else Path(args.out) / f"fmi{v}"
-            for p in build_fmus(system, solver_options(sc), out, v, platforms=args.platforms):
+            paths = build_line_fmus(window, solver_options(sc), out, v, platforms=args.platforms) if window \
+                else build_fmus(system, solver_options(sc), out, v, platforms=args.platforms)
+            for p in paths:
                 print(p)
     except BuildError as e:
         print(f"error: {e}", file=sys.stderr)

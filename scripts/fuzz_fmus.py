@@ -35,9 +35,14 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 DRIVER_SOURCE = ROOT / "fmu_src" / "tests" / "fmu_fuzz_driver.c"
-MODELS = ("catenary", "pantograph")
+MODELS = ("catenary", "pantograph", "catenary_line")   # catenary_line: the catenary FMU of a line
 VERSIONS = (2, 3)
 RESOURCE = "catenary_system.txt"
+LINE_RESOURCE = "catenary_windows.txt"
+
+
+def _spec_name(model: str) -> str:
+    return "catenary" if model == "catenary_line" else model
 SANITIZER_ENV = {
     # halt on the first report; an absurd allocation request (beyond ASan's maximum, e.g.
     # a size taken from a corrupt resource or ftell of a directory) is a report too
@@ -66,6 +71,28 @@ def fuzz_resource() -> bytes:
     system = discretise(replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
                                 contact_presag=c.contact_presag[:2], element_length=2.0))
     return system_text(system, solver_options(sc)).encode("ascii")
+
+
+def fuzz_line_resource() -> bytes:
+    """A small line in a moving window: 3 sections of 2 spans of scenarios/en50318_300.toml,
+    2 m elements, 1 active span either side, one-span layers (the windows hold one or two
+    sections: both EA paths of the kernel)."""
+    from catenary_model.line import LineDesign
+    from catenary_model.window import MovingWindow, WindowSettings, resolve_settings
+    from fmu_builder.resource import windows_text
+    from simulation.case import solver_options
+    from scenarios.scenario import load_scenario
+    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    c = sc.catenary
+    sec = replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
+                  contact_presag=c.contact_presag[:2], element_length=2.0)
+    win = MovingWindow(LineDesign(sec, 3), resolve_settings(WindowSettings(1, 1, 1), sec, sc.run.speed), 0.0)
+    return windows_text(win, solver_options(sc)).encode("ascii")
+
+
+def _resources(model: str, resource: bytes, line_resource: bytes) -> dict[str, bytes]:
+    return {RESOURCE: resource} if model == "catenary" else \
+        {LINE_RESOURCE: line_resource} if model == "catenary_line" else {}
 
 
 def _digest(resource: bytes) -> str:
@@ -113,13 +140,13 @@ def _plausible(v, resource_info) -> tuple[float, float]:
 
 def write_table(path: Path, model: str, fmi: int, resources: dict[str, bytes], token: str) -> None:
     from fmu_builder.build import LAYER_LOG_CATEGORIES, model_spec, model_variables
-    spec = model_spec(model)
+    spec = model_spec(_spec_name(model))
     table = model_variables(spec, resources)
     info = {"x_first": 0.0, "x_last": 0.0}
-    if model == "catenary":
+    if _spec_name(model) == "catenary":
         from fmu_builder.catenary_fmu import _resource_info
         info = _resource_info(resources)
-    lines = [f"token {token}", f"resource {RESOURCE if resources else '-'}",
+    lines = [f"token {token}", f"resource {next(iter(resources)) if resources else '-'}",
              f"step {spec.default_experiment.get('stepSize', 1e-3)!r}"]
     lines += [f"category {n}" for n, _ in list(LAYER_LOG_CATEGORIES) + list(spec.log_categories)]
     for vr, v in enumerate(table):
@@ -147,8 +174,9 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
     they are made from changed."""
     from fmu_builder.build import build_fmu
     resource = fuzz_resource()
+    line_resource = fuzz_line_resource()
     root = Path(cache_dir or os.environ.get("FMU_FUZZ_CACHE", Path(tempfile.gettempdir()) / "fmu-fuzz-cache"))
-    d = root / _digest(resource)
+    d = root / _digest(resource + line_resource)
     done = d / "complete"
     jobs = [(m, v) for m in models for v in versions]
     if not done.exists():
@@ -159,8 +187,8 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
 
         def one(job):
             model, fmi = job
-            res = {RESOURCE: resource} if model == "catenary" else {}
-            return build_fmu(model, tmp / "fmus", fmi, resources=res, sanitize=True)
+            return build_fmu(_spec_name(model), tmp / "fmus", fmi, resources=_resources(model, resource, line_resource),
+                             sanitize=True, file_name=f"{model}_fmi{fmi}_asan.fmu")
 
         try:
             with ThreadPoolExecutor(max_workers=2) as pool:
@@ -194,13 +222,13 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
         if not (fmu_dir / "modelDescription.xml").exists():
             with zipfile.ZipFile(fmu) as zf:
                 zf.extractall(fmu_dir)
-        so = next((fmu_dir / "binaries").glob(f"*/{model}.so"))
+        so = next((fmu_dir / "binaries").glob(f"*/{_spec_name(model)}.so"))
         (fmu_dir / "resources").mkdir(exist_ok=True)
         table = d / f"{model}{fmi}.table"
         if True:                    # cheap, and follows changes of _plausible
             xml = (fmu_dir / "modelDescription.xml").read_text()
             token = re.search(r'(?:guid|instantiationToken)="([^"]+)"', xml).group(1)
-            write_table(table, model, fmi, {RESOURCE: resource} if model == "catenary" else {}, token)
+            write_table(table, model, fmi, _resources(model, resource, line_resource), token)
         targets.append(Target(model, fmi, so, fmu_dir, table, drivers / f"fmu_fuzz_driver_fmi{fmi}"))
     return targets
 

@@ -116,6 +116,17 @@ def line_design(sc: Scenario):
     return LineDesign(sc.catenary, sc.line_sections)
 
 
+def line_window(sc: Scenario):
+    """The moving window of a line scenario as ``simulate_line`` makes it (the settings
+    resolved at the run's highest speed, the pantographs' separation)."""
+    from catenary_model.window import MovingWindow, WindowSettings, resolve_settings
+    runs = pantograph_runs(sc)
+    vmax = max(max(r.speed, *(v for _, v in (r.speed_profile or ((0.0, r.speed),)))) for r in runs)
+    ws = resolve_settings(sc.moving_window or WindowSettings(), sc.catenary, vmax)
+    sep = max(r.x0 for r in runs) - min(r.x0 for r in runs)
+    return MovingWindow(line_design(sc), ws, sep)
+
+
 def line_length(sc: Scenario) -> float:
     return sc.catenary.length if sc.line_sections == 1 else line_design(sc).length
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from numerics.defaults import MODES
 from numerics.run_result import RunResult
 
-from .case import Scenario, end_time, is_line, line_design, pantograph_runs, solver_options
+from .case import Scenario, end_time, is_line, line_design, line_window, pantograph_runs, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
 from .schema import check_scenario
 
@@ -80,19 +80,16 @@ def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int |
     system (as ``run_line_monolithic``'s full model).  A window that covers the line is the
     full model, as in the reference."""
     import numpy as np
-    from catenary_model.window import MovingWindow, WindowSettings, full_line_system, resolve_settings
+    from catenary_model.window import full_line_system
     from cosim.master import PantographSpec, run_cosim_fmus
     from fmu_builder.cache import cached_fmus, cached_line_fmus
     coupling = coupling or sc.cosim.coupling
     fmi_version = fmi_version or sc.cosim.fmi_version
     H = communication_step or sc.cosim.communication_step
     line = line_design(sc)
-    runs = pantograph_runs(sc)
     options = solver_options(sc)
-    vmax = max(max(r.speed, *(v for _, v in (r.speed_profile or ((0.0, r.speed),)))) for r in runs)
-    ws = resolve_settings(sc.moving_window or WindowSettings(), line.section, vmax)
-    sep = max(r.x0 for r in runs) - min(r.x0 for r in runs)
-    win = MovingWindow(line, ws, sep)
+    win = line_window(sc)
+    ws = win.settings
     pans = [PantographSpec(p.design.name, p.start_position, sc.run.speed, pantograph_parameters(sc, p),
                            sc.run.speed_profile) for p in sc.pantographs]
     kw = dict(tolerance=sc.cosim.coupling_tolerance, max_iterations=sc.cosim.max_coupling_iterations,
