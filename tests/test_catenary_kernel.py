@@ -197,6 +197,31 @@ def test_system_variants_match_python(build, tmp_path, variant):
         assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9, (variant, alg)
 
 
+@pytest.mark.parametrize("kappa", [0.01, 1.0])
+def test_rank_k_ea_terms_match_python(build, tmp_path, kappa):
+    """A moving window over two and three tensioning sections (issue 12): one EA term per
+    section, version 2 of the resource; the kernel's Woodbury on its factorising path
+    against catenary_model.banded's rank-k factor."""
+    from catenary_model.line import LineDesign
+    from catenary_model.window import window_system
+    line = LineDesign(design(2), 3)                          # sections of 2 spans
+    for s0, W, k in ((1, 2, 2), (1, 4, 3)):
+        s = window_system(line, s0, W, 1, 20.0)
+        assert np.shape(s.ea_coefficient) == (k,)
+        f = tmp_path / f"sys{k}.txt"
+        f.write_text(system_text(s))
+        assert f.read_text().startswith("CATENARY_SYSTEM 2\n")
+        rows = [(t, F, x - 10.0, F2, x2 - 30.0) for t, F, x, F2, x2 in moving_history(t_end=0.2)]   # on 120 m
+        for alg in ("MK", "MI"):
+            c, err = run_driver(build[1], f, rows, tmp_path, "--kappa", repr(kappa), "--algorithm", alg)
+            py = run_python(s, rows, kappa=kappa, algorithm=alg)
+            dz = np.max(np.abs(c[:, 1:3] - py[:, 1:3]))
+            assert dz <= 1e-9, (k, alg, dz)
+            assert np.mean(c[:, -2] == py[:, -2]) >= 0.99
+        if kappa < 1.0:
+            assert np.max(py[:, -1]) > 0
+
+
 def test_substeps_and_short_last_step_match_python(build, system, system_file, tmp_path):
     """Communication steps of 3h (multiple) and 2.5h (shorter last sub-step)."""
     driver = build[1]
