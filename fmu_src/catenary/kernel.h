@@ -59,7 +59,8 @@ typedef struct {
 
 /* ---- system (resource file) ---------------------------------------------------------- */
 
-/* Load a version-1 catenary_system.txt.  On failure *out = NULL, err holds
+/* Load a catenary_system.txt of version 1 or 2 (2: k >= 2 EA terms, one per tensioning
+ * section of a moving window; applied on the factorising path only).  On failure *out = NULL, err holds
  * "line L: what was wrong" (err may be NULL). */
 int cat_load(const char *path, cat_system **out, char *err, size_t errlen);
 /* Same, from text in memory (need not be NUL-terminated). */

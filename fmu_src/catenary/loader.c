@@ -632,7 +632,7 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
     parser P;
     cat_line *L = NULL;
     int rc = CAT_OK, i, k, version, N, K;
-    double ck, given, dsum = 0.0;
+    double ck, given;
     char msg[256];
     struct lconv *lc = localeconv();
 
@@ -721,14 +721,9 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
         TRY(expect_line(&P, "messenger_dof"));
         /* m is the n_wire_nodes of a system just loaded (bounded by its own checks) */
         LNEW(L->messenger_dof[k], m);
-        {
-            const double s0 = P.sum;
-            for (i = 0; i < m; i++) TRY(read_int(&P, "messenger_dof", -1, L->systems[k]->n_dof - 1, &L->messenger_dof[k][i]));
-            dsum += P.sum - s0;
-        }
+        for (i = 0; i < m; i++) TRY(read_int(&P, "messenger_dof", -1, L->systems[k]->n_dof - 1, &L->messenger_dof[k][i]));
         TRY(expect_eol(&P, "the messenger_dof values"));
     }
-    (void)dsum;
     /* every placement's window must be as long as the spans it holds and have their masts */
     for (i = 0; i < N; i++) {
         const int *pl = L->placement + 5 * (size_t)i;
