@@ -81,33 +81,42 @@ def cached_fmus(system: "CatenarySystem", options: "SolverOptions", fmi_version:
     return d / "catenary.fmu", d / "pantograph.fmu"
 
 
+def _indexed_fmus(root: Path, index: Path, build) -> tuple[Path, Path, dict]:
+    """(catenary.fmu, pantograph.fmu, meta) found through the small JSON ``index`` (meta's
+    "folder" names the build under ``root``), or ``build()`` -> meta, written to the index
+    (atomically) and returned."""
+    import json
+    try:
+        meta = json.loads(index.read_text())
+        cat, pan = root / meta["folder"] / "catenary.fmu", root / meta["folder"] / "pantograph.fmu"
+        if cat.exists() and pan.exists():
+            return cat, pan, meta
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    meta = build()
+    index.parent.mkdir(parents=True, exist_ok=True)
+    tmp = index.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(meta))
+    os.replace(tmp, index)
+    return root / meta["folder"] / "catenary.fmu", root / meta["folder"] / "pantograph.fmu", meta
+
+
 def cached_fmus_for_design(design, options: "SolverOptions", fmi_version: int = 2,
                            cache_root=None) -> tuple[Path, Path, dict]:
     """The FMUs of a catenary design, and what a master needs to know of its system (the
     contact wire's extent, the supports), without form-finding or discretising it when they
     are cached: a small index keyed by the design, the solver options and the sources points
     at the build.  On a miss the design is discretised and built as ``cached_fmus`` does."""
-    import json
     root = cache_folder(cache_root)
     key = hashlib.sha256(f"{_source_digest()}\0{design!r}\0{options!r}\0fmi{fmi_version}".encode()).hexdigest()[:24]
-    index = root / "designs" / f"{key}.json"
-    try:
-        meta = json.loads(index.read_text())
-        cat, pan = root / meta["folder"] / "catenary.fmu", root / meta["folder"] / "pantograph.fmu"
-        if cat.exists() and pan.exists():
-            return cat, pan, meta
-    except (OSError, ValueError, KeyError):
-        pass
-    from catenary_model.discretise import discretise
-    system = discretise(design)
-    cat, pan = cached_fmus(system, options, fmi_version, root)
-    meta = {"folder": cat.parent.name, "section": [float(system.wire_x[0]), float(system.wire_x[-1])],
-            "support_x": [float(x) for x in system.support_x]}
-    index.parent.mkdir(parents=True, exist_ok=True)
-    tmp = index.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(meta))
-    os.replace(tmp, index)
-    return cat, pan, meta
+
+    def build() -> dict:
+        from catenary_model.discretise import discretise
+        system = discretise(design)
+        cat, _ = cached_fmus(system, options, fmi_version, root)
+        return {"folder": cat.parent.name, "section": [float(system.wire_x[0]), float(system.wire_x[-1])],
+                "support_x": [float(x) for x in system.support_x]}
+    return _indexed_fmus(root, root / "designs" / f"{key}.json", build)
 
 
 def cached_model_fmu(model: str, fmi_version: int = 2, cache_root=None) -> Path:
@@ -131,3 +140,43 @@ def unzipped_in_cache(fmu, cache_root=None) -> Path | None:
     from fmpy import extract
     return _cached_build(fmu.parent, fmu.stem + ".unzipped", ("modelDescription.xml",),
                          lambda tmp: extract(str(fmu), str(tmp)))
+
+
+def build_line_fmus(window, options: "SolverOptions", out_dir, fmi_version: int = 2, sanitize: bool = False,
+                    platforms=None) -> tuple[Path, Path]:
+    """``catenary.fmu`` for a line in a moving window (``catenary_model.window.MovingWindow``:
+    its resource is ``catenary_windows.txt``, fmu_builder.resource.windows_text) and
+    ``pantograph.fmu`` into ``out_dir``."""
+    from .resource import WINDOWS_RESOURCE, windows_text
+    out_dir = Path(out_dir)
+    res = {WINDOWS_RESOURCE: windows_text(window, options).encode("ascii")}
+    cat = build_fmu("catenary", out_dir, fmi_version, resources=res, sanitize=sanitize,
+                    file_name="catenary.fmu", platforms=platforms)
+    pan = build_fmu("pantograph", out_dir, fmi_version, sanitize=sanitize, file_name="pantograph.fmu",
+                    platforms=platforms)
+    return cat, pan
+
+
+def cached_line_fmus(window, options: "SolverOptions", fmi_version: int = 2,
+                     cache_root=None) -> tuple[Path, Path, dict]:
+    """The FMUs of a line in a moving window, built on first use, and what a master needs to
+    know of it: keyed by the sources, the line's design, the window's settings and width and
+    the solver options (building means forming every window system of the line, so the key
+    is not the resource itself).  meta: "section" (the line's extent), "support_x" (its
+    interior masts), "placements" (e0, e1, f0, f1, window per span of the trailing
+    pantograph) and "window_dofs" (DOFs of each window system)."""
+    root = cache_folder(cache_root)
+    ident = (f"{_source_digest()}\0{window.line!r}\0{window.settings!r}\0{window.width}\0{options!r}"
+             f"\0fmi{fmi_version}\0line")
+    key = hashlib.sha256(ident.encode()).hexdigest()[:20]
+
+    def build() -> dict:
+        from .resource import window_placements
+        d = _cached_build(root, f"line-fmi{fmi_version}-{key}", ("catenary.fmu", "pantograph.fmu"),
+                          lambda tmp: build_line_fmus(window, options, tmp, fmi_version))
+        rows, reps = window_placements(window)
+        sup = window.line.support_positions_array
+        return {"folder": d.name, "section": [0.0, float(window.line.length)],
+                "support_x": [float(x) for x in sup[1:-1]], "placements": [list(r) for r in rows],
+                "window_dofs": [int(window.system(pl).n_dof) for pl in reps]}
+    return _indexed_fmus(root, root / "lines" / f"{key}.json", build)
