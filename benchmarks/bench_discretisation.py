@@ -1,0 +1,283 @@
+"""Accuracy and cost of the catenary discretisation (issue 11, item 2): the refinement study of
+en50318_300 in element length × time step, the converged limit, each discretisation's errors
+and its cost (benchmarks/README.md, "Discretisation: accuracy against cost").
+
+    python benchmarks/bench_discretisation.py                   # the full grid, ≈ 10 min
+    python benchmarks/bench_discretisation.py --spans 4 --elements 0.5 0.25 --steps 1e-3
+    python benchmarks/bench_discretisation.py --set local_deflection=false   # a design variant
+
+For every (element length l, time step h) the scenario runs through the C FMUs coupled by the
+fmpy master with the ``compliance`` scheme at communication step = internal step = h (equal to
+the monolithic Python solution to ≈ 1e-9 N, docs/coupling.md), and the scenario's summary gives
+σ, max, min of the 20 Hz filtered contact force in the EN 50318 window and the maximum uplift
+at the supports.
+
+The converged limit (l, h → 0) is a Richardson extrapolation of the two finest levels of each
+direction, with the observed orders:
+
+* time: at each l, σ(h) for the finest three steps gives the order p_h from the ratio of the
+  successive differences and σ(l, 0) = σ(l, h_min) + (σ(l, h_min) − σ(l, 2 h_min)) / (2^p_h − 1);
+* space: the same on σ(l, 0) over the finest three element lengths gives σ(0, 0).
+The uncertainty quoted is the size of the last extrapolation step (|σ(0,0) − σ(l_min, 0)|),
+i.e. the correction is assumed good to 100 % of itself (conservative for a clean asymptotic
+sequence).  The same is done for max, min, uplift.  The error of a discretisation is then its
+value minus the limit, and it is split into the mesh part σ(l, 0) − σ(0, 0) and the time part
+σ(l, h) − σ(l, 0).
+
+Cost: the catenary FMU alone through fmpy's raw calls (``cosim.host.FmuInstance``: set
+F_contact_1, x_1; doStep; get z_wire_1 — the master's fast path) under a prescribed moving
+load F(t) = 120 + 30 sin(2π·5 t) N at 83.3 m/s over the whole section, best of ``--repeat``
+runs: µs per simulated ms (so steps of different h compare) of the whole loop and of doStep
+alone; real-time factor = simulated / wall of the loop.  Also the wall time of the coupled run.
+
+Results: benchmarks/results/discretisation.json (``--json`` to change).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SPEED = 83.3
+QUANTITIES = ("std_force_N", "max_force_N", "min_force_N", "max_uplift_at_support_mm")
+BOUNDS = {"std_force_N": ("rel", 0.003), "max_force_N": ("abs", 0.5), "min_force_N": ("abs", 0.5),
+          "max_uplift_at_support_mm": ("abs", 0.1)}      # issue 11 item 2
+
+
+def _value(s: str):
+    low = s.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    try:
+        return int(s)
+    except ValueError:
+        pass
+    try:
+        return float(s)
+    except ValueError:
+        return s
+
+
+def scenario_for(name: str, el: float, h: float, n_spans: int | None, sets: dict):
+    from scenarios.scenario import load_scenario, scenario_path
+    sc = load_scenario(scenario_path(name))
+    cat = replace(sc.catenary, element_length=el, **sets)
+    if n_spans:
+        cat = replace(cat, span_lengths=cat.span_lengths[:n_spans],
+                      dropper_positions=cat.dropper_positions[:n_spans],
+                      contact_presag=cat.contact_presag[:n_spans])
+    return replace(sc, catenary=cat, run=replace(sc.run, time_step=h),
+                   cosim=replace(sc.cosim, communication_step=h))
+
+
+def accuracy(sc) -> dict:
+    from simulation.run import run
+    from simulation.summary import summarize
+    t0 = time.perf_counter()
+    r = run(sc, mode="cosim")
+    wall = time.perf_counter() - t0
+    s = summarize(sc, r)
+    p = s["pantographs"][0]
+    out = {k: p[k] for k in ("mean_force_N", "std_force_N", "max_force_N", "min_force_N")}
+    out["max_uplift_at_support_mm"] = s["max_uplift_at_support_mm"]
+    out["cosim_wall_s"] = wall
+    return out
+
+
+def fmu_cost(sc, repeat: int) -> dict:
+    """The catenary FMU alone under the prescribed moving load, raw fmpy calls, best of repeat."""
+    from catenary_model.discretise import discretise
+    from cosim.host import FmuInstance
+    from fmu_builder.cache import cached_fmus
+    from simulation.case import solver_options
+    from simulation.parameters import catenary_parameters
+    system = discretise(sc.catenary)
+    fmu, _ = cached_fmus(system, solver_options(sc))
+    h = sc.run.time_step
+    length = float(system.wire_x[-1])
+    n = int(math.floor(length / SPEED / h + 1e-9))
+    rows = [(k * h, 120.0 + 30.0 * math.sin(2 * math.pi * 5.0 * k * h), min(SPEED * k * h, length))
+            for k in range(n + 1)]
+    params = catenary_parameters(sc)
+    best = None
+    for _ in range(repeat):
+        work = Path(tempfile.mkdtemp(prefix="bench_disc_"))
+        inst = FmuInstance(fmu, "catenary", work)
+        try:
+            inst.set({"n_pantographs": 1, **params})
+            inst.enter_initialization(rows[0][0])
+            inst.set({"F_contact_1": rows[0][1], "x_1": rows[0][2]})
+            inst.exit_initialization()
+            port_in = inst.real_port(["F_contact_1", "x_1"])
+            port_out = inst.real_port(["z_wire_1"])
+            inst.step_time = 0.0
+            t0 = time.perf_counter()
+            for k in range(1, len(rows)):
+                port_in.set(rows[k][1:])
+                inst.fast_step(rows[k - 1][0], h, False)
+                port_out.get()
+            wall = time.perf_counter() - t0
+            run = (wall, inst.step_time)
+        finally:
+            inst.close()
+            shutil.rmtree(work, ignore_errors=True)
+        if best is None or run[0] < best[0]:
+            best = run
+    sim = rows[-1][0]
+    return {"n_dof": system.n_dof, "steps": len(rows) - 1, "simulated_s": sim, "loop_wall_s": best[0],
+            "dostep_s": best[1], "us_per_ms_loop": 1e3 * best[0] / sim, "us_per_ms_dostep": 1e3 * best[1] / sim,
+            "rtf_loop": sim / best[0], "rtf_dostep": sim / best[1]}
+
+
+def one(job):
+    name, el, h, n_spans, sets, repeat = job
+    sc = scenario_for(name, el, h, n_spans, sets)
+    row = {"element_m": el, "h_s": h, **accuracy(sc)}
+    if repeat > 0:
+        row.update(fmu_cost(sc, repeat))
+    return row
+
+
+def richardson(values: list[tuple[float, float]]):
+    """(limit, order, step) from [(size, value)] with sizes halving (at least two; three for an
+    observed order, else order 2 is assumed and said)."""
+    values = sorted(values, key=lambda p: -p[0])
+    if len(values) < 2:
+        return values[-1][1], None, None
+    (s2, f2), (s1, f1) = values[-2], values[-1]
+    r = s2 / s1
+    p = None
+    if len(values) >= 3:
+        s3, f3 = values[-3]
+        d_coarse, d_fine = f2 - f3, f1 - f2
+        if d_fine != 0 and d_coarse / d_fine > 1.0:
+            p = math.log(d_coarse / d_fine) / math.log(r)
+    p_used = p if (p is not None and 0.5 <= p <= 4.0) else 2.0
+    corr = (f1 - f2) / (r ** p_used - 1.0)
+    return f1 + corr, p, corr
+
+
+def limits(rows: list[dict]) -> dict:
+    els = sorted({r["element_m"] for r in rows}, reverse=True)
+    out = {}
+    for q in QUANTITIES:
+        per_l = {}
+        for el in els:
+            pts = [(r["h_s"], r[q]) for r in rows if r["element_m"] == el]
+            if len(pts) >= 2:
+                lim, p, corr = richardson(pts)
+                per_l[el] = {"limit": lim, "order": p, "correction": corr}
+        pts = [(el, v["limit"]) for el, v in per_l.items()]
+        lim, p, corr = richardson(pts) if len(pts) >= 2 else (None, None, None)
+        out[q] = {"h_to_0": {str(k): v for k, v in per_l.items()}, "limit": lim, "mesh_order": p,
+                  "uncertainty": abs(corr) if corr is not None else None}
+    return out
+
+
+def _fmt_err(q, err):
+    kind, bound = BOUNDS[q]
+    return f"{err:+.2f}" if kind == "abs" else f"{100 * err:+.2f} %"
+
+
+def print_tables(info: dict) -> None:
+    rows, lim = info["rows"], info["limits"]
+    print(f"\n{info['title']}\n")
+    print("| element [m] | h [ms] | DOFs | σ [N] | max [N] | min [N] | uplift [mm] | co-sim wall [s] "
+          "| FMU loop µs per ms | doStep µs per ms | real-time factor (loop) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        cost = (f"| {r['us_per_ms_loop']:.1f} | {r['us_per_ms_dostep']:.1f} | {r['rtf_loop']:.0f} |"
+                if "us_per_ms_loop" in r else "| – | – | – |")
+        print(f"| {r['element_m']:g} | {1e3 * r['h_s']:g} | {r.get('n_dof', '–')} | {r['std_force_N']:.3f} "
+              f"| {r['max_force_N']:.2f} | {r['min_force_N']:.2f} | {r['max_uplift_at_support_mm']:.3f} "
+              f"| {r['cosim_wall_s']:.1f} {cost}")
+    print("\nConverged limit (Richardson, observed orders; ± = the last extrapolation step):\n")
+    print("| quantity | limit | ± | mesh order | time orders per l |")
+    print("|---|---|---|---|---|")
+    for q in QUANTITIES:
+        L = lim[q]
+        if L["limit"] is None:
+            continue
+        po = ", ".join(f"{k} m: {v['order']:.2f}" if v["order"] is not None else f"{k} m: –"
+                       for k, v in L["h_to_0"].items())
+        mo = f"{L['mesh_order']:.2f}" if L["mesh_order"] is not None else "– (2 assumed)"
+        print(f"| {q} | {L['limit']:.3f} | {L['uncertainty']:.3f} | {mo} | {po} |")
+    if lim["std_force_N"]["limit"] is None:
+        return
+    print("\nErrors against the limit (σ relative, the others absolute; bounds: σ 0.3 %, max/min 0.5 N, "
+          "uplift 0.1 mm) — total, and split into the mesh part (σ(l, h→0) − limit) and the time part "
+          "(σ(l, h) − σ(l, h→0)):\n")
+    print("| element [m] | h [ms] | σ total / mesh / time | max total / mesh / time | min total / mesh / time "
+          "| uplift total / mesh / time [mm] | meets all bounds, each part | real-time factor (loop) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        cells, ok = [], True
+        for q in QUANTITIES:
+            L = lim[q]
+            ref = L["limit"]
+            per = L["h_to_0"].get(str(r["element_m"]))
+            scale = ref if BOUNDS[q][0] == "rel" else 1.0
+            tot = (r[q] - ref) / scale
+            if per is None:
+                cells.append(_fmt_err(q, tot) + " / – / –")
+                ok = False
+                continue
+            mesh = (per["limit"] - ref) / scale
+            tim = (r[q] - per["limit"]) / scale
+            cells.append(" / ".join(_fmt_err(q, e) for e in (tot, mesh, tim)))
+            ok &= all(abs(e) <= BOUNDS[q][1] for e in (tot, mesh, tim))
+        rtf = f"{r['rtf_loop']:.0f}" if "rtf_loop" in r else "–"
+        print(f"| {r['element_m']:g} | {1e3 * r['h_s']:g} | " + " | ".join(cells) + f" | {'yes' if ok else 'no'} | {rtf} |")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="en50318_300")
+    ap.add_argument("--elements", type=float, nargs="+", default=[0.5, 0.25, 0.125, 0.0625])
+    ap.add_argument("--steps", type=float, nargs="+", default=[2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4])
+    ap.add_argument("--spans", type=int, default=None, help="shorten the section (default: as in the file)")
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a catenary design field (catenary_model.design.CatenaryDesign) for every run")
+    ap.add_argument("--repeat", type=int, default=2, help="cost runs per discretisation (0: no cost)")
+    ap.add_argument("--cost-max-h", type=float, default=None,
+                    help="measure the cost only for h >= this (the fine steps are for the limit)")
+    ap.add_argument("--workers", type=int, default=1, help="processes for the accuracy runs (cost runs: 1)")
+    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/discretisation.json"))
+    a = ap.parse_args(argv)
+    sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.set)
+    jobs = [(a.scenario, el, h, a.spans, sets, 0) for el in a.elements for h in a.steps]
+    t0 = time.perf_counter()
+    if a.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(a.workers) as ex:
+            rows = list(ex.map(one, jobs))
+    else:
+        rows = [one(j) for j in jobs]
+    if a.repeat > 0:                        # timings one at a time, after the accuracy runs
+        for r in rows:
+            if a.cost_max_h is None or r["h_s"] >= a.cost_max_h * (1 - 1e-9):
+                r.update(fmu_cost(scenario_for(a.scenario, r["element_m"], r["h_s"], a.spans, sets), a.repeat))
+    title = (f"{a.scenario}{f', {a.spans} spans' if a.spans else ''}, MK, compliance co-simulation at H = h"
+             f"{', ' + ', '.join(a.set) if a.set else ''}")
+    info = {"title": title, "command": " ".join(["python benchmarks/bench_discretisation.py", *(argv or sys.argv[1:])]),
+            "load_average": list(os.getloadavg()), "wall_s": time.perf_counter() - t0,
+            "rows": rows, "limits": limits(rows)}
+    print_tables(info)
+    if a.json:
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.json).write_text(json.dumps(info, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
