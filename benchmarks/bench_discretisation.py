@@ -68,15 +68,21 @@ def _value(s: str):
         return s
 
 
-def scenario_for(name: str, el: float, h: float, n_spans: int | None, sets: dict):
+def scenario_for(name: str, el: float, h: float, n_spans: int | None, sets: dict, run_sets: dict | None = None):
     from scenarios.scenario import load_scenario, scenario_path
     sc = load_scenario(scenario_path(name))
-    cat = replace(sc.catenary, element_length=el, **sets)
+    cat = replace(sc.catenary, element_length=el)
+    for key, v in sets.items():             # "field=value" or "part.field=value" (e.g. damping.contact_ratio)
+        if "." in key:
+            part, field = key.split(".", 1)
+            cat = replace(cat, **{part: replace(getattr(cat, part), **{field: v})})
+        else:
+            cat = replace(cat, **{key: v})
     if n_spans:
         cat = replace(cat, span_lengths=cat.span_lengths[:n_spans],
                       dropper_positions=cat.dropper_positions[:n_spans],
                       contact_presag=cat.contact_presag[:n_spans])
-    return replace(sc, catenary=cat, run=replace(sc.run, time_step=h),
+    return replace(sc, catenary=cat, run=replace(sc.run, time_step=h, **(run_sets or {})),
                    cosim=replace(sc.cosim, communication_step=h))
 
 
@@ -140,8 +146,8 @@ def fmu_cost(sc, repeat: int) -> dict:
 
 
 def one(job):
-    name, el, h, n_spans, sets, repeat = job
-    sc = scenario_for(name, el, h, n_spans, sets)
+    name, el, h, n_spans, sets, run_sets, repeat = job
+    sc = scenario_for(name, el, h, n_spans, sets, run_sets)
     row = {"element_m": el, "h_s": h, **accuracy(sc)}
     if repeat > 0:
         row.update(fmu_cost(sc, repeat))
@@ -248,6 +254,8 @@ def main(argv=None) -> int:
     ap.add_argument("--spans", type=int, default=None, help="shorten the section (default: as in the file)")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="a catenary design field (catenary_model.design.CatenaryDesign) for every run")
+    ap.add_argument("--run-set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a [run] field for every run (e.g. beta=0.08333333333333333: Fox-Goodwin)")
     ap.add_argument("--repeat", type=int, default=2, help="cost runs per discretisation (0: no cost)")
     ap.add_argument("--cost-max-h", type=float, default=None,
                     help="measure the cost only for h >= this (the fine steps are for the limit)")
@@ -255,7 +263,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=str(ROOT / "benchmarks/results/discretisation.json"))
     a = ap.parse_args(argv)
     sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.set)
-    jobs = [(a.scenario, el, h, a.spans, sets, 0) for el in a.elements for h in a.steps]
+    run_sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
+    jobs = [(a.scenario, el, h, a.spans, sets, run_sets, 0) for el in a.elements for h in a.steps]
     t0 = time.perf_counter()
     if a.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -266,9 +275,10 @@ def main(argv=None) -> int:
     if a.repeat > 0:                        # timings one at a time, after the accuracy runs
         for r in rows:
             if a.cost_max_h is None or r["h_s"] >= a.cost_max_h * (1 - 1e-9):
-                r.update(fmu_cost(scenario_for(a.scenario, r["element_m"], r["h_s"], a.spans, sets), a.repeat))
+                r.update(fmu_cost(scenario_for(a.scenario, r["element_m"], r["h_s"], a.spans, sets, run_sets),
+                                  a.repeat))
     title = (f"{a.scenario}{f', {a.spans} spans' if a.spans else ''}, MK, compliance co-simulation at H = h"
-             f"{', ' + ', '.join(a.set) if a.set else ''}")
+             f"{', ' + ', '.join(a.set + a.run_set) if a.set or a.run_set else ''}")
     info = {"title": title, "command": " ".join(["python benchmarks/bench_discretisation.py", *(argv or sys.argv[1:])]),
             "load_average": list(os.getloadavg()), "wall_s": time.perf_counter() - t0,
             "rows": rows, "limits": limits(rows)}

@@ -92,6 +92,8 @@ class CatenaryDesign:
     gravity: float = 9.81
     messenger_ea_coupling: bool = True
     local_deflection: bool = True      # exact string deflection under the contact point
+    # wire mass matrix: μ·consistent + (1 − μ)·lumped; 1/2 = their mean (catenary_model.wires)
+    consistent_mass_fraction: float = 0.5
 
     @property
     def n_spans(self) -> int:

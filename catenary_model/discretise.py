@@ -128,12 +128,12 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
     dmp = design.damping
     # messenger: string at its tension (common to all spans: it slides on the supports)
     mw = design.messenger
-    r, c, kv, mv = string_matrices(x, mw.linear_mass, mw.tension)
+    r, c, kv, mv = string_matrices(x, mw.linear_mass, mw.tension, design.consistent_mass_fraction)
     al, be = _rayleigh(dmp.messenger_ratio, dmp.band_hz)
     add(dof_m, r, c, kv, mv, al * mv + be * kv)
     # contact wire: string (+ bending)
     cw = design.contact_wire
-    r, c, kv, mv = string_matrices(x, cw.linear_mass, cw.tension)
+    r, c, kv, mv = string_matrices(x, cw.linear_mass, cw.tension, design.consistent_mass_fraction)
     al_c, be_c = _rayleigh(dmp.contact_ratio, dmp.band_hz)
     add(dof_c, r, c, kv, mv, al_c * mv + be_c * kv)
     rb, cb, kb = bending_matrix(x, cw.bending_stiffness)

@@ -12,22 +12,33 @@ from __future__ import annotations
 import numpy as np
 
 
-def string_matrices(x: np.ndarray, linear_mass: float, tension: float):
+def string_matrices(x: np.ndarray, linear_mass: float, tension: float, consistent_fraction: float = 0.5):
     """(rows, cols, K values, M values) in node indices for a string over nodes ``x``.
 
     The mass matrix is the mean of the consistent and the lumped one, m l/12 [[5,1],[1,5]]:
     their O((kl)²) dispersion errors have opposite signs and cancel, leaving O((kl)⁴).  This
     matters here because the waves ahead of a pantograph running at 0.7 of the wave speed are
     Doppler-shortened by (c − v)/c ≈ 0.3 (docs/verification.md: mesh convergence).
+
+    ``consistent_fraction`` μ mixes them otherwise: μ·consistent + (1 − μ)·lumped,
+    m l [[(3 − μ)/6, μ/6], [μ/6, (3 − μ)/6]] (μ = 1/2 is the mean above, computed as before so
+    that it stays bit-identical; μ = 1 consistent, 0 lumped).  The discrete dispersion of a
+    uniform mesh is ω²/(c k)² = 1 + (μ/6 − 1/12)(kl)² + O((kl)⁴); the trapezoidal rule adds
+    −(ωh)²/6, so μ = 1/2 + (c h/l)² cancels the two at leading order (docs/verification.md §7).
     """
     le = np.diff(x)
     i = np.arange(len(le))
     rows = np.concatenate([i, i, i + 1, i + 1])
     cols = np.concatenate([i, i + 1, i, i + 1])
     k = tension / le
-    m = linear_mass * le / 12.0
     kv = np.concatenate([k, -k, -k, k])
-    mv = np.concatenate([5 * m, m, m, 5 * m])
+    if consistent_fraction == 0.5:
+        m = linear_mass * le / 12.0
+        mv = np.concatenate([5 * m, m, m, 5 * m])
+    else:
+        mu = float(consistent_fraction)
+        d, o = linear_mass * le * (3.0 - mu) / 6.0, linear_mass * le * mu / 6.0
+        mv = np.concatenate([d, o, o, d])
     return rows, cols, kv, mv
 
 

@@ -48,6 +48,7 @@ SCHEMA: dict[str, list[tuple]] = {
         ("gravity", "float", POS, 9.81),
         ("messenger_ea_coupling", "bool", None, True),
         ("local_deflection", "bool", None, True),
+        ("consistent_mass_fraction", "float", UNIT, 0.5),
     ],
     "catenary.messenger": [("linear_mass", "float", POS, MISSING), ("tension", "float", POS, MISSING),
                            ("axial_stiffness", "float", NONNEG, 0.0)],
@@ -289,7 +290,8 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
         steady_arm=SteadyArm(**sa), messenger_support=MessengerSupport(ms["stiffness"]),
         damping=Damping(dm["messenger_ratio"], dm["contact_ratio"], tuple(dm["band_hz"])),
         element_length=cat["element_length"], gravity=cat["gravity"],
-        messenger_ea_coupling=cat["messenger_ea_coupling"], local_deflection=cat["local_deflection"])
+        messenger_ea_coupling=cat["messenger_ea_coupling"], local_deflection=cat["local_deflection"],
+        consistent_mass_fraction=cat["consistent_mass_fraction"])
 
     pans_raw = raw.get("pantographs")
     if not isinstance(pans_raw, list) or not pans_raw:
@@ -397,7 +399,7 @@ def scenario_data(sc: Scenario) -> dict:
            "dropper_positions": [list(p) for p in c.dropper_positions],
            "contact_presag": [list(p) for p in c.contact_presag], "element_length": c.element_length,
            "gravity": c.gravity, "messenger_ea_coupling": c.messenger_ea_coupling,
-           "local_deflection": c.local_deflection,
+           "local_deflection": c.local_deflection, "consistent_mass_fraction": c.consistent_mass_fraction,
            "messenger": vars_of(c.messenger, ("linear_mass", "tension", "axial_stiffness")),
            "contact_wire": vars_of(c.contact_wire), "droppers": vars_of(c.droppers),
            "steady_arm": vars_of(c.steady_arm),
