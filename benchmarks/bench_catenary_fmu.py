@@ -58,7 +58,7 @@ from fmu_builder.catenary_fmu import ALGORITHMS  # noqa: E402
 from catenary_model.solver import CatenaryIntegrator  # noqa: E402
 from simulation import case as runner_case  # noqa: E402
 from simulation.run import run_monolithic  # noqa: E402
-from cosim.master import FmuInstance  # noqa: E402
+from cosim.host import FmuInstance  # noqa: E402
 from scenarios.scenario import load_scenario  # noqa: E402
 
 H = 1e-3

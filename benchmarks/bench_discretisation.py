@@ -100,7 +100,7 @@ def accuracy(sc) -> dict:
     return out
 
 
-def fmu_cost(sc, repeat: int) -> dict:
+def fmu_cost(sc, repeat: int, driver: Path | None = None) -> dict:
     """The catenary FMU alone under the prescribed moving load, raw fmpy calls, best of repeat."""
     from catenary_model.discretise import discretise
     from cosim.host import FmuInstance
@@ -140,7 +140,14 @@ def fmu_cost(sc, repeat: int) -> dict:
         if best is None or run[0] < best[0]:
             best = run
     sim = rows[-1][0]
-    return {"n_dof": system.n_dof, "steps": len(rows) - 1, "simulated_s": sim, "loop_wall_s": best[0],
+    drv = {}
+    if driver is not None:                  # the same load history through the C kernel alone
+        import bench_catenary_fmu as bcf
+        with tempfile.TemporaryDirectory(prefix="bench_disc_drv_") as tmp:
+            d = bcf.run_driver(driver, system, solver_options(sc), rows, Path(tmp), repeat, sc.run.algorithm)
+        drv = {"kernel_us_per_step": d["us_per_step"], "kernel_us_per_ms": 1e3 * d["compute_s"] / d["simulated_s"],
+               "kernel_rtf": d["rtf"], "kernel_ns_per_dof_step": d["ns_per_dof_step"]}
+    return {**drv, "n_dof": system.n_dof, "steps": len(rows) - 1, "simulated_s": sim, "loop_wall_s": best[0],
             "dostep_s": best[1], "us_per_ms_loop": 1e3 * best[0] / sim, "us_per_ms_dostep": 1e3 * best[1] / sim,
             "rtf_loop": sim / best[0], "rtf_dostep": sim / best[1]}
 
@@ -190,6 +197,76 @@ def limits(rows: list[dict]) -> dict:
     return out
 
 
+def h_limits(rows: list[dict]) -> dict:
+    """{element: {quantity: value at h → 0}} of one family (Richardson in h as in ``limits``;
+    a single step: that value)."""
+    out = {}
+    for el in sorted({r["element_m"] for r in rows}, reverse=True):
+        mine = [r for r in rows if r["element_m"] == el]
+        out[el] = {q: (richardson([(r["h_s"], r[q]) for r in mine])[0] if len(mine) >= 2 else mine[0][q])
+                   for q in QUANTITIES}
+    return out
+
+
+def combined_limit(families: list[list[dict]]) -> dict:
+    """The limit l, h → 0 from several families of discretisations that share it (e.g. with and
+    without the local deflection under the load, which vanishes as l → 0): each family's values
+    at h → 0 on its two finest meshes, extrapolated in l with order 1 and with order 2 (the
+    observed orders lie between); the limit is the mean of the order-1 estimates and the
+    uncertainty the half-width of the range of all estimates (both orders, all families)."""
+    out = {}
+    for q in QUANTITIES:
+        p1, allv = [], []
+        for rows in families:
+            hl = h_limits(rows)
+            els = sorted(hl)
+            if len(els) < 2:
+                continue
+            (l1, f1), (l2, f2) = (els[0], hl[els[0]][q]), (els[1], hl[els[1]][q])
+            r = l2 / l1
+            for p in (1, 2):
+                est = f1 + (f1 - f2) / (r ** p - 1.0)
+                allv.append(est)
+                if p == 1:
+                    p1.append(est)
+        if p1:
+            out[q] = {"limit": sum(p1) / len(p1), "uncertainty": 0.5 * (max(allv) - min(allv)),
+                      "estimates_order1": p1, "estimates_all": allv}
+    return out
+
+
+def print_errors(families: list[tuple[str, list[dict]]], lim: dict) -> None:
+    """Errors of every discretisation against the common limit, split into the mesh part
+    (its family's value at h → 0 on that mesh, minus the limit) and the time part."""
+    print("\nCommon limit (l, h → 0) from the families "
+          + ", ".join(f"'{n}'" for n, _ in families) + ":\n")
+    print("| quantity | limit | ± | order-1 estimates per family | all estimates (orders 1, 2) |")
+    print("|---|---|---|---|---|")
+    for q, L in lim.items():
+        print(f"| {q} | {L['limit']:.3f} | {L['uncertainty']:.3f} | "
+              + ", ".join(f"{v:.3f}" for v in L["estimates_order1"]) + " | "
+              + ", ".join(f"{v:.3f}" for v in L["estimates_all"]) + " |")
+    print("\nErrors against it (σ relative, the others absolute; bounds: σ 0.3 %, max/min 0.5 N, "
+          "uplift 0.1 mm): total / mesh part / time part\n")
+    print("| discretisation | element [m] | h [ms] | σ | max [N] | min [N] | uplift [mm] "
+          "| each part within bounds | real-time factor (FMU loop) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, rows in families:
+        hl = h_limits(rows)
+        for r in rows:
+            cells, ok = [], True
+            for q in QUANTITIES:
+                ref = lim[q]["limit"]
+                scale = ref if BOUNDS[q][0] == "rel" else 1.0
+                parts = ((r[q] - ref) / scale, (hl[r["element_m"]][q] - ref) / scale,
+                         (r[q] - hl[r["element_m"]][q]) / scale)
+                cells.append(" / ".join(_fmt_err(q, e) for e in parts))
+                ok &= all(abs(e) <= BOUNDS[q][1] for e in parts)
+            rtf = f"{r['rtf_loop']:.0f}" if "rtf_loop" in r else "–"
+            print(f"| {name} | {r['element_m']:g} | {1e3 * r['h_s']:g} | " + " | ".join(cells)
+                  + f" | {'yes' if ok else 'no'} | {rtf} |")
+
+
 def _fmt_err(q, err):
     kind, bound = BOUNDS[q]
     return f"{err:+.2f}" if kind == "abs" else f"{100 * err:+.2f} %"
@@ -199,11 +276,12 @@ def print_tables(info: dict) -> None:
     rows, lim = info["rows"], info["limits"]
     print(f"\n{info['title']}\n")
     print("| element [m] | h [ms] | DOFs | σ [N] | max [N] | min [N] | uplift [mm] | co-sim wall [s] "
-          "| FMU loop µs per ms | doStep µs per ms | real-time factor (loop) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| FMU loop µs per ms | doStep µs per ms | real-time factor (loop) | C kernel µs per ms |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         cost = (f"| {r['us_per_ms_loop']:.1f} | {r['us_per_ms_dostep']:.1f} | {r['rtf_loop']:.0f} |"
                 if "us_per_ms_loop" in r else "| – | – | – |")
+        cost += f" {r['kernel_us_per_ms']:.1f} |" if "kernel_us_per_ms" in r else " – |"
         print(f"| {r['element_m']:g} | {1e3 * r['h_s']:g} | {r.get('n_dof', '–')} | {r['std_force_N']:.3f} "
               f"| {r['max_force_N']:.2f} | {r['min_force_N']:.2f} | {r['max_uplift_at_support_mm']:.3f} "
               f"| {r['cosim_wall_s']:.1f} {cost}")
@@ -261,7 +339,25 @@ def main(argv=None) -> int:
                     help="measure the cost only for h >= this (the fine steps are for the limit)")
     ap.add_argument("--workers", type=int, default=1, help="processes for the accuracy runs (cost runs: 1)")
     ap.add_argument("--json", default=str(ROOT / "benchmarks/results/discretisation.json"))
+    ap.add_argument("--combine", nargs="+", metavar="NAME=RESULT.json",
+                    help="no runs: the common limit and the errors of the families in these result files "
+                         "(several files may share a NAME: their rows are one family)")
     a = ap.parse_args(argv)
+    if a.combine:
+        fams: dict[str, list[dict]] = {}
+        for spec in a.combine:
+            name, path = spec.split("=", 1)
+            fams.setdefault(name, []).extend(json.loads(Path(path).read_text())["rows"])
+        families = list(fams.items())
+        for name, rows in families:
+            rows.sort(key=lambda r: (-r["element_m"], -r["h_s"]))
+        lim = combined_limit([rows for _, rows in families])
+        print_errors(families, lim)
+        if a.json:
+            Path(a.json).write_text(json.dumps({"command": " ".join(["python benchmarks/bench_discretisation.py",
+                                                                      *(argv or sys.argv[1:])]),
+                                                "limit": lim, "families": fams}, indent=2))
+        return 0
     sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.set)
     run_sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
     jobs = [(a.scenario, el, h, a.spans, sets, run_sets, 0) for el in a.elements for h in a.steps]
@@ -273,10 +369,15 @@ def main(argv=None) -> int:
     else:
         rows = [one(j) for j in jobs]
     if a.repeat > 0:                        # timings one at a time, after the accuracy runs
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        import bench_catenary_fmu as bcf
+        drv_dir = Path(tempfile.mkdtemp(prefix="bench_disc_exe_"))
+        driver = bcf.compile_driver(drv_dir)
         for r in rows:
             if a.cost_max_h is None or r["h_s"] >= a.cost_max_h * (1 - 1e-9):
                 r.update(fmu_cost(scenario_for(a.scenario, r["element_m"], r["h_s"], a.spans, sets, run_sets),
-                                  a.repeat))
+                                  a.repeat, driver))
+        shutil.rmtree(drv_dir, ignore_errors=True)
     title = (f"{a.scenario}{f', {a.spans} spans' if a.spans else ''}, MK, compliance co-simulation at H = h"
              f"{', ' + ', '.join(a.set + a.run_set) if a.set or a.run_set else ''}")
     info = {"title": title, "command": " ".join(["python benchmarks/bench_discretisation.py", *(argv or sys.argv[1:])]),
