@@ -426,3 +426,21 @@ def test_compiles_clean_with_clang_if_present(tmp_path):
     cmd = [clang, *CFLAGS, "-o", str(tmp_path / "d"), *map(str, SRC), "-lm"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     assert p.returncode == 0 and p.stderr == "", p.stderr
+
+
+def test_fox_goodwin_without_local_deflection_matches_python(build, tmp_path):
+    """The discretisation options of issue 11 item 2 (docs/verification.md §7): Newmark β = 1/12
+    (Fox–Goodwin), no local deflection under the load, and a non-default mass mix — all carried
+    by the options and the resource's matrices, so the unchanged C kernel must agree to 1e-9 m."""
+    import dataclasses
+    s = discretise(dataclasses.replace(design(3), local_deflection=False, consistent_mass_fraction=0.7))
+    assert s.contact_tension == 0.0
+    f = tmp_path / "sys.txt"
+    f.write_text(system_text(s))
+    rows = moving_history(t_end=0.2)
+    beta = 1.0 / 12.0
+    for alg in ("MK", "MI"):
+        c, _ = run_driver(build[1], f, rows, tmp_path, "--kappa", "0.01", "--algorithm", alg, "--beta", repr(beta))
+        py = run_python(s, rows, kappa=0.01, algorithm=alg, beta=beta)
+        assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9, alg
+        assert np.max(py[:, -1]) > 0, "history should slacken droppers"

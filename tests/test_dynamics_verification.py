@@ -64,6 +64,39 @@ def test_string_frequencies_averaged_mass(el):
     assert np.all(np.abs(err) >= 0.9 * theta ** 4 / 480)
 
 
+@pytest.mark.parametrize("mu", [0.0, 0.3, 0.737, 1.0])
+def test_string_frequencies_mass_fraction(mu):
+    """consistent_mass_fraction μ (μ·consistent + (1 − μ)·lumped): the uniform-mesh dispersion
+    relation ω² = T(2 − 2cos θ)/(m l²(1 − μ(1 − cos θ)/3)) holds to round-off, and its
+    leading error against the continuum is (μ/6 − 1/12)θ² in ω², i.e. (μ/12 − 1/24)θ² in ω."""
+    el = 1.0
+    N = int(round(L / el))
+    x = np.linspace(0.0, L, N + 1)
+    r, c, kv, mv = string_matrices(x, m, T, mu)
+    K = sp.coo_matrix((kv, (r, c)), shape=(N + 1, N + 1)).toarray()[1:-1, 1:-1]
+    M = sp.coo_matrix((mv, (r, c)), shape=(N + 1, N + 1)).toarray()[1:-1, 1:-1]
+    f = np.sqrt(sl.eigh(K, M, eigvals_only=True)[:10]) / (2 * np.pi)
+    n = np.arange(1, 11)
+    theta = n * np.pi * el / L
+    f_disc = np.sqrt(T * (2 - 2 * np.cos(theta)) / (m * el ** 2 * (1 - mu * (1 - np.cos(theta)) / 3))) / (2 * np.pi)
+    assert f == pytest.approx(f_disc, rel=1e-10)
+    if mu != 0.5:
+        lead = (mu / 12 - 1 / 24) * theta ** 2
+        err = f / _exact(n) - 1
+        # the O(θ⁴) remainder is < 20 % of the leading term for θ ≤ 0.52 and these μ
+        assert np.all(np.abs(err - lead) <= 0.2 * np.abs(lead))
+
+
+def test_string_mass_fraction_half_is_the_averaged_mass_bit_for_bit():
+    """The default μ = 1/2 is computed exactly as before (bundled results stay bit-identical)."""
+    x = np.array([0.0, 0.25, 0.5, 0.875, 1.0])
+    le = np.diff(x)
+    _, _, _, mv = string_matrices(x, m, T)
+    _, _, _, mv2 = string_matrices(x, m, T, 0.5)
+    ref = np.concatenate([5 * (m * le / 12.0), m * le / 12.0, m * le / 12.0, 5 * (m * le / 12.0)])
+    assert np.array_equal(mv, ref) and np.array_equal(mv2, ref)
+
+
 def test_string_averaged_mass_beats_consistent_and_lumped():
     """Why the averaged mass: the consistent (θ²/24 high) and lumped (θ²/24 low) errors cancel."""
     el = 1.0
@@ -214,6 +247,40 @@ def test_energy_decays_with_numerical_dissipation(scenario):
     for _ in range(2000):
         cat.step(1e-3)
     assert _energy(s, cat.q, cat.v) < 0.95 * E0       # ≥ 5 % lost: clearly not conservative
+
+
+@pytest.mark.parametrize("beta", [0.25, 1.0 / 12.0], ids=["trapezoidal", "fox-goodwin"])
+def test_newmark_phase_of_an_eigenmode(scenario, beta):
+    """Free vibration of one eigenmode of the assembled catenary (κ = 1: linear droppers, no
+    damping, EA term included) from rest.  Newmark with γ = 1/2 is time-symmetric, so the
+    displacement is exactly q₀ cos(ω̄ t) with cos(ω̄h) = 1 − Ω²/(2(1 + βΩ²)), Ω = ωh: the
+    integrator must follow it to round-off.  The phase error ω̄/ω − 1 is −Ω²/12 + O(Ω⁴) for the
+    trapezoidal rule and +Ω⁴/480 + O(Ω⁶) for Fox–Goodwin (β = 1/12): two orders better, which
+    is what removes the time-step error of docs/verification.md §7 (stable for Ω ≤ √6)."""
+    d = _section(scenario, 3, element_length=1.0, damping=Damping(0.0, 0.0, (1.0, 20.0)),
+                 steady_arm=SteadyArm(1.0, 500.0, True))
+    s = discretise(d)
+    Md = banded.to_dense(s.M)
+    Kd = banded.to_dense(s.K) + s.ea_coefficient * np.outer(s.ea_vector, s.ea_vector)
+    w2, phi = sl.eigh(Kd, Md)
+    j = 40                                             # a mode of ≈ 30 Hz
+    w = np.sqrt(w2[j])
+    h = 1e-3
+    cat = CatenaryIntegrator(with_droppers(s, kappa=1.0), SolverOptions(h=h, beta=beta))
+    cat.q = 1e-3 * phi[:, j] / np.max(np.abs(phi[:, j]))
+    cat.a = -w2[j] * cat.q
+    q0 = cat.q.copy()
+    Om = w * h
+    wbar = np.arccos(1 - Om ** 2 / (2 * (1 + beta * Om ** 2))) / h
+    steps = 1000
+    for _ in range(steps):
+        cat.step(h)
+    modal = (phi[:, j] @ Md @ cat.q) / (phi[:, j] @ Md @ q0)
+    # 1e-8: 1000 banded solves of a well-conditioned system (round-off ~1e-12 per step)
+    assert modal == pytest.approx(np.cos(wbar * steps * h), abs=1e-8)
+    err = wbar / w - 1
+    lead = -Om ** 2 / 12 if beta == 0.25 else Om ** 4 / 480
+    assert err == pytest.approx(lead, rel=0.05 if beta == 0.25 else 0.2)   # next-order term
 
 
 @pytest.fixture(scope="module")
