@@ -235,7 +235,7 @@ def combined_limit(families: list[list[dict]]) -> dict:
     return out
 
 
-def print_errors(families: list[tuple[str, list[dict]]], lim: dict) -> None:
+def print_errors(families: list[tuple[str, list[dict]]], lim: dict, costs: dict | None = None) -> None:
     """Errors of every discretisation against the common limit, split into the mesh part
     (its family's value at h → 0 on that mesh, minus the limit) and the time part."""
     print("\nCommon limit (l, h → 0) from the families "
@@ -249,8 +249,9 @@ def print_errors(families: list[tuple[str, list[dict]]], lim: dict) -> None:
     print("\nErrors against it (σ relative, the others absolute; bounds: σ 0.3 %, max/min 0.5 N, "
           "uplift 0.1 mm): total / mesh part / time part\n")
     print("| discretisation | element [m] | h [ms] | σ | max [N] | min [N] | uplift [mm] "
-          "| each part within bounds | real-time factor (FMU loop) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| each part within bounds | C kernel µs per ms | FMU loop µs per ms | real-time factor (FMU loop) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    costs = costs or {}
     for name, rows in families:
         hl = h_limits(rows)
         for r in rows:
@@ -262,9 +263,11 @@ def print_errors(families: list[tuple[str, list[dict]]], lim: dict) -> None:
                          (r[q] - hl[r["element_m"]][q]) / scale)
                 cells.append(" / ".join(_fmt_err(q, e) for e in parts))
                 ok &= all(abs(e) <= BOUNDS[q][1] for e in parts)
-            rtf = f"{r['rtf_loop']:.0f}" if "rtf_loop" in r else "–"
+            c = costs.get(name, {}).get((r["element_m"], r["h_s"]), r)
+            cost = (f"{c['kernel_us_per_ms']:.1f} | {c['us_per_ms_loop']:.1f} | {c['rtf_loop']:.0f}"
+                    if "kernel_us_per_ms" in c else "– | – | –")
             print(f"| {name} | {r['element_m']:g} | {1e3 * r['h_s']:g} | " + " | ".join(cells)
-                  + f" | {'yes' if ok else 'no'} | {rtf} |")
+                  + f" | {'yes' if ok else 'no'} | {cost} |")
 
 
 def _fmt_err(q, err):
@@ -342,6 +345,8 @@ def main(argv=None) -> int:
     ap.add_argument("--combine", nargs="+", metavar="NAME=RESULT.json",
                     help="no runs: the common limit and the errors of the families in these result files "
                          "(several files may share a NAME: their rows are one family)")
+    ap.add_argument("--cost", nargs="+", metavar="NAME=RESULT.json",
+                    help="with --combine: take a family's cost columns from these result files")
     a = ap.parse_args(argv)
     if a.combine:
         fams: dict[str, list[dict]] = {}
@@ -352,11 +357,18 @@ def main(argv=None) -> int:
         for name, rows in families:
             rows.sort(key=lambda r: (-r["element_m"], -r["h_s"]))
         lim = combined_limit([rows for _, rows in families])
-        print_errors(families, lim)
+        costs: dict[str, dict] = {}
+        for spec in a.cost or []:
+            name, path = spec.split("=", 1)
+            for r in json.loads(Path(path).read_text())["rows"]:
+                if "kernel_us_per_ms" in r:
+                    costs.setdefault(name, {})[(r["element_m"], r["h_s"])] = r
+        print_errors(families, lim, costs)
         if a.json:
             Path(a.json).write_text(json.dumps({"command": " ".join(["python benchmarks/bench_discretisation.py",
                                                                       *(argv or sys.argv[1:])]),
-                                                "limit": lim, "families": fams}, indent=2))
+                                                "limit": lim, "families": fams,
+                                                "costs": {n: list(c.values()) for n, c in costs.items()}}, indent=2))
         return 0
     sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.set)
     run_sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)

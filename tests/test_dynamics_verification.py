@@ -347,3 +347,28 @@ def test_convergence_sigma_and_uplift(convergence, finer):
     # 1 %: the accuracy the scenario defaults claim (element 0.25 m, h 1 ms); measured 0.8 % / 0.7 %
     assert abs(s1 / s0 - 1) < 0.01
     assert abs(u1 / u0 - 1) < 0.01
+
+
+@pytest.fixture(scope="module")
+def convergence_fg(scenario):
+    """The same 4 spans with Fox–Goodwin (β = 1/12) and no local deflection under the load
+    (docs/verification.md §7); ≈ 20 s in all.  FG is stable for ω_max h ≤ √6, i.e. roughly
+    c h/l < 1 here: at 0.125 m it needs h ≤ 0.5 ms."""
+    out = {}
+    for el, h in [(0.25, 1e-3), (0.25, 5e-4), (0.125, 5e-4)]:
+        s2 = replace(scenario, catenary=_section(scenario, 4, element_length=el, local_deflection=False))
+        summary = summarize(s2, run_monolithic(s2, h=h, beta=1.0 / 12.0))
+        out[(el, h)] = summary["pantographs"][0]["std_force_N"], summary["max_uplift_at_support_mm"]
+    return out
+
+
+@pytest.mark.parametrize("coarse, finer", [((0.25, 1e-3), (0.25, 5e-4)), ((0.25, 5e-4), (0.125, 5e-4))],
+                         ids=["h/2", "mesh/2"])
+def test_convergence_fox_goodwin_without_local_deflection(convergence_fg, coarse, finer):
+    """Each refinement on its own moves σ by < 0.3 % and the uplift by < 0.1 mm (issue 11's
+    bounds; measured on these 4 spans: σ +0.005 % (h/2), −0.23 % (mesh/2); uplift ≤ 0.03 mm),
+    where the default discretisation moves σ by ≈ 0.8 % each way (test above)."""
+    s0, u0 = convergence_fg[coarse]
+    s1, u1 = convergence_fg[finer]
+    assert abs(s1 / s0 - 1) < 0.003
+    assert abs(u1 - u0) < 0.1
