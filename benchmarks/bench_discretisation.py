@@ -263,7 +263,7 @@ def print_errors(families: list[tuple[str, list[dict]]], lim: dict, costs: dict 
                          (r[q] - hl[r["element_m"]][q]) / scale)
                 cells.append(" / ".join(_fmt_err(q, e) for e in parts))
                 ok &= all(abs(e) <= BOUNDS[q][1] for e in parts)
-            c = costs.get(name, {}).get((r["element_m"], r["h_s"]), r)
+            c = costs.get(name, {}).get((r["element_m"], r["h_s"]), {})
             cost = (f"{c['kernel_us_per_ms']:.1f} | {c['us_per_ms_loop']:.1f} | {c['rtf_loop']:.0f}"
                     if "kernel_us_per_ms" in c else "– | – | –")
             print(f"| {name} | {r['element_m']:g} | {1e3 * r['h_s']:g} | " + " | ".join(cells)
@@ -345,6 +345,8 @@ def main(argv=None) -> int:
     ap.add_argument("--combine", nargs="+", metavar="NAME=RESULT.json",
                     help="no runs: the common limit and the errors of the families in these result files "
                          "(several files may share a NAME: their rows are one family)")
+    ap.add_argument("--cost-only", action="store_true",
+                    help="no accuracy runs: only the cost of every (element, step), for a cost table")
     ap.add_argument("--cost", nargs="+", metavar="NAME=RESULT.json",
                     help="with --combine: take a family's cost columns from these result files")
     a = ap.parse_args(argv)
@@ -374,6 +376,27 @@ def main(argv=None) -> int:
     run_sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
     jobs = [(a.scenario, el, h, a.spans, sets, run_sets, 0) for el in a.elements for h in a.steps]
     t0 = time.perf_counter()
+    if a.cost_only:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        import bench_catenary_fmu as bcf
+        drv_dir = Path(tempfile.mkdtemp(prefix="bench_disc_exe_"))
+        driver = bcf.compile_driver(drv_dir)
+        rows = []
+        for el in a.elements:
+            for h in a.steps:
+                load0 = list(os.getloadavg())
+                r = {"element_m": el, "h_s": h,
+                     **fmu_cost(scenario_for(a.scenario, el, h, a.spans, sets, run_sets), max(a.repeat, 1), driver),
+                     "load_average_before": load0}
+                rows.append(r)
+                print(f"{el:g} m, {1e3 * h:g} ms: C kernel {r['kernel_us_per_ms']:.1f} µs per ms, FMU loop "
+                      f"{r['us_per_ms_loop']:.1f} µs per ms (doStep {r['us_per_ms_dostep']:.1f}), real-time factor "
+                      f"{r['rtf_loop']:.0f} (load {load0[0]:.2f})", flush=True)
+        shutil.rmtree(drv_dir, ignore_errors=True)
+        if a.json:
+            Path(a.json).write_text(json.dumps({"command": " ".join(["python benchmarks/bench_discretisation.py",
+                                                                      *(argv or sys.argv[1:])]), "rows": rows}, indent=2))
+        return 0
     if a.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(a.workers) as ex:
