@@ -326,3 +326,18 @@ def test_speed_profile_equals_monolithic():
     co = run_cosim(sc, coupling="compliance", system=system)
     assert np.max(np.abs(co.x[0] - mono.x[0])) < 1e-12
     _assert_same_histories(mono, co)
+
+
+def test_fox_goodwin_without_local_deflection_equals_monolithic():
+    """The discretisation options of docs/verification.md §7.1 (Newmark β = 1/12 in both FMUs,
+    no local deflection under the load) go through the FMUs unchanged: sample by sample equal
+    to the Python monolithic solution (3 spans, 0.5 m, both stable: c h/l ≈ 0.24)."""
+    base = _short(load_scenario(SCEN / "en50318_300.toml"))
+    sc = replace(base, catenary=replace(base.catenary, local_deflection=False),
+                 run=replace(base.run, beta=1.0 / 12.0))
+    system = discretise(sc.catenary)
+    assert system.contact_tension == 0.0
+    mono = run_monolithic(sc, system=system)
+    co = run_cosim(sc, coupling="compliance", system=system)
+    _assert_same_histories(mono, co)
+    _assert_same_statistics(sc, mono, co)
