@@ -154,8 +154,13 @@ def fmu_cost(sc, repeat: int, driver: Path | None = None) -> dict:
 
 def one(job):
     name, el, h, n_spans, sets, run_sets, repeat = job
+    from catenary_model.solver import SolverError
     sc = scenario_for(name, el, h, n_spans, sets, run_sets)
-    row = {"element_m": el, "h_s": h, **accuracy(sc)}
+    try:
+        row = {"element_m": el, "h_s": h, **accuracy(sc)}
+    except SolverError as e:               # e.g. Fox-Goodwin above its stable step (solver.check_stability)
+        return {"element_m": el, "h_s": h, "refused": str(e), "cosim_wall_s": float("nan"),
+                **{k: float("nan") for k in ("mean_force_N", *QUANTITIES)}}
     if repeat > 0:
         row.update(fmu_cost(sc, repeat))
     return row
@@ -186,7 +191,7 @@ def limits(rows: list[dict]) -> dict:
     for q in QUANTITIES:
         per_l = {}
         for el in els:
-            pts = [(r["h_s"], r[q]) for r in rows if r["element_m"] == el]
+            pts = [(r["h_s"], r[q]) for r in rows if r["element_m"] == el and "refused" not in r]
             if len(pts) >= 2:
                 lim, p, corr = richardson(pts)
                 per_l[el] = {"limit": lim, "order": p, "correction": corr}
@@ -202,7 +207,9 @@ def h_limits(rows: list[dict]) -> dict:
     a single step: that value)."""
     out = {}
     for el in sorted({r["element_m"] for r in rows}, reverse=True):
-        mine = [r for r in rows if r["element_m"] == el]
+        mine = [r for r in rows if r["element_m"] == el and "refused" not in r]
+        if not mine:
+            continue
         out[el] = {q: (richardson([(r["h_s"], r[q]) for r in mine])[0] if len(mine) >= 2 else mine[0][q])
                    for q in QUANTITIES}
     return out
@@ -255,6 +262,10 @@ def print_errors(families: list[tuple[str, list[dict]]], lim: dict, costs: dict 
     for name, rows in families:
         hl = h_limits(rows)
         for r in rows:
+            if "refused" in r:
+                print(f"| {name} | {r['element_m']:g} | {1e3 * r['h_s']:g} | refused: unstable step "
+                      f"(solver.check_stability) | | | | no | – | – | – |")
+                continue
             cells, ok = [], True
             for q in QUANTITIES:
                 ref = lim[q]["limit"]
@@ -282,6 +293,9 @@ def print_tables(info: dict) -> None:
           "| FMU loop µs per ms | doStep µs per ms | real-time factor (loop) | C kernel µs per ms |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
+        if "refused" in r:
+            print(f"| {r['element_m']:g} | {1e3 * r['h_s']:g} | – | refused: {r['refused']} | | | | | | | | |")
+            continue
         cost = (f"| {r['us_per_ms_loop']:.1f} | {r['us_per_ms_dostep']:.1f} | {r['rtf_loop']:.0f} |"
                 if "us_per_ms_loop" in r else "| – | – | – |")
         cost += f" {r['kernel_us_per_ms']:.1f} |" if "kernel_us_per_ms" in r else " – |"
@@ -307,7 +321,7 @@ def print_tables(info: dict) -> None:
     print("| element [m] | h [ms] | σ total / mesh / time | max total / mesh / time | min total / mesh / time "
           "| uplift total / mesh / time [mm] | meets all bounds, each part | real-time factor (loop) |")
     print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
+    for r in [r for r in rows if "refused" not in r]:
         cells, ok = [], True
         for q in QUANTITIES:
             L = lim[q]
@@ -409,7 +423,7 @@ def main(argv=None) -> int:
         drv_dir = Path(tempfile.mkdtemp(prefix="bench_disc_exe_"))
         driver = bcf.compile_driver(drv_dir)
         for r in rows:
-            if a.cost_max_h is None or r["h_s"] >= a.cost_max_h * (1 - 1e-9):
+            if "refused" not in r and (a.cost_max_h is None or r["h_s"] >= a.cost_max_h * (1 - 1e-9)):
                 r.update(fmu_cost(scenario_for(a.scenario, r["element_m"], r["h_s"], a.spans, sets, run_sets),
                                   a.repeat, driver))
         shutil.rmtree(drv_dir, ignore_errors=True)

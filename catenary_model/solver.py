@@ -118,10 +118,46 @@ def solve_step(factors: _Factors, options: SolverOptions, rhs: np.ndarray,
     raise SolverError(f"MI: not converged to {options.tol:g} m after {options.max_iterations} iterations")
 
 
+def largest_frequency(system: CatenarySystem) -> float:
+    """ω_max [rad/s] of the assembled catenary (K with the EA rank-1 term, M; droppers at their
+    tensile stiffness, the stiffest state): ARPACK's largest generalised eigenvalue."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spl
+
+    def full(ab):
+        n, b = ab.shape[1], ab.shape[0] - 1
+        L = sp.diags([ab[d, :n - d] for d in range(b + 1)], [-d for d in range(b + 1)], shape=(n, n))
+        return (L + sp.triu(L.T, 1)).tocsc()
+
+    K, M = full(system.K), full(system.M)
+    g, c = system.ea_vector, system.ea_coefficient
+    n = system.n_dof
+    A = spl.LinearOperator((n, n), matvec=lambda x: K @ x + c * g * (g @ x), dtype=float)
+    Minv = spl.LinearOperator((n, n), matvec=spl.factorized(M), dtype=float)
+    lam = spl.eigsh(A, k=1, M=M, Minv=Minv, which="LA", return_eigenvectors=False, tol=1e-6)[0]
+    return float(np.sqrt(lam))
+
+
+def check_stability(system: CatenarySystem, options: SolverOptions) -> None:
+    """Newmark with β < γ/2 (e.g. Fox–Goodwin, β = 1/12) is only conditionally stable: undamped,
+    ω h ≤ 1/√(γ/2 − β) (√6 for Fox–Goodwin; Rayleigh damping does not change the bound at
+    γ = 1/2).  Raises ``SolverError`` with the largest stable step when ω_max h exceeds it;
+    β ≥ γ/2 ≥ 1/4 (the default trapezoidal rule) is unconditionally stable and not checked."""
+    if options.beta >= 0.5 * options.gamma:
+        return
+    limit = 1.0 / np.sqrt(0.5 * options.gamma - options.beta)
+    w = largest_frequency(system)
+    if w * options.h > limit:
+        raise SolverError(f"Newmark beta = {options.beta:g}, gamma = {options.gamma:g} is unstable at h = "
+                          f"{options.h:g} s on this mesh: omega_max h = {w * options.h:.3f} > {limit:.3f} "
+                          f"(omega_max = {w:.1f} rad/s); use h <= {limit / w:.4g} s or beta >= gamma/2")
+
+
 class CatenaryIntegrator:
     """The catenary alone under prescribed contact forces F_J at points x_J (upward, N)."""
 
     def __init__(self, system: CatenarySystem, options: SolverOptions = SolverOptions()):
+        check_stability(system, options)
         self.system = system
         self.options = options
         dr = system.design.droppers

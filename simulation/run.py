@@ -57,6 +57,13 @@ def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None
     coupling = coupling or sc.cosim.coupling
     fmi_version = fmi_version or sc.cosim.fmi_version
     H = communication_step or sc.cosim.communication_step
+    opts = solver_options(sc)
+    if system is None and fmus is None and opts.beta < 0.5 * opts.gamma:
+        from catenary_model.discretise import discretise   # conditionally stable Newmark: check the
+        system = discretise(sc.catenary)                     # step against this mesh (solver.check_stability)
+    if system is not None and opts.beta < 0.5 * opts.gamma:
+        from catenary_model.solver import check_stability
+        check_stability(system, opts)
     if system is None and fmus is None:     # warm cache: no form-finding, no discretisation
         cat_fmu, pan_fmu, meta = cached_fmus_for_design(sc.catenary, solver_options(sc), fmi_version)
         section, support_x = tuple(meta["section"]), meta["support_x"]

@@ -372,3 +372,23 @@ def test_convergence_fox_goodwin_without_local_deflection(convergence_fg, coarse
     s1, u1 = convergence_fg[finer]
     assert abs(s1 / s0 - 1) < 0.003
     assert abs(u1 - u0) < 0.1
+
+
+def test_fox_goodwin_stability_check(scenario):
+    """ω_max (ARPACK) equals the dense generalised eigenvalue problem's; Fox–Goodwin (β = 1/12)
+    is refused just above ω_max h = √6 and accepted just below; the trapezoidal rule is never
+    checked.  On the 10-span mesh the bound is 1.8 ms at 0.25 m and 0.99 ms at 0.125 m, where
+    h = 1 ms was measured unstable (docs/verification.md §7.1)."""
+    from catenary_model.solver import SolverError, check_stability, largest_frequency
+    s = discretise(_section(scenario, 3, element_length=1.0))
+    Kd = banded.to_dense(s.K) + s.ea_coefficient * np.outer(s.ea_vector, s.ea_vector)
+    w_dense = np.sqrt(sl.eigh(Kd, banded.to_dense(s.M), eigvals_only=True)[-1])
+    w = largest_frequency(s)
+    assert w == pytest.approx(w_dense, rel=1e-6)          # ARPACK tol 1e-6
+    h_crit = np.sqrt(6.0) / w
+    check_stability(s, SolverOptions(h=0.99 * h_crit, beta=1.0 / 12.0))
+    with pytest.raises(SolverError, match="unstable"):
+        check_stability(s, SolverOptions(h=1.01 * h_crit, beta=1.0 / 12.0))
+    with pytest.raises(SolverError, match="unstable"):
+        CatenaryIntegrator(s, SolverOptions(h=1.01 * h_crit, beta=1.0 / 12.0))
+    check_stability(s, SolverOptions(h=10 * h_crit))      # β = 1/4: unconditionally stable
