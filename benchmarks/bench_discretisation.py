@@ -341,6 +341,10 @@ def print_tables(info: dict) -> None:
         print(f"| {r['element_m']:g} | {1e3 * r['h_s']:g} | " + " | ".join(cells) + f" | {'yes' if ok else 'no'} | {rtf} |")
 
 
+def run_sets_of(a) -> dict:
+    return dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="en50318_300")
@@ -363,7 +367,22 @@ def main(argv=None) -> int:
                     help="no accuracy runs: only the cost of every (element, step), for a cost table")
     ap.add_argument("--cost", nargs="+", metavar="NAME=RESULT.json",
                     help="with --combine: take a family's cost columns from these result files")
+    ap.add_argument("--stability", action="store_true",
+                    help="no runs: ω_max of each mesh and the largest stable step of the [run] beta, gamma")
     a = ap.parse_args(argv)
+    if a.stability:
+        from catenary_model.discretise import discretise
+        from catenary_model.solver import largest_frequency
+        from simulation.case import solver_options
+        for el in a.elements:
+            sc = scenario_for(a.scenario, el, a.steps[0], a.spans,
+                              dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.set), run_sets_of(a))
+            o = solver_options(sc)
+            w = largest_frequency(discretise(sc.catenary))
+            crit = "unconditionally stable" if o.beta >= 0.5 * o.gamma else \
+                f"largest stable step {1e3 / (w * math.sqrt(0.5 * o.gamma - o.beta)):.3f} ms"
+            print(f"{el:g} m: omega_max = {w:.1f} rad/s; beta = {o.beta:g}, gamma = {o.gamma:g}: {crit}")
+        return 0
     if a.combine:
         fams: dict[str, list[dict]] = {}
         for spec in a.combine:
