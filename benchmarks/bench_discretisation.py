@@ -341,6 +341,71 @@ def print_tables(info: dict) -> None:
         print(f"| {r['element_m']:g} | {1e3 * r['h_s']:g} | " + " | ".join(cells) + f" | {'yes' if ok else 'no'} | {rtf} |")
 
 
+def moving_force(a) -> int:
+    """z_wire under a prescribed moving force (no pantograph): isolates what the wire under the
+    load does from the pantograph's response.  Every mesh with and without the local deflection
+    at the first --steps value; the reference is the finest mesh's two variants (they agree as
+    the correction vanishes with l)."""
+    import numpy as np
+    from catenary_model.discretise import discretise
+    from cosim.host import FmuInstance
+    from fmu_builder.cache import cached_fmus
+    from simulation.case import solver_options
+    from simulation.parameters import catenary_parameters
+    run_sets = run_sets_of(a)
+    h = a.steps[0]
+    res = {}
+    for el in a.elements:
+        for ld in (True, False):
+            sc = scenario_for(a.scenario, el, h, a.spans, {"local_deflection": ld}, run_sets)
+            system = discretise(sc.catenary)
+            fmu, _ = cached_fmus(system, solver_options(sc))
+            length = float(system.wire_x[-1])
+            n = int(math.floor(length / SPEED / h + 1e-9))
+            work = Path(tempfile.mkdtemp(prefix="bench_disc_mf_"))
+            inst = FmuInstance(fmu, "catenary", work)
+            z = np.zeros(n + 1)
+            try:
+                inst.set({"n_pantographs": 1, **catenary_parameters(sc)})
+                inst.enter_initialization(0.0)
+                inst.set({"F_contact_1": a.moving_force, "x_1": 0.0})
+                inst.exit_initialization()
+                port_in, port_out = inst.real_port(["F_contact_1", "x_1"]), inst.real_port(["z_wire_1"])
+                z[0] = port_out.get()[0]
+                for k in range(1, n + 1):
+                    port_in.set((a.moving_force, min(SPEED * k * h, length)))
+                    inst.fast_step((k - 1) * h, h, False)
+                    z[k] = port_out.get()[0]
+            finally:
+                inst.close()
+                shutil.rmtree(work, ignore_errors=True)
+            x = SPEED * h * np.arange(n + 1)
+            L = sc.catenary.span_lengths[0]
+            ns = len(sc.catenary.span_lengths)
+            win = (x >= L * (ns // 2 - 1)) & (x <= L * (ns // 2 + 1))   # the two central spans
+            res[(el, ld)] = 1e3 * z[win]
+    ref = 0.5 * (res[(min(a.elements), True)] + res[(min(a.elements), False)])
+    print(f"\nContact-wire displacement under a constant {a.moving_force:g} N moving at {SPEED} m/s "
+          f"(no pantograph), two central spans, h = {1e3 * h:g} ms{', ' + ', '.join(a.run_set) if a.run_set else ''}; "
+          f"reference: mean of the two {min(a.elements):g} m runs (they differ by "
+          f"{np.max(np.abs(res[(min(a.elements), True)] - res[(min(a.elements), False)])):.4f} mm at most)\n")
+    print("| element [m] | local deflection | mean z [mm] | std z [mm] | mean error [mm] | rms error [mm] | max error [mm] |")
+    print("|---|---|---|---|---|---|---|")
+    out = []
+    for (el, ld), z in res.items():
+        e = z - ref
+        row = {"element_m": el, "local_deflection": ld, "mean_mm": float(z.mean()), "std_mm": float(z.std()),
+               "mean_error_mm": float(e.mean()), "rms_error_mm": float(np.sqrt(np.mean(e ** 2))),
+               "max_error_mm": float(np.max(np.abs(e)))}
+        out.append(row)
+        print(f"| {el:g} | {'yes' if ld else 'no'} | {row['mean_mm']:.3f} | {row['std_mm']:.3f} | "
+              f"{row['mean_error_mm']:+.4f} | {row['rms_error_mm']:.4f} | {row['max_error_mm']:.4f} |")
+    if a.json:
+        Path(a.json).write_text(json.dumps({"command": " ".join(["python benchmarks/bench_discretisation.py",
+                                                                  *sys.argv[1:]]), "rows": out}, indent=2))
+    return 0
+
+
 def run_sets_of(a) -> dict:
     return dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
 
@@ -369,7 +434,13 @@ def main(argv=None) -> int:
                     help="with --combine: take a family's cost columns from these result files")
     ap.add_argument("--stability", action="store_true",
                     help="no runs: ω_max of each mesh and the largest stable step of the [run] beta, gamma")
+    ap.add_argument("--moving-force", type=float, default=None, metavar="F",
+                    help="no co-simulation: the catenary FMU under a constant force F [N] moving at 83.3 m/s, "
+                         "the contact-wire displacement under it over the evaluation spans, per mesh and "
+                         "with/without the local deflection, against the finest mesh")
     a = ap.parse_args(argv)
+    if a.moving_force is not None:
+        return moving_force(a)
     if a.stability:
         from catenary_model.discretise import discretise
         from catenary_model.solver import largest_frequency
