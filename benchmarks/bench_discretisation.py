@@ -82,7 +82,10 @@ def scenario_for(name: str, el: float, h: float, n_spans: int | None, sets: dict
         cat = replace(cat, span_lengths=cat.span_lengths[:n_spans],
                       dropper_positions=cat.dropper_positions[:n_spans],
                       contact_presag=cat.contact_presag[:n_spans])
-    return replace(sc, catenary=cat, run=replace(sc.run, time_step=h, **(run_sets or {})),
+    pan_sets = dict((run_sets or {}).get("_pantograph", {}))
+    pans = tuple(replace(p, design=replace(p.design, **pan_sets)) for p in sc.pantographs) if pan_sets else sc.pantographs
+    run_sets = {k: v for k, v in (run_sets or {}).items() if k != "_pantograph"}
+    return replace(sc, catenary=cat, pantographs=pans, run=replace(sc.run, time_step=h, **run_sets),
                    cosim=replace(sc.cosim, communication_step=h))
 
 
@@ -368,12 +371,14 @@ def moving_force(a) -> int:
             try:
                 inst.set({"n_pantographs": 1, **catenary_parameters(sc)})
                 inst.enter_initialization(0.0)
-                inst.set({"F_contact_1": a.moving_force, "x_1": 0.0})
+                F1, fz = a.oscillation or (0.0, 0.0)
+                force = lambda t: a.moving_force + F1 * math.sin(2 * math.pi * fz * t)
+                inst.set({"F_contact_1": force(0.0), "x_1": 0.0})
                 inst.exit_initialization()
                 port_in, port_out = inst.real_port(["F_contact_1", "x_1"]), inst.real_port(["z_wire_1"])
                 z[0] = port_out.get()[0]
                 for k in range(1, n + 1):
-                    port_in.set((a.moving_force, min(SPEED * k * h, length)))
+                    port_in.set((force(k * h), min(SPEED * k * h, length)))
                     inst.fast_step((k - 1) * h, h, False)
                     z[k] = port_out.get()[0]
             finally:
@@ -384,22 +389,36 @@ def moving_force(a) -> int:
             ns = len(sc.catenary.span_lengths)
             win = (x >= L * (ns // 2 - 1)) & (x <= L * (ns // 2 + 1))   # the two central spans
             res[(el, ld)] = 1e3 * z[win]
+            tw = h * np.arange(n + 1)[win]
     ref = 0.5 * (res[(min(a.elements), True)] + res[(min(a.elements), False)])
-    print(f"\nContact-wire displacement under a constant {a.moving_force:g} N moving at {SPEED} m/s "
+    print(f"\nContact-wire displacement under a force {a.moving_force:g} N{f' + {a.oscillation[0]:g} N sin(2π {a.oscillation[1]:g} Hz t)' if a.oscillation else ''} moving at {SPEED} m/s "
           f"(no pantograph), two central spans, h = {1e3 * h:g} ms{', ' + ', '.join(a.run_set) if a.run_set else ''}; "
           f"reference: mean of the two {min(a.elements):g} m runs (they differ by "
           f"{np.max(np.abs(res[(min(a.elements), True)] - res[(min(a.elements), False)])):.4f} mm at most)\n")
-    print("| element [m] | local deflection | mean z [mm] | std z [mm] | mean error [mm] | rms error [mm] | max error [mm] |")
-    print("|---|---|---|---|---|---|---|")
+    def harmonic(z):
+        if not a.oscillation:
+            return float("nan"), float("nan")
+        w = 2 * math.pi * a.oscillation[1]
+        B = np.column_stack([np.ones_like(tw), tw, np.sin(w * tw), np.cos(w * tw)])
+        c = np.linalg.lstsq(B, z, rcond=None)[0]
+        return float(math.hypot(c[2], c[3])), float(math.degrees(math.atan2(c[3], c[2])))
+    A_ref, ph_ref = harmonic(ref)
+    if a.oscillation:
+        print(f"amplitude of z at {a.oscillation[1]:g} Hz, reference: {A_ref:.4f} mm, phase {ph_ref:.2f}°\n")
+    print("| element [m] | local deflection | mean z [mm] | std z [mm] | mean error [mm] | rms error [mm] | max error [mm] "
+          "| amplitude at the oscillation / reference − 1 | phase − reference [°] |")
+    print("|---|---|---|---|---|---|---|---|---|")
     out = []
     for (el, ld), z in res.items():
+        A, ph = harmonic(z)
         e = z - ref
         row = {"element_m": el, "local_deflection": ld, "mean_mm": float(z.mean()), "std_mm": float(z.std()),
                "mean_error_mm": float(e.mean()), "rms_error_mm": float(np.sqrt(np.mean(e ** 2))),
-               "max_error_mm": float(np.max(np.abs(e)))}
+               "max_error_mm": float(np.max(np.abs(e))), "amplitude_mm": A, "phase_deg": ph}
         out.append(row)
         print(f"| {el:g} | {'yes' if ld else 'no'} | {row['mean_mm']:.3f} | {row['std_mm']:.3f} | "
-              f"{row['mean_error_mm']:+.4f} | {row['rms_error_mm']:.4f} | {row['max_error_mm']:.4f} |")
+              f"{row['mean_error_mm']:+.4f} | {row['rms_error_mm']:.4f} | {row['max_error_mm']:.4f} | "
+              f"{100 * (A / A_ref - 1):+.2f} % | {ph - ph_ref:+.2f} |")
     if a.json:
         Path(a.json).write_text(json.dumps({"command": " ".join(["python benchmarks/bench_discretisation.py",
                                                                   *sys.argv[1:]]), "rows": out}, indent=2))
@@ -407,7 +426,10 @@ def moving_force(a) -> int:
 
 
 def run_sets_of(a) -> dict:
-    return dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
+    out = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
+    if getattr(a, "pantograph_set", None):
+        out["_pantograph"] = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.pantograph_set)
+    return out
 
 
 def main(argv=None) -> int:
@@ -420,6 +442,8 @@ def main(argv=None) -> int:
                     help="a catenary design field (catenary_model.design.CatenaryDesign) for every run")
     ap.add_argument("--run-set", action="append", default=[], metavar="FIELD=VALUE",
                     help="a [run] field for every run (e.g. beta=0.08333333333333333: Fox-Goodwin)")
+    ap.add_argument("--pantograph-set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a pantograph design field for every pantograph (e.g. contact_stiffness=41379.3)")
     ap.add_argument("--repeat", type=int, default=2, help="cost runs per discretisation (0: no cost)")
     ap.add_argument("--cost-max-h", type=float, default=None,
                     help="measure the cost only for h >= this (the fine steps are for the limit)")
@@ -434,6 +458,9 @@ def main(argv=None) -> int:
                     help="with --combine: take a family's cost columns from these result files")
     ap.add_argument("--stability", action="store_true",
                     help="no runs: ω_max of each mesh and the largest stable step of the [run] beta, gamma")
+    ap.add_argument("--oscillation", type=float, nargs=2, default=None, metavar=("F1", "HZ"),
+                    help="with --moving-force: add F1 sin(2π HZ t); the table then also gives the amplitude "
+                         "and phase of z at HZ (least squares over the window) against the reference")
     ap.add_argument("--moving-force", type=float, default=None, metavar="F",
                     help="no co-simulation: the catenary FMU under a constant force F [N] moving at 83.3 m/s, "
                          "the contact-wire displacement under it over the evaluation spans, per mesh and "
@@ -477,7 +504,7 @@ def main(argv=None) -> int:
                                                 "costs": {n: list(c.values()) for n, c in costs.items()}}, indent=2))
         return 0
     sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.set)
-    run_sets = dict((kv.split("=", 1)[0], _value(kv.split("=", 1)[1])) for kv in a.run_set)
+    run_sets = run_sets_of(a)
     jobs = [(a.scenario, el, h, a.spans, sets, run_sets, 0) for el in a.elements for h in a.steps]
     t0 = time.perf_counter()
     if a.cost_only:
@@ -518,7 +545,7 @@ def main(argv=None) -> int:
                                   a.repeat, driver))
         shutil.rmtree(drv_dir, ignore_errors=True)
     title = (f"{a.scenario}{f', {a.spans} spans' if a.spans else ''}, MK, compliance co-simulation at H = h"
-             f"{', ' + ', '.join(a.set + a.run_set) if a.set or a.run_set else ''}")
+             f"{', ' + ', '.join(a.set + a.run_set + a.pantograph_set) if a.set or a.run_set or a.pantograph_set else ''}")
     info = {"title": title, "command": " ".join(["python benchmarks/bench_discretisation.py", *(argv or sys.argv[1:])]),
             "load_average": list(os.getloadavg()), "wall_s": time.perf_counter() - t0,
             "rows": rows, "limits": limits(rows)}
