@@ -249,7 +249,8 @@ def print_errors(families: list[tuple[str, list[dict]]], lim: dict, costs: dict 
     """Errors of every discretisation against the common limit, split into the mesh part
     (its family's value at h → 0 on that mesh, minus the limit) and the time part."""
     print("\nCommon limit (l, h → 0) from the families "
-          + ", ".join(f"'{n}'" for n, _ in families) + ":\n")
+          + ", ".join(f"'{n}'" for n, rows in families if len({r['element_m'] for r in rows}) >= 2)
+          + " (those with two meshes or more):\n")
     print("| quantity | limit | ± | order-1 estimates per family | all estimates (orders 1, 2) |")
     print("|---|---|---|---|---|")
     for q, L in lim.items():
