@@ -138,8 +138,11 @@ def unzipped_in_cache(fmu, cache_root=None) -> Path | None:
     if root not in fmu.parents or not fmu.is_file():
         return None
     from fmpy import extract
-    return _cached_build(fmu.parent, fmu.stem + ".unzipped", ("modelDescription.xml",),
-                         lambda tmp: extract(str(fmu), str(tmp)))
+    try:
+        return _cached_build(fmu.parent, fmu.stem + ".unzipped", ("modelDescription.xml",),
+                             lambda tmp: extract(str(fmu), str(tmp)))
+    except OSError:              # a read-only (shared) cache: the host unzips for the instance
+        return None
 
 
 def build_line_fmus(window, options: "SolverOptions", out_dir, fmi_version: int = 2, sanitize: bool = False,

@@ -254,3 +254,30 @@ def test_libcosim_and_container_from_a_path_with_spaces(sc, fmus, tmp_path, monk
     assert np.array_equal(res_odd["F_contact"], res_plain["F_contact"])
     # container (time grid n·H) and libcosim (integer-ns clock) agree to rounding
     assert np.max(np.abs(res_plain["F_contact"][1:] - expected)) < 1e-9
+
+
+def test_cached_fmus_are_unzipped_once_and_a_read_only_cache_still_runs(tmp_path, monkeypatch):
+    """The master's instances of cached FMUs use one unzipped copy beside each FMU
+    (fmu_builder.cache.unzipped_in_cache); an FMU outside the cache, or a cache where nothing
+    can be written, falls back to a temporary folder per instance."""
+    import zipfile
+
+    from fmu_builder import cache
+
+    root = tmp_path / "cache"
+    fmu = root / "fmi2-x" / "m.fmu"
+    fmu.parent.mkdir(parents=True)
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", "<fmiModelDescription/>")
+        z.writestr("resources/r.txt", "data")
+    d = cache.unzipped_in_cache(fmu, root)
+    assert d == fmu.parent / "m.unzipped" and (d / "resources" / "r.txt").read_text() == "data"
+    assert cache.unzipped_in_cache(fmu, root) == d                      # found, not made again
+    outside = tmp_path / "elsewhere.fmu"
+    outside.write_bytes(fmu.read_bytes())
+    assert cache.unzipped_in_cache(outside, root) is None
+    fmu2 = root / "fmi2-y" / "m.fmu"
+    fmu2.parent.mkdir()
+    fmu2.write_bytes(fmu.read_bytes())
+    monkeypatch.setattr(cache.tempfile, "mkdtemp", lambda **k: (_ for _ in ()).throw(PermissionError("read-only")))
+    assert cache.unzipped_in_cache(fmu2, root) is None
