@@ -11,6 +11,8 @@ dropper iteration, for MI and MK alike.
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -138,19 +140,27 @@ def largest_frequency(system: CatenarySystem) -> float:
     return float(np.sqrt(lam))
 
 
+def stable_step(options: SolverOptions, omega_max: float) -> float:
+    """The largest stable Newmark step on a mesh whose highest frequency is ``omega_max``:
+    with β < γ/2 (e.g. Fox–Goodwin, β = 1/12) the scheme is only conditionally stable —
+    undamped, ω h ≤ 1/√(γ/2 − β) (√6 for Fox–Goodwin; Rayleigh damping does not change the
+    bound at γ = 1/2); β ≥ γ/2 ≥ 1/4 (the default trapezoidal rule): inf."""
+    if options.beta >= 0.5 * options.gamma:
+        return math.inf
+    return 1.0 / math.sqrt(0.5 * options.gamma - options.beta) / omega_max
+
+
 def check_stability(system: CatenarySystem, options: SolverOptions) -> None:
-    """Newmark with β < γ/2 (e.g. Fox–Goodwin, β = 1/12) is only conditionally stable: undamped,
-    ω h ≤ 1/√(γ/2 − β) (√6 for Fox–Goodwin; Rayleigh damping does not change the bound at
-    γ = 1/2).  Raises ``SolverError`` with the largest stable step when ω_max h exceeds it;
-    β ≥ γ/2 ≥ 1/4 (the default trapezoidal rule) is unconditionally stable and not checked."""
+    """Raises ``SolverError`` with the largest stable step when h exceeds it (``stable_step``)."""
     if options.beta >= 0.5 * options.gamma:
         return
-    limit = 1.0 / np.sqrt(0.5 * options.gamma - options.beta)
     w = largest_frequency(system)
-    if w * options.h > limit:
+    h_max = stable_step(options, w)
+    if options.h > h_max:
+        limit = w * h_max
         raise SolverError(f"Newmark beta = {options.beta:g}, gamma = {options.gamma:g} is unstable at h = "
                           f"{options.h:g} s on this mesh: omega_max h = {w * options.h:.3f} > {limit:.3f} "
-                          f"(omega_max = {w:.1f} rad/s); use h <= {limit / w:.4g} s or beta >= gamma/2")
+                          f"(omega_max = {w:.1f} rad/s); use h <= {h_max:.4g} s or beta >= gamma/2")
 
 
 class CatenaryIntegrator:

@@ -54,13 +54,7 @@ def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None
     coupling = coupling or sc.cosim.coupling
     fmi_version = fmi_version or sc.cosim.fmi_version
     H = communication_step or sc.cosim.communication_step
-    opts = solver_options(sc)
-    if system is None and fmus is None and opts.beta < 0.5 * opts.gamma:
-        from catenary_model.discretise import discretise   # conditionally stable Newmark: check the
-        system = discretise(sc.catenary)                     # step against this mesh (solver.check_stability)
-    if system is not None and opts.beta < 0.5 * opts.gamma:
-        from catenary_model.solver import check_stability
-        check_stability(system, opts)
+    _checked_step(sc, system)
     if system is None and fmus is None:     # warm cache: no form-finding, no discretisation
         cat_fmu, pan_fmu, meta = cached_fmus_for_design(sc.catenary, solver_options(sc), fmi_version)
         section, support_x = tuple(meta["section"]), meta["support_x"]
@@ -77,6 +71,16 @@ def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None
                        max_iterations=sc.cosim.max_coupling_iterations, progress=progress)
     r.details.update(fmi_version=fmi_version, system=system)
     return r
+
+
+def _checked_step(sc: Scenario, system=None):
+    """A system given to a run instead of the scenario's own (the gate,
+    ``schema.check_stable_step``, checked the scenario's) is checked against a conditionally
+    stable Newmark step too (``solver.check_stability``); returns it."""
+    if system is not None:
+        from catenary_model.solver import check_stability
+        check_stability(system, solver_options(sc))
+    return system
 
 
 def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None = None,

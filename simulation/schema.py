@@ -337,6 +337,7 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
     from . import budget
     budget.check(scenario, path, mode, max_memory, **({"memory_origin": memory_origin} if memory_origin else {}))
     check_statics_exist(design, path)
+    check_stable_step(scenario, path)
     return scenario
 
 
@@ -344,13 +345,7 @@ def check_statics_exist(design, path) -> None:
     """The check that needs the whole design: its static equilibrium exists (form-finding
     succeeds).  A design found good once is remembered in the FMU cache folder (keyed by the
     design and the statics code), so a repeated run does not form-find again just to check."""
-    import hashlib
-    from fmu_builder.cache import cache_folder
-    here = Path(__file__).resolve().parents[1] / "catenary_model"
-    h = hashlib.sha256(repr(design).encode())
-    for name in ("statics.py", "mesh.py", "wires.py", "design.py"):
-        h.update((here / name).read_bytes())
-    marker = cache_folder() / "statics-ok" / h.hexdigest()[:32]
+    marker = _design_marker("statics-ok", design)
     if marker.exists():
         return
     from catenary_model.statics import form_find
@@ -363,6 +358,52 @@ def check_statics_exist(design, path) -> None:
         marker.touch()
     except OSError:
         pass                 # a read-only cache only costs the check next time
+
+
+def _design_marker(kind: str, design, code=("statics.py", "mesh.py", "wires.py", "design.py")) -> Path:
+    """A file in the cache folder named by the design and the code that decides about it."""
+    import hashlib
+    from numerics.defaults import cache_folder
+    here = Path(__file__).resolve().parents[1] / "catenary_model"
+    h = hashlib.sha256(repr(design).encode())
+    for name in code:
+        h.update((here / name).read_bytes())
+    return cache_folder() / kind / h.hexdigest()[:32]
+
+
+def check_stable_step(sc: Scenario, path) -> None:
+    """A conditionally stable Newmark scheme (β < γ/2, e.g. Fox–Goodwin) at a step the mesh's
+    highest frequency does not allow is refused here, before any work
+    (``catenary_model.solver.stable_step``).  ω_max of a design is remembered in the cache
+    folder, so a repeated run does not discretise again just to check.  On a line the section's
+    mesh stands for the window's (its fine spans have the section's element length, the coarse
+    ones lower frequencies)."""
+    from .case import solver_options
+    opts = solver_options(sc)
+    if opts.beta >= 0.5 * opts.gamma:
+        return
+    from catenary_model.solver import stable_step
+    marker = _design_marker("omega-max", sc.catenary, ("statics.py", "mesh.py", "wires.py", "design.py",
+                                                       "discretise.py", "solver.py"))
+    try:
+        w = float(marker.read_text())
+    except (OSError, ValueError):
+        from catenary_model.discretise import discretise
+        from catenary_model.solver import largest_frequency
+        w = largest_frequency(discretise(sc.catenary))
+        try:
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            tmp = marker.with_suffix(".tmp")
+            tmp.write_text(repr(w))
+            tmp.replace(marker)
+        except OSError:
+            pass
+    h_max = stable_step(opts, w)
+    if not opts.h <= h_max:
+        raise ScenarioError(path, "run.time_step", opts.h,
+                            f"at most {h_max:.4g} s with beta = {opts.beta:g}, gamma = {opts.gamma:g}: "
+                            f"stable only for omega_max h <= {w * h_max:.3f}, and this mesh has omega_max = "
+                            f"{w:.1f} rad/s (or beta >= gamma/2, e.g. 0.25: unconditionally stable)")
 
 
 def check_combinations(sc: Scenario, path) -> None:

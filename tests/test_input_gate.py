@@ -219,3 +219,32 @@ def test_signal_late_in_a_run_leaves_old_or_new_result(small, tmp_path, sig, cod
     assert {p.name: p.read_bytes() for p in out.iterdir()} == old
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
     json.loads((out / "summary.json").read_text())
+
+
+# ------------------------------------------------------------------ conditionally stable steps
+
+def test_unstable_fox_goodwin_step_is_refused_before_any_work(monkeypatch, capsys, tmp_path):
+    """β < γ/2 (Fox–Goodwin in en50318_300_accurate) is stable only for ω_max h ≤ √6: a step
+    above the mesh's limit (1.49 ms at 0.2 m) is a one-line error naming the option or the
+    field, before anything is built or run; ω_max is computed once per design (cache marker)."""
+    monkeypatch.setenv("CATENARY_COSIM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(sim_run, "run_monolithic", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(sim_run, "run_cosim", lambda *a, **k: pytest.fail("ran"))
+    assert cli.main(["run", "en50318_300_accurate", "--time-step", "2e-3"]) == 2
+    line = error_line(capsys)
+    assert "option --time-step" in line and "run.time_step" in line and "at most 0.00149" in line
+    assert len(list((tmp_path / "cache" / "omega-max").iterdir())) == 1
+    import catenary_model.solver as solver
+    monkeypatch.setattr(solver, "largest_frequency", lambda *a: pytest.fail("computed again"))
+    text = (SCEN / "en50318_300_accurate.toml").read_text().replace("time_step = 1.0e-3", "time_step = 1.6e-3")
+    f = tmp_path / "fg.toml"
+    f.write_text(text)
+    assert cli.main(["run", str(f), "--mode", "monolithic"]) == 2
+    line = error_line(capsys)
+    assert "fg.toml" in line and "'run.time_step' = 0.0016" in line
+    # the same file as a line of sections (its section's mesh stands for the window's)
+    f.write_text(text + "\n[line]\nsections = 3\n\n[moving_window]\nspans_ahead = 2\nspans_behind = 2\n")
+    assert cli.main(["run", str(f)]) == 2
+    assert "'run.time_step' = 0.0016" in error_line(capsys)
+    # and a stable step passes the gate
+    load_scenario(f, {"run.time_step": (1e-3, "option --time-step")})
