@@ -197,11 +197,22 @@ def test_system_variants_match_python(build, tmp_path, variant):
         assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9, (variant, alg)
 
 
-@pytest.mark.parametrize("kappa", [0.01, 1.0])
-def test_rank_k_ea_terms_match_python(build, tmp_path, kappa):
+def _counter(err: str, name: str) -> int:
+    import re
+    m = re.search(name + r" (\d+)", err)
+    assert m, err
+    return int(m.group(1))
+
+
+@pytest.mark.parametrize("law", ["continuous", "paper"])
+@pytest.mark.parametrize("kappa", [1.0, 0.01, 0.0])
+def test_rank_k_ea_terms_match_python(build, tmp_path, kappa, law):
     """A moving window over two and three tensioning sections (issue 12): one EA term per
-    section, version 2 of the resource; the kernel's Woodbury on its factorising path
-    against catenary_model.banded's rank-k factor."""
+    section, version 2 of the resource.  The kernel's fast paths at rank k (the fused sweeps
+    with k dot products, dropper space with W G^T z per column; no fallback, two
+    factorisations: S_lin(h) and the static solve) and its factorising path (Woodbury
+    around the corrected factorisations) against catenary_model.banded's rank-k factor,
+    MK and MI, to the kernel tolerance 1e-9 m."""
     from catenary_model.line import LineDesign
     from catenary_model.window import window_system
     line = LineDesign(design(2), 3)                          # sections of 2 spans
@@ -213,11 +224,22 @@ def test_rank_k_ea_terms_match_python(build, tmp_path, kappa):
         assert f.read_text().startswith("CATENARY_SYSTEM 2\n")
         rows = [(t, F, x - 10.0, F2, x2 - 30.0) for t, F, x, F2, x2 in moving_history(t_end=0.2)]   # on 120 m
         for alg in ("MK", "MI"):
-            c, err = run_driver(build[1], f, rows, tmp_path, "--kappa", repr(kappa), "--algorithm", alg)
-            py = run_python(s, rows, kappa=kappa, algorithm=alg)
+            opts = ("--kappa", repr(kappa), "--law", law, "--algorithm", alg)
+            c, err = run_driver(build[1], f, rows, tmp_path, *opts)
+            assert _counter(err, "fallbacks") == 0, err
+            assert _counter(err, "factorisations") == 2, err          # S_lin(h), static
+            assert ("dropper-space on" in err) == (kappa < 1.0), err
+            py = run_python(s, rows, kappa=kappa, law=law, algorithm=alg)
             dz = np.max(np.abs(c[:, 1:3] - py[:, 1:3]))
             assert dz <= 1e-9, (k, alg, dz)
+            du = np.max(np.abs(c[:, 5:-2] - py[:, 5:-2]))
+            assert du <= 1e-9, (k, alg, du)
             assert np.mean(c[:, -2] == py[:, -2]) >= 0.99
+            assert np.mean(c[:, -1] == py[:, -1]) >= 0.99
+            if kappa < 1.0:
+                fz, err = run_driver(build[1], f, rows, tmp_path, *opts, "--factorising")
+                assert "dropper-space off" in err
+                assert np.max(np.abs(fz[:, 1:3] - py[:, 1:3])) <= 1e-9, (k, alg)
         if kappa < 1.0:
             assert np.max(py[:, -1]) > 0
 

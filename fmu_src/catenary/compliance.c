@@ -20,6 +20,11 @@
  *     e_J[k] = b_k^T xi_J (= N_J^T Z e_k by symmetry), X = (I - G_SS W_S)^-1 E_S, l the local
  *     deflection; dv/dF = a1 (dz/dF without l), since v+ = a1 q+ - w.
  *
+ * With k >= 2 EA terms (a window over k sections, k <= CAT_MAX_EA_TERMS) the same with
+ * S^-1 = A^-1 - Y W Y^T (Woodbury, Y = A^-1 G, W = (C^-1 + G^T Y)^-1): y^T N_J becomes the
+ * k-vector Y^T N_J (yN, k per load), s (y^T N_K)(y^T N_J) becomes (Y^T N_K)^T W (Y^T N_J),
+ * and the pending EA part tau a k-vector (tau_m; the correction is -Y W tau_m).
+ *
  * The trial is tied to the state it started from by the time, the counters, the buffer
  * pointers and samples of q, u, w (and cleared by cat_lookahead_discard).
  */
@@ -48,6 +53,8 @@ struct cat_lookahead {
     /* the trial */
     int valid, deferring, committing, it, ns;
     double tau;                  /* EA part of the corrections not yet applied (ds: cat_lookahead_tau) */
+    double tau_m[CAT_MAX_EA_TERMS];   /* k >= 2 EA terms: the same, per term (cat_lookahead_tau_multi) */
+    int n_terms;                 /* yN entries per load: k >= 2 EA terms, else 1 */
     double t;
     long long substeps, iters;
     const double *q_ptr, *u_ptr, *w_ptr;
@@ -95,13 +102,14 @@ static lookahead *la_get(cat_integrator *I)
     I->lookahead = L;
     L->n_loads = I->par.n_loads;
     L->n_nodes = I->sys->n_wire_nodes;
+    L->n_terms = I->n_multi ? I->n_multi : 1;
 #define LA_ALLOC(ptr, cnt) if (!((ptr) = cat_mem_calloc(a, (size_t)(cnt), sizeof *(ptr)))) goto nomem
     LA_ALLOC(L->node_lo, L->n_nodes);
     LA_ALLOC(L->node_len, L->n_nodes);
     LA_ALLOC(L->node_off, L->n_nodes);
     LA_ALLOC(L->nat, n);
     LA_ALLOC(L->node0, P); LA_ALLOC(L->lo, P); LA_ALLOC(L->hi, P);
-    LA_ALLOC(L->w0, P); LA_ALLOC(L->resp, (size_t)P * n); LA_ALLOC(L->yN, P); LA_ALLOC(L->loc, P);
+    LA_ALLOC(L->w0, P); LA_ALLOC(L->resp, (size_t)P * n); LA_ALLOC(L->yN, (size_t)P * L->n_terms); LA_ALLOC(L->loc, P);
     LA_ALLOC(L->F, P); LA_ALLOC(L->x, P); LA_ALLOC(L->set, nd); LA_ALLOC(L->set_before, nd);
     LA_ALLOC(L->phi, nd); LA_ALLOC(L->phi_set, nd);
     LA_ALLOC(L->z, P); LA_ALLOC(L->v, P); LA_ALLOC(L->cz, P * P); LA_ALLOC(L->cv, P * P);
@@ -117,7 +125,11 @@ nomem:
 
 void cat_lookahead_discard(cat_integrator *I)
 {
-    if (I != NULL && I->lookahead) { I->lookahead->valid = 0; I->lookahead->tau = 0.0; }
+    if (I != NULL && I->lookahead) {
+        I->lookahead->valid = 0;
+        I->lookahead->tau = 0.0;
+        memset(I->lookahead->tau_m, 0, sizeof I->lookahead->tau_m);
+    }
 }
 
 void cat_lookahead_counts(const cat_integrator *I, long long out[4])
@@ -130,6 +142,45 @@ double cat_lookahead_tau(const cat_integrator *I)
 {
     const lookahead *L = I->lookahead;
     return (L && (L->deferring || L->committing)) ? L->tau : 0.0;
+}
+
+const double *cat_lookahead_tau_multi(const cat_integrator *I)
+{
+    const lookahead *L = I->lookahead;
+    int t;
+    if (!L || !(L->deferring || L->committing) || !I->n_multi) return NULL;
+    for (t = 0; t < I->n_multi; t++) if (L->tau_m[t] != 0.0) return L->tau_m;
+    return NULL;
+}
+
+static int any_tau_m(const cat_integrator *I, const lookahead *L)
+{
+    int t;
+    for (t = 0; t < I->n_multi; t++) if (L->tau_m[t] != 0.0) return 1;
+    return 0;
+}
+
+/* (W v)_a, k >= 2 EA terms */
+static void multi_w_times(const cat_integrator *I, const double *v, double *out)
+{
+    const int K = I->n_multi;
+    const double *Wm = I->cache.slot[0].multi_w;
+    int a, b;
+    for (a = 0; a < K; a++) {
+        double t = 0.0;
+        for (b = 0; b < K; b++) t += Wm[a * K + b] * v[b];
+        out[a] = t;
+    }
+}
+
+/* u^T W v */
+static double multi_form(const cat_integrator *I, const double *u, const double *v)
+{
+    double wv[CAT_MAX_EA_TERMS], t = 0.0;
+    int a;
+    multi_w_times(I, v, wv);
+    for (a = 0; a < I->n_multi; a++) t += u[a] * wv[a];
+    return t;
 }
 
 int cat_lookahead_defer(cat_integrator *I, const double *f, const int *sup, int nsup)
@@ -311,6 +362,15 @@ static int load_responses(cat_integrator *I, lookahead *L, const double *x)
         L->lo[J] = lo;
         L->hi[J] = hi;
         L->yN[J] = (1.0 - t) * ea_y_at(I, S->wire_dof[e]) + t * ea_y_at(I, S->wire_dof[e + 1]);
+        if (I->n_multi) {                  /* Y^T N_J, k per load (L->n_terms = k) */
+            const int d0 = S->wire_dof[e], d1 = S->wire_dof[e + 1];
+            int a;
+            for (a = 0; a < I->n_multi; a++) {
+                const double *y = I->cache.slot[0].multi_y + (size_t)a * n;
+                L->yN[(size_t)J * L->n_terms + a] = (1.0 - t) * (d0 >= 0 ? y[I->pos[d0]] : 0.0)
+                                                    + t * (d1 >= 0 ? y[I->pos[d1]] : 0.0);
+            }
+        }
         L->loc[J] = 0.0;
         if (S->contact_tension > 0.0) {
             const double a = x[J] - S->wire_x[e], bb = S->wire_x[e + 1] - x[J];
@@ -339,6 +399,12 @@ static double resp_elong(const cat_integrator *I, const lookahead *L, int J, int
     const cat_system *S = I->sys;
     double e = resp_at(I, L, J, S->dropper_dof_m[k]) - resp_at(I, L, J, S->dropper_dof_c[k]);
     if (I->has_ea && I->ds.ready) e -= I->cache.slot[0].ea_scale * L->yN[J] * I->ds.ea_y_elong[k];
+    if (I->n_multi && I->ds.ready) {
+        double wy[CAT_MAX_EA_TERMS];
+        int a;
+        multi_w_times(I, L->yN + (size_t)J * L->n_terms, wy);
+        for (a = 0; a < I->n_multi; a++) e -= wy[a] * I->ds.ea_y_elong[(size_t)a * I->n_droppers + k];
+    }
     return e;
 }
 
@@ -389,13 +455,17 @@ static int trial_outputs(cat_integrator *I, lookahead *L)
             ww += wk * I->w_cur[I->pos[d]];
         }
         if (L->tau != 0.0) zz -= s * L->tau * L->yN[K];
+        if (I->n_multi && any_tau_m(I, L)) zz -= multi_form(I, L->yN + (size_t)K * L->n_terms, L->tau_m);
         for (a = 0; a < r; a++) zz += L->phi[L->phi_set[a]] * resp_elong(I, L, K, L->phi_set[a]);
         L->v[K] = a1 * zz - ww;
         L->z[K] = zz + L->loc[K] * L->F[K];
     }
     /* compliance: linear part, then the slack set's dropper correction */
     for (K = 0; K < P; K++)
-        for (J = 0; J < P; J++) L->cz[K * P + J] = resp_under(I, L, J, K) - s * L->yN[K] * L->yN[J];
+        for (J = 0; J < P; J++)
+            L->cz[K * P + J] = I->n_multi
+                ? resp_under(I, L, J, K) - multi_form(I, L->yN + (size_t)K * L->n_terms, L->yN + (size_t)J * L->n_terms)
+                : resp_under(I, L, J, K) - s * L->yN[K] * L->yN[J];
     if (r > 0 && r <= LA_MAX_SET) {
         const int *Sset = L->phi_set;
         double scale = 0.0;
@@ -449,7 +519,10 @@ static int trial_new(cat_integrator *I, lookahead *L, const double *F, const dou
 {
     int rc;
     L->valid = 0;
-    if (!((I->ds.ready || I->one_minus_kappa == 0.0) && !I->ds.disabled && !I->n_multi))
+    if (I->n_multi > CAT_MAX_EA_TERMS)
+        return cat_seterr(I, CAT_ERR_UNAVAILABLE, "look-ahead: %d EA terms (tensioning sections in the window) "
+                          "are more than the fast paths take (%d): factorising path", I->n_multi, CAT_MAX_EA_TERMS);
+    if (!((I->ds.ready || I->one_minus_kappa == 0.0) && !I->ds.disabled))
         return cat_seterr(I, CAT_ERR_UNAVAILABLE, "look-ahead: the dropper-space path is not available");
     if ((rc = cat_set_loads(I, F, x)) != 0) return rc;
     if ((rc = load_responses(I, L, x)) != 0) return rc;
@@ -463,6 +536,7 @@ static int trial_new(cat_integrator *I, lookahead *L, const double *F, const dou
     memcpy(L->F, F, (size_t)L->n_loads * sizeof *F);
     memcpy(L->x, x, (size_t)L->n_loads * sizeof *x);
     L->tau = 0.0;
+    memset(L->tau_m, 0, sizeof L->tau_m);
     if ((rc = trial_iterate(I, L)) != 0) return rc;
     L->t = I->t;
     L->substeps = I->total_substeps;
@@ -480,8 +554,9 @@ static int trial_correct(cat_integrator *I, lookahead *L, const double *F)
     const history_coef H = cat_history_coef(I, &I->step_coef);
     const double A = v_lo(H.q_to_u), B = v_lo(H.q_to_w);
     const int n = I->n_dof, ns_before = L->ns;
-    double tau = 0.0;
-    int J, i, rc, same_set;
+    double tau = 0.0, tk[CAT_MAX_EA_TERMS];
+    int J, i, rc, same_set, a;
+    for (a = 0; a < CAT_MAX_EA_TERMS; a++) tk[a] = 0.0;
     for (J = 0; J < L->n_loads; J++) {
         const double dF = F[J] - L->F[J];
         const double *zr = L->resp + (size_t)J * n;
@@ -494,6 +569,23 @@ static int trial_correct(cat_integrator *I, lookahead *L, const double *F)
             I->w_next[p] += B * d;
         }
         tau += dF * L->yN[J];
+        for (a = 0; a < I->n_multi; a++) tk[a] += dF * L->yN[(size_t)J * L->n_terms + a];
+    }
+    if (I->n_multi && I->ds.ready) {
+        for (a = 0; a < I->n_multi; a++) L->tau_m[a] += tk[a];   /* applied with the dropper correction */
+    } else if (I->n_multi) {
+        double wt[CAT_MAX_EA_TERMS];
+        multi_w_times(I, tk, wt);
+        for (a = 0; a < I->n_multi; a++) {
+            const double *y = I->cache.slot[0].multi_y + (size_t)a * n;
+            if (wt[a] == 0.0) continue;
+            for (i = 0; i < n; i++) {
+                const double d = wt[a] * y[i];
+                I->q_next[i] -= d;
+                I->u_next[i] -= A * d;
+                I->w_next[i] -= B * d;
+            }
+        }
     }
     if (I->has_ea && tau != 0.0 && I->ds.ready) L->tau += tau;   /* applied with the dropper correction */
     else if (I->has_ea && tau != 0.0) {
@@ -547,9 +639,10 @@ int cat_step_lookahead(cat_integrator *I, double dt, const double *F, const doub
             if (ok && !same_doubles(F, L->F, L->n_loads) && trial_correct(I, L, F) != 0) ok = 0;
             if (ok) {
                 L->committing = 1;
-                if (L->n_phi || L->tau != 0.0) cat_ds_apply(I, L->phi, L->phi_set, L->n_phi);
+                if (L->n_phi || L->tau != 0.0 || any_tau_m(I, L)) cat_ds_apply(I, L->phi, L->phi_set, L->n_phi);
                 L->committing = 0;
                 L->tau = 0.0;
+                memset(L->tau_m, 0, sizeof L->tau_m);
                 for (a = 0; a < L->n_phi; a++) L->phi[L->phi_set[a]] = 0.0;
                 L->n_phi = 0;
                 if (L->ns) memcpy(I->slack_cur, L->set, (size_t)L->ns * sizeof *L->set);

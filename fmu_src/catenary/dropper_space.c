@@ -34,7 +34,7 @@ void cat_ds_free(cat_integrator *I)
     cat_mem_free(a, d->elong1); cat_mem_free(a, d->elong); cat_mem_free(a, d->force);
     cat_mem_free(a, d->mi_force_prev); cat_mem_free(a, d->mi_force_cur);
     cat_mem_free(a, d->mk_matrix); cat_mem_free(a, d->mk_rhs); cat_mem_free(a, d->mk_pivot);
-    cat_mem_free(a, d->spans); cat_mem_free(a, d->dq); cat_mem_free(a, d->window_dq);
+    cat_mem_free(a, d->spans); cat_mem_free(a, d->dq); cat_mem_free(a, d->window_dq); cat_mem_free(a, d->multi_wgz);
     cat_mem_free(a, d->mi_set_cur); cat_mem_free(a, d->mi_set_next);
     cat_mem_free(a, d->mi_set_prev); cat_mem_free(a, d->mi_set_union);
     d->ready = 0;
@@ -45,20 +45,21 @@ void cat_ds_free(cat_integrator *I)
 int cat_ds_setup(cat_integrator *I)
 {
     const cat_system *S = I->sys;
-    const int n = I->n_dof, nd = I->n_droppers;
+    const int n = I->n_dof, nd = I->n_droppers, K = I->n_multi ? I->n_multi : 1;
     factor_slot *s0 = &I->cache.slot[0];
     const cat_allocator *a = &I->alloc;
     dropper_space *d = &I->ds;
     size_t zcap = 0, zlen = 0, gcap = 0, glen = 0, zlimit = 64u * (size_t)n + 100000u;
     double *r = I->scratch_b, *zl = I->scratch_a, *z = I->scratch_natural;
-    int k, i, j;
+    int k, i, j, t;
     d->ready = 0;
     if (nd == 0 || I->one_minus_kappa == 0.0) return 0;      /* nothing to correct */
-    if (I->n_multi) return 0;                 /* k >= 2 EA terms: the factorising path only */
+    if (I->n_multi > CAT_MAX_EA_TERMS) return 0;   /* more EA terms than the fast paths take */
 #define DS_ALLOC(ptr, cnt) if (!((ptr) = cat_mem_calloc(a, (size_t)(cnt), sizeof *(ptr)))) return 1
     DS_ALLOC(d->col, nd);
-    DS_ALLOC(d->ea_y_elong, nd);
-    DS_ALLOC(d->ea_y_natural, n);
+    DS_ALLOC(d->ea_y_elong, (size_t)K * nd);
+    DS_ALLOC(d->ea_y_natural, (size_t)K * n);
+    if (I->n_multi) DS_ALLOC(d->multi_wgz, (size_t)K * nd);
     DS_ALLOC(d->elong1, nd);
     DS_ALLOC(d->elong, nd);
     DS_ALLOC(d->force, nd);
@@ -75,9 +76,12 @@ int cat_ds_setup(cat_integrator *I)
     DS_ALLOC(d->mi_set_prev, nd);
     DS_ALLOC(d->mi_set_union, nd);
     d->n_y_blocks = (n + DS_Y_BLOCK - 1) / DS_Y_BLOCK;
-    DS_ALLOC(d->y_block_max, d->n_y_blocks);
+    DS_ALLOC(d->y_block_max, (size_t)K * d->n_y_blocks);
 #undef DS_ALLOC
     for (i = 0; i < n; i++) d->ea_y_natural[i] = I->has_ea ? s0->ea_y[I->pos[i]] : 0.0;
+    if (I->n_multi)
+        for (t = 0; t < K; t++)
+            for (i = 0; i < n; i++) d->ea_y_natural[(size_t)t * n + i] = s0->multi_y[(size_t)t * n + I->pos[i]];
     memset(r, 0, (size_t)n * sizeof *r);
     for (k = 0; k < nd; k++) {
         dropper_column *c = &d->col[k];
@@ -105,6 +109,19 @@ int cat_ds_setup(cat_integrator *I)
         zlen += (size_t)c->len;
         c->g_dot_z = 0.0;
         for (i = lo; i < hi; i++) c->g_dot_z += S->ea_vector[i] * z[i];
+        if (I->n_multi) {   /* W G^T z_k */
+            double gz[CAT_MAX_EA_TERMS];
+            for (t = 0; t < K; t++) {
+                const double *g = S->ea_multi_g + (size_t)t * n;
+                gz[t] = 0.0;
+                for (i = lo; i < hi; i++) gz[t] += g[i] * z[i];
+            }
+            for (t = 0; t < K; t++) {
+                double v = 0.0;
+                for (j = 0; j < K; j++) v += s0->multi_w[t * K + j] * gz[j];
+                d->multi_wgz[(size_t)k * K + t] = v;
+            }
+        }
         {   /* Gb_jk = b_j^T z_k (z_k zero outside its window) */
             int jlo = -1, jhi = -1;
             for (j = 0; j < nd; j++) {
@@ -134,12 +151,15 @@ int cat_ds_setup(cat_integrator *I)
         d->col[k].z = d->z_pool + d->col[k].z_off;
         d->col[k].coupling = d->coupling_pool + d->col[k].coupling_off;
     }
-    for (j = 0; j < nd; j++) d->ea_y_elong[j] = d->ea_y_natural[S->dropper_dof_m[j]] - d->ea_y_natural[S->dropper_dof_c[j]];
-    for (k = 0; k < d->n_y_blocks; k++) {
-        double mx = 0.0;
-        for (i = k * DS_Y_BLOCK; i < n && i < (k + 1) * DS_Y_BLOCK; i++)
-            if (fabs(d->ea_y_natural[i]) > mx) mx = fabs(d->ea_y_natural[i]);
-        d->y_block_max[k] = mx;
+    for (t = 0; t < K; t++) {
+        const double *yn = d->ea_y_natural + (size_t)t * n;
+        for (j = 0; j < nd; j++) d->ea_y_elong[(size_t)t * nd + j] = yn[S->dropper_dof_m[j]] - yn[S->dropper_dof_c[j]];
+        for (k = 0; k < d->n_y_blocks; k++) {
+            double mx = 0.0;
+            for (i = k * DS_Y_BLOCK; i < n && i < (k + 1) * DS_Y_BLOCK; i++)
+                if (fabs(yn[i]) > mx) mx = fabs(yn[i]);
+            d->y_block_max[(size_t)t * d->n_y_blocks + k] = mx;
+        }
     }
     d->ready = 1;
     return 0;
@@ -154,6 +174,62 @@ static double ea_y_max(const cat_integrator *I, int a, int b)
     while (a < b && a % DS_Y_BLOCK) { if (fabs(y[a]) > mx) mx = fabs(y[a]); a++; }
     while (a + DS_Y_BLOCK <= b) { if (I->ds.y_block_max[a / DS_Y_BLOCK] > mx) mx = I->ds.y_block_max[a / DS_Y_BLOCK]; a += DS_Y_BLOCK; }
     for (i = a; i < b; i++) if (fabs(y[i]) > mx) mx = fabs(y[i]);
+    return mx;
+}
+
+/* ---- k >= 2 EA terms ------------------------------------------------------------------
+ * Z e_k = Zb e_k - Y (W G^T z_k): the rank-k part of a correction sum_k f_k Z e_k is -Y tau,
+ * tau = sum_k f_k multi_wgz[k] (a k-vector); a look-ahead's pending part is -Y W tau_la. */
+static void multi_tau(const cat_integrator *I, const double *f, const int *sup, int nsup, double *tau)
+{
+    const int K = I->n_multi;
+    int a, t;
+    for (t = 0; t < K; t++) tau[t] = 0.0;
+    for (a = 0; a < nsup; a++) {
+        const double fk = f[sup[a]], *wz = I->ds.multi_wgz + (size_t)sup[a] * K;
+        for (t = 0; t < K; t++) tau[t] += wz[t] * fk;
+    }
+}
+
+/* tau += W tau_la (the look-ahead's pending EA part); returns 1 if there was one */
+static int multi_add_lookahead(const cat_integrator *I, double *tau)
+{
+    const double *tl = cat_lookahead_tau_multi(I), *Wm = I->cache.slot[0].multi_w;
+    const int K = I->n_multi;
+    int a, b;
+    if (!tl) return 0;
+    for (a = 0; a < K; a++) {
+        double v = 0.0;
+        for (b = 0; b < K; b++) v += Wm[a * K + b] * tl[b];
+        tau[a] += v;
+    }
+    return 1;
+}
+
+/* max over natural [lo, hi) of |sum_t tau_t y_t| (k >= 2 terms): per block the bound
+ * sum_t |tau_t| max_block |y_t|, the exact value only where the bound could decide the
+ * convergence test (above both mx and tol while mx <= tol); NaN propagates. */
+static double multi_gap_max(const cat_integrator *I, const double *tau, int lo, int hi, double mx, double tol)
+{
+    const int K = I->n_multi, n = I->n_dof, nb = I->ds.n_y_blocks;
+    while (lo < hi) {
+        const int blk = lo / DS_Y_BLOCK, end = (blk + 1) * DS_Y_BLOCK < hi ? (blk + 1) * DS_Y_BLOCK : hi;
+        double bound = 0.0;
+        int t, i;
+        for (t = 0; t < K; t++) bound += fabs(tau[t]) * I->ds.y_block_max[(size_t)t * nb + blk];
+        if (bound != bound) return bound;
+        if (bound > mx) {
+            if (mx <= tol && bound > tol) {
+                for (i = lo; i < end; i++) {
+                    double v = 0.0, d;
+                    for (t = 0; t < K; t++) v += tau[t] * I->ds.ea_y_natural[(size_t)t * n + i];
+                    d = fabs(v);
+                    if (d > mx || d != d) mx = d;
+                }
+            } else mx = bound;
+        }
+        lo = end;
+    }
     return mx;
 }
 
@@ -173,6 +249,14 @@ static void ds_elongations(cat_integrator *I, const double *f, const int *sup, i
     if (I->has_ea) {
         tau *= I->cache.slot[0].ea_scale;
         for (j = 0; j < nd; j++) out[j] -= I->ds.ea_y_elong[j] * tau;
+    } else if (I->n_multi) {
+        double tk[CAT_MAX_EA_TERMS];
+        int t;
+        multi_tau(I, f, sup, nsup, tk);
+        for (t = 0; t < I->n_multi; t++) {
+            const double *e = I->ds.ea_y_elong + (size_t)t * nd;
+            if (tk[t] != 0.0) for (j = 0; j < nd; j++) out[j] -= e[j] * tk[t];
+        }
     }
 }
 
@@ -203,6 +287,30 @@ static void ds_apply(cat_integrator *I, const double *f, const int *sup, int nsu
         dq[i] = 0.0;
     }
     tau += cat_lookahead_tau(I);           /* a look-ahead's pending EA part (0 otherwise) */
+    if (I->n_multi) {
+        double tk[CAT_MAX_EA_TERMS];
+        const int n = I->n_dof;
+        int t;
+        multi_tau(I, f, sup, nsup, tk);
+        multi_add_lookahead(I, tk);
+        for (t = 0; t < I->n_multi; t++) {
+            const double *y = I->cache.slot[0].multi_y + (size_t)t * n;
+            const v2d tv = v_set1(tk[t]), tA = v_set1(A * tk[t]), tB = v_set1(B * tk[t]);
+            double *q = I->q_next, *U = I->u_next, *W = I->w_next;
+            if (tk[t] == 0.0) continue;
+            for (i = 0; i + 1 < n; i += 2) {
+                const v2d Y = v_ld(y + i);
+                v_st(q + i, v_sub(v_ld(q + i), v_mul(tv, Y)));
+                v_st(U + i, v_sub(v_ld(U + i), v_mul(tA, Y)));
+                v_st(W + i, v_sub(v_ld(W + i), v_mul(tB, Y)));
+            }
+            for (; i < n; i++) {
+                q[i] -= tk[t] * y[i];
+                U[i] -= (A * tk[t]) * y[i];
+                W[i] -= (B * tk[t]) * y[i];
+            }
+        }
+    }
     if (I->has_ea && tau != 0.0) {
         const double *y = I->cache.slot[0].ea_y;
         const int n = I->n_dof;
@@ -239,6 +347,30 @@ static double ds_max_change(cat_integrator *I, const double *df, const int *sup,
         for (k = ni; k > 0 && iv[2 * (k - 1)] > c->lo; k--) { iv[2 * k] = iv[2 * k - 2]; iv[2 * k + 1] = iv[2 * k - 1]; }
         iv[2 * k] = c->lo; iv[2 * k + 1] = c->lo + c->len;
         ni++;
+    }
+    if (I->n_multi) {
+        double tk[CAT_MAX_EA_TERMS], any = 0.0;
+        const double tol = I->par.tol;
+        const int n = I->n_dof, K = I->n_multi;
+        int t;
+        multi_tau(I, df, sup, nsup, tk);
+        for (t = 0; t < K; t++) any += fabs(tk[t]);
+        cur = 0;
+        for (k = 0; k < ni; k++) {
+            int lo = iv[2 * k], hi = iv[2 * k + 1];
+            if (any != 0.0 && lo > cur) mx = multi_gap_max(I, tk, cur, lo, mx, tol);
+            if (lo < cur) lo = cur;
+            for (i = lo; i < hi; i++) {
+                double v = acc[i], d;
+                for (t = 0; t < K; t++) v -= tk[t] * I->ds.ea_y_natural[(size_t)t * n + i];
+                d = fabs(v);
+                if (d > mx || d != d) mx = d;
+                acc[i] = 0.0;
+            }
+            if (hi > cur) cur = hi;
+        }
+        if (any != 0.0 && cur < n) mx = multi_gap_max(I, tk, cur, n, mx, tol);
+        return mx;
     }
     tau = I->has_ea ? I->cache.slot[0].ea_scale * tau : 0.0;
     cur = 0;                                     /* end of the covered part so far */
@@ -301,6 +433,14 @@ static double dropper_coupling(const cat_integrator *I, int j, int k)
 {
     const dropper_column *c = &I->ds.col[k];
     const double gb = (j >= c->first_dropper && j < c->first_dropper + c->n_coupled) ? c->coupling[j - c->first_dropper] : 0.0;
+    if (I->n_multi) {
+        const int K = I->n_multi, nd = I->n_droppers;
+        const double *wz = I->ds.multi_wgz + (size_t)k * K;
+        double v = gb;
+        int t;
+        for (t = 0; t < K; t++) v -= I->ds.ea_y_elong[(size_t)t * nd + j] * wz[t];
+        return v;
+    }
     return I->has_ea ? gb - I->ds.ea_y_elong[j] * I->cache.slot[0].ea_scale * c->g_dot_z : gb;
 }
 
@@ -311,6 +451,16 @@ static void ds_first_elongations(cat_integrator *I)
     if (cat_lookahead_tau(I) != 0.0) {     /* a look-ahead's EA part not yet in q_next */
         const double t = I->cache.slot[0].ea_scale * cat_lookahead_tau(I);
         for (a = 0; a < I->n_droppers; a++) I->ds.elong1[a] -= t * I->ds.ea_y_elong[a];
+    }
+    if (I->n_multi) {
+        double tk[CAT_MAX_EA_TERMS];
+        int t;
+        for (t = 0; t < I->n_multi; t++) tk[t] = 0.0;
+        if (multi_add_lookahead(I, tk))
+            for (t = 0; t < I->n_multi; t++) {
+                const double *e = I->ds.ea_y_elong + (size_t)t * I->n_droppers;
+                for (a = 0; a < I->n_droppers; a++) I->ds.elong1[a] -= tk[t] * e[a];
+            }
     }
 }
 

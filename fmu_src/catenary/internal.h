@@ -85,6 +85,9 @@ void cat_fmt_err(char *err, size_t errlen, const char *fmt, ...)
 #define CAT_FACTOR_SLOTS 4   /* pinned S_lin(h) + 3 LRU: corrected(h), short sub-step, static */
 #define CAT_MAX_SWEPT 8      /* off-diagonals swept in the history product; the rest are lists */
 #define CAT_FALLBACK (-1)    /* "use the factorising path": the dropper-space / fused path gave up */
+#define CAT_MAX_EA_TERMS 4   /* k >= 2 EA terms (a window over k sections): the fused sweeps, dropper
+                              * space and the look-ahead take up to this many; more: the factorising
+                              * path only (the look-ahead says so in its error) */
 
 /* Newmark coefficients of a step of length h (as numerics.newmark.coefficients). */
 typedef struct {
@@ -177,10 +180,14 @@ typedef struct {
     dropper_column *col;
     double *z_pool, *coupling_pool;
     double *ea_y_elong;            /* e_j = b_j^T y: what the EA correction -sigma y does to
-                                    * the elongation of dropper j */
-    double *ea_y_natural;          /* y in natural order (0 without the EA term) */
+                                    * the elongation of dropper j (k >= 2 terms: k rows of
+                                    * n_droppers, row a for y_a) */
+    double *ea_y_natural;          /* y in natural order (0 without the EA term; k >= 2: k rows of n) */
     double *y_block_max;           /* max |y| per block of DS_Y_BLOCK DOFs: bounds the rank-1
-                                    * part of a change outside every window without a sweep */
+                                    * part of a change outside every window without a sweep
+                                    * (k >= 2: k rows of n_y_blocks) */
+    double *multi_wgz;             /* k >= 2 EA terms: per column k, W G^T z_k (k doubles): the
+                                    * Woodbury correction of Z e_k is -Y (W G^T z_k) */
     int n_y_blocks;
     double *elong1;                /* elongations of q1 (the first, uncorrected iterate) */
     double *elong;                 /* elongations of the current iterate */
@@ -213,7 +220,8 @@ struct cat_integrator {
     cat_params par;
     int n_dof, bandwidth, n_droppers;
     int has_ea;                    /* the EA rank-1 term c g g^T is present */
-    int n_multi;                   /* k >= 2 EA terms (sys->n_ea_multi): factorising path only */
+    int n_multi;                   /* k >= 2 EA terms (sys->n_ea_multi); the fast paths take
+                                    * k <= CAT_MAX_EA_TERMS, more: the factorising path only */
     double *multi_g;               /* their g_i in pair layout (k n) */
     double *multi_gx;              /* 2 k scratch */
     int n_pairs, n_middle;         /* chain pairs and middle rows of the pair layout */
@@ -318,6 +326,9 @@ int cat_lookahead_defer(cat_integrator *I, const double *f, const int *sup, int 
  * -ea_scale tau y, times the history factors): the elongations of the first iterate and
  * ds_apply add it.  0 except inside a look-ahead's iteration or commit. */
 double cat_lookahead_tau(const cat_integrator *I);
+/* k >= 2 EA terms: the same as a k-vector of G^T-space sums (the correction is -Y W tau);
+ * NULL when there is none pending */
+const double *cat_lookahead_tau_multi(const cat_integrator *I);
 void cat_lookahead_free(cat_integrator *I);
 
 /* history vectors: n doubles after I->pad zeros */

@@ -439,8 +439,9 @@ int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat
         if (terms == 1) {
             TRY(read_ea_term(&P, n, &s->ea_coefficient, s->ea_vector, err, errlen));
         } else if (terms > 1) {
-            /* rank-k: the kernel applies it by Woodbury in the factorising path (factor_cache.c);
-             * the rank-1 machinery stays off (ea_coefficient = 0) */
+            /* rank-k: the kernel applies it by Woodbury (factor_cache.c; the fused sweeps,
+             * dropper space and the look-ahead for k <= CAT_MAX_EA_TERMS); the rank-1
+             * members stay off (ea_coefficient = 0) */
             s->n_ea_multi = terms;
             NEW(s->ea_multi_c, terms);
             NEW(s->ea_multi_g, (size_t)terms * (size_t)n);

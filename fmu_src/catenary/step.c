@@ -248,7 +248,7 @@ static int substep(cat_integrator *I, const newmark_coef *c, factor_slot *lin, i
             I->u_short[i] = c->a0 * I->q[i] + c->a2 * I->scratch_a[i] + c->a3 * I->scratch_b[i];
             I->w_short[i] = c->a1 * I->q[i] + c->a4 * I->scratch_a[i] + c->a5 * I->scratch_b[i];
         }
-    } else if ((I->ds.ready || I->one_minus_kappa == 0.0) && !I->ds.disabled && !I->n_multi) {
+    } else if ((I->ds.ready || I->one_minus_kappa == 0.0) && !I->ds.disabled && I->n_multi <= CAT_MAX_EA_TERMS) {
         loads_into_sweep(I, F);
         rc = cat_regular_sweeps(I);            /* q1 and its history in q_next, u_next, w_next */
         if (rc == CAT_OK) {
