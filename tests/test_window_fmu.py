@@ -5,13 +5,18 @@ Small and coarse, as tests/test_moving_window.py: a line of 3 sections of 3 span
 two joins), 1 m elements, 2 active spans either side, one-span absorbing layers.
 
 Tolerance, FMU vs ``simulate_line``: |Δz_wire| ≤ 1e-9 m and |ΔF| ≤ 1e-6 N every step (the
-project's rule for the full model).  The two are the same algorithm on the same systems
+project's rule for the full model, and the compliance scheme's stopping residual); the
+single-pantograph run, whose Newton steps land far below that residual, to 1e-8 N.  The
+compliance coupling runs on the kernel's rank-k look-ahead in these windows over two and
+three sections.  The two are the same algorithm on the same systems
 (the resource is the reference's window systems, the placement table is its
 ``MovingWindow.placement``, the transfer its ``transfer``); they differ only in the order of
 floating-point operations (the kernel's twisted LDLᵀ and its history form vs scipy's banded
 Cholesky and v, a; the Woodbury term of a window over several sections), so the difference
-is round-off: measured ≈ 5e-12 m on z and ≈ 3e-7 N on F (the contact stiffness 50 kN/m times
-the z difference) over 5 s, four re-basings and both joins.
+is round-off: measured 2.6e-13 m on z and 1.3e-9 N on F over 5 s, four re-basings and both
+joins (before the kernel's fast paths took k EA terms the compliance scheme fell back to
+the iterative one here: 5e-12 m, 3e-7 N, 4 coupling iterations a step instead of 2); with
+two pantographs 1.8e-11 m and 9.8e-7 N (the master's 1e-6 N residual).
 """
 from __future__ import annotations
 
@@ -39,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = WindowSettings(2, 2, 1)
 T_END = 5.0                # 0 → 417 m at 300 km/h: four re-basings, both joins (180 m, 360 m)
 TOL_Z, TOL_F = 1e-9, 1e-6
+TOL_F_LOOKAHEAD = 1e-8     # one pantograph, the compliance scheme on the rank-k look-ahead: measured 1.3e-9 N
 SEPARATION = 60.0          # the dual case: 60 m apart (200 m would make the window cover this short line)
 
 
@@ -118,7 +124,11 @@ def test_single_pantograph_equals_reference(fmus, line, base, fmi):
     ref = simulate_line(line, runs(base, [0.0]), solver_options(base), SETTINGS, t_end=T_END)
     assert ref.details["window"]["shifts"] >= 4
     r = cosim(fmus[(fmi, 0.0)], line, base, [0.0])
-    assert_same_run(r, ref)
+    assert_same_run(r, ref, tol_f=TOL_F_LOOKAHEAD)
+    # every window of this line holds two or three sections (2 or 3 EA terms): the
+    # compliance scheme runs on the kernel's look-ahead throughout (as on one section:
+    # 2 coupling iterations a step), not the iterative fallback (4 a step before rank k)
+    assert 1.0 <= np.mean(r.coupling_iterations) < 2.2
     # per-mast uplift maxima from the outputs around the pantograph: the same maxima here
     assert np.max(np.abs(r.uplift_max - ref.uplift_max)) <= TOL_Z
     assert ref.uplift_max.max() > 0.03
@@ -129,7 +139,10 @@ def test_dual_pantograph_equals_reference(fmus, line, base):
     ref = simulate_line(line, runs(base, starts), solver_options(base), SETTINGS, t_end=T_END)
     assert ref.details["window"] is not None and ref.details["window"]["shifts"] >= 3
     r = cosim(fmus[(2, SEPARATION)], line, base, starts)
+    # the master stops at a force residual of 1e-6 N: two pantographs' Newton steps land
+    # near it at times (measured 9.8e-7 N, 1.8e-11 m), so the coupling tolerance applies
     assert_same_run(r, ref)
+    assert 1.0 <= np.mean(r.coupling_iterations) < 2.2
 
 
 def test_window_covering_the_line_is_the_full_model(base, tmp_path):
@@ -245,6 +258,29 @@ def test_state_restored_across_a_rebasing_continues_bit_identically(fmus, fmi):
     masts = first[:, 5:8]                                   # uplift_x_1_k: the masts around x_1
     assert set(masts[:, 0]) == {120.0, 180.0, 240.0}                # re-based at 180 m and 240 m
     assert np.all(masts[:, 1] == masts[:, 0] + 60.0) and np.all(masts[:, 2] == masts[:, 0] + 120.0)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_lookahead_on_windows_over_two_and_three_sections(fmus, line, base, fmi):
+    """The look-ahead (lookahead_available, z_wire_next_1, compliance_1_1) in windows over two
+    sections (x = 150 m: spans 0-5) and three (x > 180 m: spans 0-8), i.e. with 2 and 3 EA
+    terms: available, and its prediction is the step's z_wire to round-off."""
+    win = window_of(line, base, 0.0)
+    assert [win.placement(x)[:2] for x in (150.0, 190.0)] == [(0, 6), (0, 9)]
+    with FmuInstance(fmus[(fmi, 0.0)] / "catenary.fmu") as inst:
+        start(inst)
+        t = 0.0
+        for n in (0, 500):                     # x = 150 m, then 191.7 m
+            if n:
+                drive(inst, n, t)
+                t += n * 1e-3
+            inst.set(load(t + 1e-3))
+            ok, z, c = inst.get("lookahead_available", "z_wire_next_1", "compliance_1_1")
+            assert ok == 1, n
+            assert 0.0 < c < 1e-3
+            inst.do_step(t, 1e-3)
+            t += 1e-3
+            assert inst.get("z_wire_1")[0] == pytest.approx(z, abs=1e-15)
 
 
 def test_bad_positions_are_refused_with_a_message(fmus, line):
