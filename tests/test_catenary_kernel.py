@@ -244,6 +244,42 @@ def test_rank_k_ea_terms_match_python(build, tmp_path, kappa, law):
             assert np.max(py[:, -1]) > 0
 
 
+def test_more_ea_terms_than_the_fast_paths_take(build, tmp_path):
+    """k = 5 EA terms (> CAT_MAX_EA_TERMS = 4): the factorising path, as Python."""
+    from catenary_model.line import LineDesign
+    from catenary_model.window import window_system
+    line = LineDesign(design(1), 5)                          # sections of 1 span
+    s = window_system(line, 0, 5, 0, 20.0)
+    assert np.shape(s.ea_coefficient) == (5,)
+    f = tmp_path / "sys5.txt"
+    f.write_text(system_text(s))
+    rows = [(t, F, x - 40.0, F2, x2 - 60.0) for t, F, x, F2, x2 in moving_history(t_end=0.1)]
+    for alg in ("MK", "MI"):
+        c, err = run_driver(build[1], f, rows, tmp_path, "--kappa", "0.01", "--algorithm", alg)
+        assert "dropper-space off" in err and _counter(err, "fallbacks") == 0, err
+        py = run_python(s, rows, kappa=0.01, algorithm=alg)
+        assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9, alg
+
+
+def test_rank_k_under_sanitizers(asan_driver, tmp_path):
+    """The rank-k fast paths (2 and 3 terms) and the factorising path (5) under ASan/UBSan,
+    with the state restore and roll-back checks."""
+    from catenary_model.line import LineDesign
+    from catenary_model.window import window_system
+    cases = ((LineDesign(design(2), 3), (1, 2, 2)), (LineDesign(design(2), 3), (1, 4, 3)),
+             (LineDesign(design(1), 5), (0, 5, 5)))
+    for line, (s0, W, k) in cases:
+        s = window_system(line, s0, W, 0 if k == 5 else 1, 20.0)
+        assert np.shape(s.ea_coefficient) == (k,)
+        f = tmp_path / f"sys{k}.txt"
+        f.write_text(system_text(s))
+        rows = [(t, F, x - 40.0, F2, x2 - 60.0) for t, F, x, F2, x2 in moving_history(t_end=0.03)]
+        for alg in ("MK", "MI"):
+            _, err = run_driver(asan_driver, f, rows, tmp_path, "--kappa", "0.0", "--algorithm", alg,
+                                "--check-restore", "--check-rollback")
+            assert "runtime error" not in err, err
+
+
 def test_substeps_and_short_last_step_match_python(build, system, system_file, tmp_path):
     """Communication steps of 3h (multiple) and 2.5h (shorter last sub-step)."""
     driver = build[1]

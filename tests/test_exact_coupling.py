@@ -157,6 +157,35 @@ def test_kernel_lookahead_equals_plain_steps(lookahead_driver, opts, guess):
         assert r["slack_changes"] > 0            # forces far off: the slack set changed
 
 
+@pytest.mark.parametrize("opts", [[], ["--algorithm", "MI"], ["--kappa", "1"], ["--kappa", "0"],
+                                  ["--law", "paper"]])
+@pytest.mark.parametrize("guess", ["0.5", "30"])
+@pytest.mark.parametrize("terms", [2, 3])
+def test_kernel_lookahead_with_k_ea_terms_equals_plain_steps(lookahead_driver, tmp_path, opts, guess, terms):
+    # The same on a moving window over two and three tensioning sections (one EA term each:
+    # the look-ahead's yN and pending EA part per term, Woodbury's W).
+    from catenary_model.line import LineDesign
+    from catenary_model.window import window_system
+    exe, _ = lookahead_driver
+    s = window_system(LineDesign(design(2), 3), 1, 2 if terms == 2 else 4, 1, 20.0)
+    assert np.shape(s.ea_coefficient) == (terms,)
+    (tmp_path / "system.txt").write_text(system_text(s))
+    write_loads(tmp_path / "loads.txt", [(t, F, x - 10.0, F2, x2 - 30.0)
+                                         for t, F, x, F2, x2 in moving_history(t_end=0.6)])
+    p = subprocess.run([str(exe), str(tmp_path / "system.txt"), str(tmp_path / "loads.txt"), "--guess", guess, *opts],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    w = p.stdout.split()
+    r = {w[i]: float(w[i + 1]) for i in range(0, len(w), 2)}
+    assert r["commits"] == r["steps"] == 600
+    assert r["dz_step"] <= 1e-12
+    assert r["dz_lookahead"] <= 1e-15
+    if "MI" not in opts:
+        assert r["dz_linear"] <= 1e-15
+    if guess != "0.5":
+        assert r["slack_changes"] > 0
+
+
 def test_lookahead_outputs_are_harmless(short_case):
     # An importer reading the look-ahead outputs between the steps of a Gauss-Seidel run gets
     # bit-identical results (the look-ahead does not change the state; doStep at other inputs

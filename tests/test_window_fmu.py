@@ -5,7 +5,7 @@ Small and coarse, as tests/test_moving_window.py: a line of 3 sections of 3 span
 two joins), 1 m elements, 2 active spans either side, one-span absorbing layers.
 
 Tolerance, FMU vs ``simulate_line``: |Δz_wire| ≤ 1e-9 m and |ΔF| ≤ 1e-6 N every step (the
-project's rule for the full model, and the compliance scheme's stopping residual); the
+project's rule for the full model, and the coupling schemes' stopping residual); the
 single-pantograph run, whose Newton steps land far below that residual, to 1e-8 N.  The
 compliance coupling runs on the kernel's rank-k look-ahead in these windows over two and
 three sections.  The two are the same algorithm on the same systems
@@ -16,7 +16,7 @@ Cholesky and v, a; the Woodbury term of a window over several sections), so the 
 is round-off: measured 2.6e-13 m on z and 1.3e-9 N on F over 5 s, four re-basings and both
 joins (before the kernel's fast paths took k EA terms the compliance scheme fell back to
 the iterative one here: 5e-12 m, 3e-7 N, 4 coupling iterations a step instead of 2); with
-two pantographs 1.8e-11 m and 9.8e-7 N (the master's 1e-6 N residual).
+two pantographs 3.3e-12 m and 2.1e-7 N (at the first step, as with the iterative scheme).
 """
 from __future__ import annotations
 
@@ -139,8 +139,8 @@ def test_dual_pantograph_equals_reference(fmus, line, base):
     ref = simulate_line(line, runs(base, starts), solver_options(base), SETTINGS, t_end=T_END)
     assert ref.details["window"] is not None and ref.details["window"]["shifts"] >= 3
     r = cosim(fmus[(2, SEPARATION)], line, base, starts)
-    # the master stops at a force residual of 1e-6 N: two pantographs' Newton steps land
-    # near it at times (measured 9.8e-7 N, 1.8e-11 m), so the coupling tolerance applies
+    # measured 3.3e-12 m and 2.1e-7 N, the force difference at the first step (the same with
+    # the iterative scheme before rank k): the coupling tolerance applies
     assert_same_run(r, ref)
     assert 1.0 <= np.mean(r.coupling_iterations) < 2.2
 

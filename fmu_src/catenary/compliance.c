@@ -361,8 +361,8 @@ static int load_responses(cat_integrator *I, lookahead *L, const double *x)
         }
         L->lo[J] = lo;
         L->hi[J] = hi;
-        L->yN[J] = (1.0 - t) * ea_y_at(I, S->wire_dof[e]) + t * ea_y_at(I, S->wire_dof[e + 1]);
-        if (I->n_multi) {                  /* Y^T N_J, k per load (L->n_terms = k) */
+        if (!I->n_multi) L->yN[J] = (1.0 - t) * ea_y_at(I, S->wire_dof[e]) + t * ea_y_at(I, S->wire_dof[e + 1]);
+        else {                             /* Y^T N_J, k per load (L->n_terms = k) */
             const int d0 = S->wire_dof[e], d1 = S->wire_dof[e + 1];
             int a;
             for (a = 0; a < I->n_multi; a++) {

@@ -260,6 +260,30 @@ static void ds_elongations(cat_integrator *I, const double *f, const int *sup, i
     }
 }
 
+/* q -= d, u -= A d, w -= B d with d = sum_t tau_t y_t over the whole state (pair layout) */
+CAT_INLINE void multi_ea_pass(const double *Y, const int n, const int K, const double *tk, double A, double B,
+                              double *q, double *U, double *W)
+{
+    const v2d vA = v_set1(A), vB = v_set1(B);
+    v2d tv[CAT_MAX_EA_TERMS];
+    int i, t;
+    for (t = 0; t < K; t++) tv[t] = v_set1(tk[t]);
+    for (i = 0; i + 1 < n; i += 2) {
+        v2d D = v_mul(tv[0], v_ld(Y + i));
+        for (t = 1; t < K; t++) D = v_add(D, v_mul(tv[t], v_ld(Y + (size_t)t * n + i)));
+        v_st(q + i, v_sub(v_ld(q + i), D));
+        v_st(U + i, v_sub(v_ld(U + i), v_mul(vA, D)));
+        v_st(W + i, v_sub(v_ld(W + i), v_mul(vB, D)));
+    }
+    for (; i < n; i++) {
+        double D = tk[0] * Y[i];
+        for (t = 1; t < K; t++) D += tk[t] * Y[(size_t)t * n + i];
+        q[i] -= D;
+        U[i] -= A * D;
+        W[i] -= B * D;
+    }
+}
+
 /* q+ += Z f on the state being built (q_next, and u_next, w_next through the history
  * coefficients): windows first (natural scratch window_dq, then scattered), then the
  * rank-1 part -tau y. */
@@ -288,27 +312,19 @@ static void ds_apply(cat_integrator *I, const double *f, const int *sup, int nsu
     }
     tau += cat_lookahead_tau(I);           /* a look-ahead's pending EA part (0 otherwise) */
     if (I->n_multi) {
+        /* one pass: d = sum_t tau_t y_t; q -= d, u -= A d, w -= B d */
         double tk[CAT_MAX_EA_TERMS];
-        const int n = I->n_dof;
-        int t;
+        const double *Y = I->cache.slot[0].multi_y;
+        const int n = I->n_dof, K = I->n_multi;
+        double *q = I->q_next, *U = I->u_next, *W = I->w_next;
+        int t, any = 0;
         multi_tau(I, f, sup, nsup, tk);
         multi_add_lookahead(I, tk);
-        for (t = 0; t < I->n_multi; t++) {
-            const double *y = I->cache.slot[0].multi_y + (size_t)t * n;
-            const v2d tv = v_set1(tk[t]), tA = v_set1(A * tk[t]), tB = v_set1(B * tk[t]);
-            double *q = I->q_next, *U = I->u_next, *W = I->w_next;
-            if (tk[t] == 0.0) continue;
-            for (i = 0; i + 1 < n; i += 2) {
-                const v2d Y = v_ld(y + i);
-                v_st(q + i, v_sub(v_ld(q + i), v_mul(tv, Y)));
-                v_st(U + i, v_sub(v_ld(U + i), v_mul(tA, Y)));
-                v_st(W + i, v_sub(v_ld(W + i), v_mul(tB, Y)));
-            }
-            for (; i < n; i++) {
-                q[i] -= tk[t] * y[i];
-                U[i] -= (A * tk[t]) * y[i];
-                W[i] -= (B * tk[t]) * y[i];
-            }
+        for (t = 0; t < K; t++) if (tk[t] != 0.0) any = 1;
+        if (any) switch (K) {           /* K compile-time in each case */
+            case 2: multi_ea_pass(Y, n, 2, tk, A, B, q, U, W); break;
+            case 3: multi_ea_pass(Y, n, 3, tk, A, B, q, U, W); break;
+            default: multi_ea_pass(Y, n, K, tk, A, B, q, U, W); break;
         }
     }
     if (I->has_ea && tau != 0.0) {

@@ -176,12 +176,13 @@ CAT_INLINE int sweep_back(cat_integrator *I, double sig, const history_coef *H, 
 /* ---- k >= 2 EA terms: the same sweeps with k dot products and k corrections ----------
  * The forward sweep returns ys_a = y_a^T rhs = g_a^T x (x = A^-1 rhs) for each term; the
  * Woodbury correction is q+ = x - Y sig, sig = W ys, W = (C^-1 + G^T Y)^-1 (slot 0's
- * multi_w), applied row by row in the back sweep.  K is the number of terms (runtime,
- * <= CAT_MAX_EA_TERMS); the rank-1 functions above are untouched (k = 1 keeps its bits). */
-CAT_INLINE void sweep_forward_multi(cat_integrator *I, const int B, const int ND, double *ys_out)
+ * multi_w), applied row by row in the back sweep.  K is the number of terms (2 ..
+ * CAT_MAX_EA_TERMS, compile-time as B and ND); the rank-1 functions above are untouched
+ * (k = 1 keeps its bits). */
+CAT_INLINE void sweep_forward_multi(cat_integrator *I, const int B, const int ND, const int K, double *ys_out)
 {
     cat_tw *f = &I->cache.slot[0].fac;
-    const int K = I->n_multi, n = I->n_dof;
+    const int n = I->n_dof;
     const int p = f->p, w = B + 1, iF = I->hp.n_swept_pairs, rw = 2 * (w + K + 2 + 4 * ND);
     const double *rec = I->sweep.fwd, *Y = I->cache.slot[0].multi_y, *extra = I->sweep.extra_rhs;
     const double *brhs = I->sweep.boundary_rhs, *u = I->u_cur, *wv = I->w_cur;
@@ -231,10 +232,10 @@ CAT_INLINE void sweep_forward_multi(cat_integrator *I, const int B, const int ND
     for (a = 0; a < K; a++) ys_out[a] = ys[a] + (v_lo(acc[a]) + v_hi(acc[a]));
 }
 
-CAT_INLINE int sweep_back_multi(cat_integrator *I, const double *sig, const history_coef *H, const int B)
+CAT_INLINE int sweep_back_multi(cat_integrator *I, const double *sig, const history_coef *H, const int B, const int K)
 {
     cat_tw *f = &I->cache.slot[0].fac;
-    const int K = I->n_multi, n = I->n_dof;
+    const int n = I->n_dof;
     const int p = f->p, w = B + 1, rw = 2 * (w + 1 + K);
     const double *rec = I->sweep.back, *L = f->L, *Y = I->cache.slot[0].multi_y, *x = I->scratch_a;
     const double *Uo = I->u_cur, *Wo = I->w_cur;
@@ -334,13 +335,15 @@ int cat_regular_sweeps(cat_integrator *I)
     sweep_prepare_rhs(I);
     if (I->n_multi) {
         if (I->n_multi > CAT_MAX_EA_TERMS) return CAT_FALLBACK;    /* (not reached: step.c checks) */
-#define CASE(B_, ND_) case (B_) * 16 + (ND_): sweep_forward_multi(I, B_, ND_, ysk); multi_sigma(I, ysk, sigk); \
-        bad = sweep_back_multi(I, sigk, &H, B_); break;
-        switch (I->bandwidth * 16 + I->hp.n_swept) {
-        CASE(1, 0) CASE(1, 1) CASE(2, 0) CASE(2, 1) CASE(2, 2) CASE(3, 1) CASE(3, 2) CASE(3, 3)
-        CASE(4, 1) CASE(4, 2) CASE(4, 3) CASE(4, 4)
+#define CASE(K_, B_, ND_) case ((K_) * 16 + (B_)) * 16 + (ND_): sweep_forward_multi(I, B_, ND_, K_, ysk); \
+        multi_sigma(I, ysk, sigk); bad = sweep_back_multi(I, sigk, &H, B_, K_); break;
+#define CASES(K_) CASE(K_, 1, 0) CASE(K_, 1, 1) CASE(K_, 2, 0) CASE(K_, 2, 1) CASE(K_, 2, 2) CASE(K_, 3, 1) \
+        CASE(K_, 3, 2) CASE(K_, 3, 3) CASE(K_, 4, 1) CASE(K_, 4, 2) CASE(K_, 4, 3) CASE(K_, 4, 4)
+        switch ((I->n_multi * 16 + I->bandwidth) * 16 + I->hp.n_swept) {
+        CASES(2) CASES(3) CASES(4)
         default: return CAT_FALLBACK;
         }
+#undef CASES
 #undef CASE
         cat_sweep_clear_extra(I);
         return bad ? cat_seterr(I, CAT_ERR_NONFINITE, "step produced non-finite displacements") : CAT_OK;
