@@ -58,16 +58,24 @@ def _case(kind: str, spans: int, steps: int) -> dict:
         t1 = time.perf_counter()
         inst.initialize(parameters={"n_pantographs": 1}, inputs={"F_contact_1": 120.0, "x_1": x0})
         init = time.perf_counter() - t1
-        wall = 0.0
+        durations = []
         t = 0.0
         for n in range(steps):
             inst.set({"F_contact_1": 120.0 + 30.0 * math.sin(2 * math.pi * 5.0 * (t + h)), "x_1": x0 + speed * (t + h)})
             a = time.perf_counter()
             inst.do_step(t, h)
-            wall += time.perf_counter() - a
+            durations.append(time.perf_counter() - a)
             t += h
+    wall = sum(durations)
+    # the steps that make a window's integrator (its first use: factorisation, dropper-space
+    # columns) stand out by orders of magnitude; reported apart
+    med = sorted(durations)[len(durations) // 2]
+    slow = [d for d in durations if d > 20.0 * med]
+    rest = [d for d in durations if d <= 20.0 * med]
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return {"case": kind, "spans": spans, "steps": steps, "us_per_step": 1e6 * wall / steps,
+            "us_per_step_without_builds": 1e6 * sum(rest) / max(len(rest), 1),
+            "build_steps": len(slow), "build_steps_ms": round(1e3 * sum(slow), 1),
             "instantiate_init_s": round(init, 2), "build_or_cache_s": round(build, 1),
             "peak_rss_MB": round(rss / 1024, 1), "rss_before_instance_MB": round(rss0 / 1024, 1), **info}
 
@@ -94,11 +102,15 @@ def main(argv=None) -> int:
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), flush=True)
     ref = rows[0]["us_per_step"]
-    print("\n| case | spans | µs per step | × 10-span section | peak RSS [MB] | window systems | largest window [DOFs] | resource (zipped FMU) [MB] |")
-    print("|---|---|---|---|---|---|---|---|")
+    ref_rest = rows[0]["us_per_step_without_builds"]
+    print("\n| case | spans | µs per step | × 10-span section | without window builds: µs / × | window builds: steps, ms "
+          "| peak RSS [MB] | window systems | largest window [DOFs] | resource (zipped FMU) [MB] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {'EN 50318 section, full model' if r['case'] == 'section' else 'line, moving window'} | {r['spans']} | "
-              f"{r['us_per_step']:.0f} | {r['us_per_step'] / ref:.2f} | {r['peak_rss_MB']:.0f} | "
+              f"{r['us_per_step']:.0f} | {r['us_per_step'] / ref:.2f} | "
+              f"{r['us_per_step_without_builds']:.0f} / {r['us_per_step_without_builds'] / ref_rest:.2f} | "
+              f"{r['build_steps']}, {r['build_steps_ms']:.0f} | {r['peak_rss_MB']:.0f} | "
               f"{r.get('window_systems', '–')} | {r.get('window_dofs_max', '–')} | {r.get('resource_MB', '–')} |")
     return 0
 

@@ -15,6 +15,11 @@
  * their maximum, far below rounding.  If the windows would be large (long steps h) the
  * path is not used, and neither is it for MK slack sets above DS_MAX_SLACK or an
  * ill-conditioned small system: those steps fall back to the factorising path.
+ *
+ * k >= 2 EA terms (S = A + G C G^T, k <= CAT_MAX_EA_TERMS): Z = Zb - Y W G^T Zb (Woodbury,
+ * Y = A^-1 G, W = (C^-1 + G^T Y)^-1); per column the k-vector W G^T z_k (multi_wgz), per term
+ * e_j = b_j^T y_t and the block maxima of y_t, so a correction's EA part is -Y tau with tau
+ * a k-vector.  The rank-1 code is kept as it was (its bits unchanged), the k-term one beside it.
  */
 #include "internal.h"
 

@@ -36,8 +36,9 @@ struct cat_system {
     double ea_coefficient;       /* EA / L_e of the sliding messenger; 0 disables the rank-1 term */
     double *ea_vector;           /* g (n_dof): the rank-1 term is ea_coefficient g g^T */
     int n_ea_multi;              /* version 2 with k >= 2 EA terms (one per tensioning section of
-                                  * a window): sum_i c_i g_i g_i^T, applied by Woodbury in the
-                                  * factorising path only (ea_coefficient is then 0) */
+                                  * a window): sum_i c_i g_i g_i^T, applied by Woodbury
+                                  * (ea_coefficient is then 0); the fast paths for
+                                  * k <= CAT_MAX_EA_TERMS, the factorising path always */
     double *ea_multi_c;          /* c_i (n_ea_multi) */
     double *ea_multi_g;          /* g_i: n_ea_multi rows of n_dof */
     int n_droppers;

@@ -60,7 +60,7 @@ typedef struct {
 /* ---- system (resource file) ---------------------------------------------------------- */
 
 /* Load a catenary_system.txt of version 1 or 2 (2: k >= 2 EA terms, one per tensioning
- * section of a moving window; applied on the factorising path only).  On failure *out = NULL, err holds
+ * section of a moving window; by Woodbury, the fast paths for k <= 4).  On failure *out = NULL, err holds
  * "line L: what was wrong" (err may be NULL). */
 int cat_load(const char *path, cat_system **out, char *err, size_t errlen);
 /* Same, from text in memory (need not be NUL-terminated). */
@@ -163,7 +163,8 @@ int cat_set_motion(cat_integrator *integ, const double *q, const double *v, cons
  * iterate (so a slack set that changes with F is found, as by a fresh step); calling again
  * with the same F and x costs nothing; cat_step_lookahead takes it.  The state does not
  * change.  CAT_ERR_UNAVAILABLE: the step would take the factorising path (dropper-space
- * path not set up or disabled, slack set > 64 droppers, ill-conditioned): use states
+ * path not set up or disabled, more than 4 EA terms, slack set > 64 droppers,
+ * ill-conditioned): use states
  * and cat_step instead.  Other errors: as cat_step (the state is unchanged).
  * The first call for a contact-wire node solves once for its response (kept). */
 int cat_lookahead(cat_integrator *integ, const double *F, const double *x, double *z, double *v,

@@ -8,7 +8,9 @@
  * latency-bound recurrences of the twisted solve (banded.h).
  *
  * The result is q1, the first MK/MI iterate (no dropper slack); dropper_space.c corrects
- * it.  Bandwidths 1..4 with up to as many swept diagonals are compiled as fixed cases;
+ * it.  With k >= 2 EA terms (2 .. CAT_MAX_EA_TERMS) the same sweeps with k dot products
+ * and the Woodbury correction (sweep_forward_multi, sweep_back_multi; the rank-1 ones are
+ * untouched).  Bandwidths 1..4 with up to as many swept diagonals are compiled as fixed cases;
  * anything else returns CAT_FALLBACK (the factorising path of step.c does the step).
  */
 #include "internal.h"
