@@ -308,6 +308,16 @@ def test_portable_arithmetic_gives_the_same_bits(build, system_file, tmp_path):
         a, _ = run_driver(build[1], system_file, rows, tmp_path, *opts)
         b, _ = run_driver(build[0] / "driver_nosimd", system_file, rows, tmp_path, *opts)
         assert np.array_equal(a, b), opts
+    # the rank-k sweeps and dropper space (a window over three sections)
+    from catenary_model.line import LineDesign
+    from catenary_model.window import window_system
+    f = tmp_path / "sys3.txt"
+    f.write_text(system_text(window_system(LineDesign(design(2), 3), 1, 4, 1, 20.0)))
+    rows = [(t, F, x - 10.0, F2, x2 - 30.0) for t, F, x, F2, x2 in rows]
+    for opts in (("--kappa", "0.01"), ("--kappa", "0.0", "--algorithm", "MI")):
+        a, _ = run_driver(build[1], f, rows, tmp_path, *opts)
+        b, _ = run_driver(build[0] / "driver_nosimd", f, rows, tmp_path, *opts)
+        assert np.array_equal(a, b), ("rank 3",) + opts
 
 
 def test_restore_is_bit_identical_and_failed_steps_roll_back(build, system_file, tmp_path):
