@@ -25,23 +25,33 @@ def _num(v) -> str:
     return "%.17g" % float(v)
 
 
+
+class _Records:
+    """The lines of a resource file and the running checksum of their numbers, as the loader
+    checks it (fmu_src/catenary/loader.c: a plain sequential sum of |value| over every numeric
+    token, in file order)."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+        self.total = 0.0
+
+    def rec(self, words, *values):
+        toks = []
+        for v in values:
+            s = _num(v)
+            self.total += abs(float(s))
+            toks.append(s)
+        self.lines.append(" ".join(([words] if words else []) + toks))
+
+
 def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None) -> str:
     """The resource file as text.  The checksum is the plain sequential sum of |value| of
     every numeric token after the version (fmu_src/catenary/loader.c documents the rule)."""
     if options is None:
         from catenary_model.options import SolverOptions
         options = SolverOptions()
-    lines: list[str] = []
-    total = 0.0
-
-    def rec(words, *values):
-        nonlocal total
-        toks = []
-        for v in values:
-            s = _num(v)
-            total += abs(float(s))
-            toks.append(s)
-        lines.append(" ".join(([words] if words else []) + toks))
+    out = _Records()
+    lines, rec = out.lines, out.rec
 
     multi = np.ndim(system.ea_coefficient) > 0       # a window over several sections: k EA terms
     lines.append(f"CATENARY_SYSTEM {2 if multi else FORMAT_VERSION}")
@@ -79,7 +89,7 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
     lines[-1] += f" {dr.law} {options.algorithm}"
     head = lines.pop()
     rec(head, options.h, options.beta, options.gamma, options.tol, int(options.max_iterations))
-    lines.append("checksum " + "%.17g" % total)
+    lines.append("checksum " + "%.17g" % out.total)
     lines.append("END")
     return "\n".join(lines) + "\n"
 
@@ -115,17 +125,8 @@ def windows_text(window, options: "SolverOptions | None" = None) -> str:
     by its byte length, followed by its messenger DOF per wire node)."""
     rows, reps = window_placements(window)
     sup = window.line.support_positions_array
-    lines: list[str] = []
-    total = 0.0
-
-    def rec(words, *values):
-        nonlocal total
-        toks = []
-        for v in values:
-            s = _num(v)
-            total += abs(float(s))
-            toks.append(s)
-        lines.append(" ".join(([words] if words else []) + toks))
+    out = _Records()
+    lines, rec = out.lines, out.rec
 
     lines.append(f"CATENARY_WINDOWS {WINDOWS_VERSION}")
     lines.append(f"# {window.line.n_spans} spans, {len(reps)} window systems, written by fmu_builder.resource")
@@ -134,7 +135,7 @@ def windows_text(window, options: "SolverOptions | None" = None) -> str:
     rec("n_windows", len(reps))
     for s, r in enumerate(rows):
         rec("placement", s, *r)
-    lines.append("checksum " + "%.17g" % total)
+    lines.append("checksum " + "%.17g" % out.total)
     out = "\n".join(lines) + "\n"
     for k, pl in enumerate(reps):
         sys = window.system(pl)

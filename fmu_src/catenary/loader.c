@@ -94,6 +94,18 @@ typedef struct {
     size_t dplen;
 } parser;
 
+/* A parser over text[0, len) reporting into err; numbers read with the current locale's
+ * decimal point substituted (an FMU may be loaded into a host that called setlocale). */
+static void parser_init(parser *P, const char *text, size_t len, char *err, size_t errlen)
+{
+    struct lconv *lc = localeconv();
+    memset(P, 0, sizeof *P);
+    P->p = text; P->end = text + len; P->err = err; P->errlen = errlen;
+    P->dp = (lc && lc->decimal_point && lc->decimal_point[0]) ? lc->decimal_point : ".";
+    P->dplen = strlen(P->dp);
+    if (P->dplen > 4) { P->dp = "."; P->dplen = 1; }
+}
+
 /* Printable excerpt of a token for messages (fuzzed files contain control bytes). */
 static void excerpt(const char *s, size_t n, char *out, size_t outlen)
 {
@@ -384,16 +396,11 @@ int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat
     int rc = CAT_OK, i, n, b, version, which;
     double ck;
     char msg[256];
-    struct lconv *lc = localeconv();
 
     if (out) *out = NULL;
     if (err && errlen) err[0] = '\0';
     if (!text || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
-    memset(&P, 0, sizeof P);
-    P.p = text; P.end = text + len; P.err = err; P.errlen = errlen;
-    P.dp = (lc && lc->decimal_point && lc->decimal_point[0]) ? lc->decimal_point : ".";
-    P.dplen = strlen(P.dp);
-    if (P.dplen > 4) { P.dp = "."; P.dplen = 1; }
+    parser_init(&P, text, len, err, errlen);
 
     s = cat_mem_calloc(alloc, 1, sizeof *s);
     if (!s) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
@@ -635,16 +642,11 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
     int rc = CAT_OK, i, k, version, N, K;
     double ck, given;
     char msg[256];
-    struct lconv *lc = localeconv();
 
     if (out) *out = NULL;
     if (err && errlen) err[0] = '\0';
     if (!text || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
-    memset(&P, 0, sizeof P);
-    P.p = text; P.end = text + len; P.err = err; P.errlen = errlen;
-    P.dp = (lc && lc->decimal_point && lc->decimal_point[0]) ? lc->decimal_point : ".";
-    P.dplen = strlen(P.dp);
-    if (P.dplen > 4) { P.dp = "."; P.dplen = 1; }
+    parser_init(&P, text, len, err, errlen);
     L = cat_mem_calloc(alloc, 1, sizeof *L);
     if (!L) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
     if (alloc) L->alloc = *alloc;
