@@ -145,6 +145,22 @@ def test_dual_pantograph_equals_reference(fmus, line, base):
     assert 1.0 <= np.mean(r.coupling_iterations) < 2.2
 
 
+def test_speed_profile_equals_reference(fmus, line, base):
+    """A train accelerating along the line (20 → 83 m/s over 4 s) through the windowed FMU:
+    the master sets the pantograph's speed, the catenary re-bases on the positions; = the
+    reference with the same profile (the window's extents are the scenario's, not the speed's)."""
+    prof = ((0.0, 20.0), (4.0, 83.0))
+    ref = simulate_line(line, [replace(runs(base, [0.0])[0], speed_profile=prof)], solver_options(base), SETTINGS,
+                        t_end=T_END)
+    assert ref.details["window"]["shifts"] >= 2
+    sp = [replace(specs(base, [0.0])[0], speed_profile=prof)]
+    r = run_cosim_fmus(fmus[(2, 0.0)] / "catenary.fmu", fmus[(2, 0.0)] / "pantograph.fmu", sp,
+                       catenary_parameters(base), T_END, 1e-3, "compliance", section=(0.0, line.length),
+                       support_x=line.support_positions_array[1:-1], line=True)
+    assert_same_run(r, ref, tol_f=TOL_F_LOOKAHEAD)
+    assert r.x[0, -1] == pytest.approx(ref.x[0, -1], abs=1e-9)
+
+
 def test_window_covering_the_line_is_the_full_model(base, tmp_path):
     """No window: the [line] runs the whole line (3 EA terms: the kernel's rank-k path) in
     the ordinary catenary FMU; with a window that covers the line, the same."""
