@@ -106,7 +106,6 @@ def accuracy(sc) -> dict:
 def fmu_cost(sc, repeat: int, driver: Path | None = None) -> dict:
     """The catenary FMU alone under the prescribed moving load, raw fmpy calls, best of repeat."""
     from catenary_model.discretise import discretise
-    from cosim.host import FmuInstance
     from fmu_builder.cache import cached_fmus
     from simulation.case import solver_options
     from simulation.parameters import catenary_parameters
@@ -118,34 +117,17 @@ def fmu_cost(sc, repeat: int, driver: Path | None = None) -> dict:
     rows = [(k * h, 120.0 + 30.0 * math.sin(2 * math.pi * 5.0 * k * h), min(SPEED * k * h, length))
             for k in range(n + 1)]
     params = catenary_parameters(sc)
+    import bench_catenary_fmu as bcf        # the master's raw-call loop over the FMU, written once there
     best = None
-    for _ in range(repeat):
-        work = Path(tempfile.mkdtemp(prefix="bench_disc_"))
-        inst = FmuInstance(fmu, "catenary", work)
-        try:
-            inst.set({"n_pantographs": 1, **params})
-            inst.enter_initialization(rows[0][0])
-            inst.set({"F_contact_1": rows[0][1], "x_1": rows[0][2]})
-            inst.exit_initialization()
-            port_in = inst.real_port(["F_contact_1", "x_1"])
-            port_out = inst.real_port(["z_wire_1"])
-            inst.step_time = 0.0
-            t0 = time.perf_counter()
-            for k in range(1, len(rows)):
-                port_in.set(rows[k][1:])
-                inst.fast_step(rows[k - 1][0], h, False)
-                port_out.get()
-            wall = time.perf_counter() - t0
-            run = (wall, inst.step_time)
-        finally:
-            inst.close()
-            shutil.rmtree(work, ignore_errors=True)
+    for r in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="bench_disc_") as tmp:
+            out = bcf.run_fmu(fmu, rows, params, Path(tmp) / f"u{r}")
+        run = (out["wall_s"], out["dostep_s"])
         if best is None or run[0] < best[0]:
             best = run
     sim = rows[-1][0]
     drv = {}
     if driver is not None:                  # the same load history through the C kernel alone
-        import bench_catenary_fmu as bcf
         with tempfile.TemporaryDirectory(prefix="bench_disc_drv_") as tmp:
             d = bcf.run_driver(driver, system, solver_options(sc), rows, Path(tmp), repeat, sc.run.algorithm)
         drv = {"kernel_us_per_step": d["us_per_step"], "kernel_us_per_ms": 1e3 * d["compute_s"] / d["simulated_s"],
