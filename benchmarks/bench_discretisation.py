@@ -140,10 +140,11 @@ def fmu_cost(sc, repeat: int, driver: Path | None = None) -> dict:
 def one(job):
     name, el, h, n_spans, sets, run_sets, repeat = job
     from catenary_model.solver import SolverError
+    from simulation.schema import ScenarioError
     sc = scenario_for(name, el, h, n_spans, sets, run_sets)
     try:
         row = {"element_m": el, "h_s": h, **accuracy(sc)}
-    except SolverError as e:               # e.g. Fox-Goodwin above its stable step (solver.check_stability)
+    except (SolverError, ScenarioError) as e:   # e.g. Fox-Goodwin above its stable step (the gate, before any work)
         return {"element_m": el, "h_s": h, "refused": str(e), "cosim_wall_s": float("nan"),
                 **{k: float("nan") for k in ("mean_force_N", *QUANTITIES)}}
     if repeat > 0:

@@ -1,0 +1,182 @@
+"""Is a discretisation accurate at every running speed, not only at the one it was studied at?
+(issue 11, item 2: benchmarks/README.md, "Discretisation across speeds").
+
+    python benchmarks/bench_speeds.py                          # 150 … 350 km/h, ≈ 6 min on 2 workers
+    python benchmarks/bench_speeds.py --speeds 250 300 --workers 1
+
+For every speed the scenario (default en50318_300, its pantograph, κ, law) runs through the C
+FMUs with the ``compliance`` coupling at communication step = internal step (as
+bench_discretisation.py).  Its reference (the converged limit at that speed) comes from two
+independent families, each extrapolated to l → 0 at order 1 from two fine meshes with
+Fox–Goodwin (β = 1/12, whose time error is ≤ 0.01 % at these steps; docs/verification.md
+§7.1): *without* the local deflection at 0.125 and 0.0625 m (h = 0.25 ms), *with* it at 0.0625
+m (0.25 ms) and 0.03125 m (0.125 ms).  The two approach the limit from opposite sides (the
+local deflection is the static compliance under the load, first order in l); the reference is
+their mean, and half their difference is its uncertainty (at 300 km/h the study's limit is
+σ 35.570 ± 0.026 N).  Each candidate's error is its value minus the reference, checked
+against issue 11's bounds (σ 0.3 %, max and min 0.5 N, uplift 0.1 mm).
+
+Why speeds: without the local deflection the contact stiffness varies at the element-passing
+frequency v/l; when the load advances a simple fraction of an element per step (v h / l ≈ 1/2,
+1/3, …) a harmonic of v/l aliases to low frequency and the statistics move (0.25 m, 1.5 ms at
+300 km/h: σ −1 %).  The column ``v h / l`` shows where each candidate sits.
+
+Results: benchmarks/results/discretisation/speeds.json (``--json`` to change).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_discretisation import BOUNDS, QUANTITIES, accuracy, scenario_for  # noqa: E402
+
+FG = {"beta": 1.0 / 12.0}
+NO_LOCAL = {"local_deflection": False}
+# (label, element, step, design fields, [run] fields): per family the coarse run, then the fine one
+REFERENCES = {"no local deflection": (("ref no local 0.125 m", 0.125, 2.5e-4, NO_LOCAL, FG),
+                                      ("ref no local 0.0625 m", 0.0625, 2.5e-4, NO_LOCAL, FG)),
+              "local deflection": (("ref local 0.0625 m", 0.0625, 2.5e-4, {}, FG),
+                                   ("ref local 0.03125 m", 0.03125, 1.25e-4, {}, FG))}
+CANDIDATES = {     # label: (element, step, design fields, [run] fields)
+    "trapezoidal, local deflection, 0.25 m / 1 ms (the default)": (0.25, 1e-3, {}, {}),
+    "FG, no local deflection, 0.2 m / 1 ms": (0.2, 1e-3, NO_LOCAL, FG),
+    "FG, no local deflection, 0.25 m / 1 ms": (0.25, 1e-3, NO_LOCAL, FG),
+    "FG, no local deflection, 0.25 m / 1.25 ms": (0.25, 1.25e-3, NO_LOCAL, FG),
+    "FG, no local deflection, 0.2 m / 1.25 ms": (0.2, 1.25e-3, NO_LOCAL, FG),
+}
+FINER = {          # --finer: what it takes above 300 km/h
+    "trapezoidal, local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, {}, {}),
+    "FG, local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, {}, FG),
+    "FG, local deflection, 0.0625 m / 0.25 ms": (0.0625, 2.5e-4, {}, FG),
+    "FG, no local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, NO_LOCAL, FG),
+}
+
+
+def one(job):
+    scenario, label, el, h, sets, run_sets, kmh = job
+    sc = scenario_for(scenario, el, h, None, sets, {**run_sets, "speed": kmh / 3.6})
+    try:
+        return {"label": label, "speed_kmh": kmh, "element_m": el, "h_s": h, **accuracy(sc)}
+    except Exception as e:                  # refused by the gate (unstable step) or failed: say so
+        return {"label": label, "speed_kmh": kmh, "element_m": el, "h_s": h, "refused": str(e)}
+
+
+def errors(row: dict, ref: dict) -> dict:
+    out = {}
+    for q in QUANTITIES:
+        e = row[q] - ref[q]
+        kind, bound = BOUNDS[q]
+        out[q] = 100.0 * e / ref[q] if kind == "rel" else e
+        out[q + "_ok"] = abs(e / ref[q] if kind == "rel" else e) <= bound
+    return out
+
+
+def reference(rows: list[dict]) -> tuple[dict, dict, dict]:
+    """(reference, its uncertainty, each family's limit): per family the order-1 Richardson
+    2 f(l/2) − f(l) of its two runs; the reference is the families' mean, ± half their spread."""
+    fam = {}
+    for name, runs in REFERENCES.items():
+        coarse, fine = (next(r for r in rows if r["label"] == lab) for lab, *_ in runs)
+        fam[name] = {q: 2.0 * fine[q] - coarse[q] for q in QUANTITIES}
+    ref = {q: sum(f[q] for f in fam.values()) / len(fam) for q in QUANTITIES}
+    unc = {q: (max(f[q] for f in fam.values()) - min(f[q] for f in fam.values())) / 2 for q in QUANTITIES}
+    return ref, unc, fam
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="en50318_300")
+    ap.add_argument("--speeds", type=float, nargs="+", default=[150 + 10 * k for k in range(21)],
+                    help="km/h (default 150, 160, …, 350)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--finer", action="store_true", help="the finer candidates (FINER) instead of CANDIDATES")
+    ap.add_argument("--reference-from", metavar="RESULT.json",
+                    help="take the reference runs of these speeds from an earlier result (no reference runs)")
+    ap.add_argument("--json", default=None,
+                    help="default benchmarks/results/discretisation/speeds.json (speeds_finer.json with --finer)")
+    a = ap.parse_args(argv)
+    candidates = FINER if a.finer else CANDIDATES
+    out = Path(a.json or ROOT / "benchmarks/results/discretisation" / ("speeds_finer.json" if a.finer else "speeds.json"))
+    earlier = {}
+    if a.reference_from:
+        old = json.loads(Path(a.reference_from).read_text())["speeds"]
+        earlier = {float(v): s["reference_runs"] for v, s in old.items()}
+        missing = [v for v in a.speeds if v not in earlier]
+        if missing:
+            raise SystemExit(f"--reference-from {a.reference_from}: no reference runs at {missing} km/h")
+    jobs = [] if earlier else [(a.scenario, lab, el, h, s, r, v) for v in a.speeds for runs in REFERENCES.values()
+                               for lab, el, h, s, r in runs]
+    jobs += [(a.scenario, lab, el, h, s, r, v) for v in a.speeds for lab, (el, h, s, r) in candidates.items()]
+    t0 = time.perf_counter()
+    if a.workers > 1:
+        with ProcessPoolExecutor(a.workers) as ex:
+            rows = list(ex.map(one, jobs))
+    else:
+        rows = [one(j) for j in jobs]
+    for v in a.speeds:
+        rows += earlier.get(v, [])
+    by_speed = {}
+    for v in a.speeds:
+        mine = [r for r in rows if r["speed_kmh"] == v]
+        ref, unc, fam = reference(mine)
+        cands = []
+        for lab, (el, h, _, _) in candidates.items():
+            r = next(x for x in mine if x["label"] == lab)
+            entry = {"label": lab, "v_h_over_l": v / 3.6 * h / el, **r}
+            if "refused" not in r:
+                entry["errors"] = errors(r, ref)
+            cands.append(entry)
+        by_speed[v] = {"reference": ref, "uncertainty": unc, "families": fam, "reference_runs": [r for r in mine if r["label"].startswith("ref")],
+                       "candidates": cands}
+    info = {"command": "python benchmarks/bench_speeds.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "date": time.strftime("%Y-%m-%d %H:%M"), "scenario": a.scenario, "bounds": BOUNDS,
+            "wall_s": time.perf_counter() - t0, "speeds": by_speed}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".json.part")
+    tmp.write_text(json.dumps(info, indent=1))
+    tmp.replace(out)
+    print_tables(info)
+    print(f"\nwritten {out}")
+    return 0
+
+
+def _cell(c: dict) -> str:
+    if "refused" in c:
+        return "refused"
+    e = c["errors"]
+    mark = "" if all(e[q + "_ok"] for q in QUANTITIES) else " ✗"
+    return (f"{e['std_force_N']:+.2f} % / {e['max_force_N']:+.2f} / {e['min_force_N']:+.2f} / "
+            f"{e['max_uplift_at_support_mm']:+.3f}{mark}")
+
+
+def print_tables(info: dict) -> None:
+    speeds = info["speeds"]
+    labels = [c["label"] for c in next(iter(speeds.values()))["candidates"]]
+    print(f"\n{info['scenario']}: error against the reference per speed — σ / max [N] / min [N] / uplift [mm]"
+          " (✗: a bound exceeded)\n")
+    print("| speed [km/h] | reference σ / max / min [N] / uplift [mm] (± half the families' spread) | "
+          + " | ".join(labels) + " |")
+    print("|---|---|" + "---|" * len(labels))
+    for v, s in speeds.items():
+        r, u = s["reference"], s["uncertainty"]
+        ref = " / ".join(f"{r[q]:.3f} ± {u[q]:.3f}" for q in QUANTITIES)
+        cells = [f"{_cell(c)} (v h/l {c['v_h_over_l']:.3f})" for c in s["candidates"]]
+        print(f"| {float(v):.0f} | {ref} | " + " | ".join(cells) + " |")
+    print("\nwithin every bound at every speed:")
+    for k, lab in enumerate(labels):
+        ok = [("refused" not in s["candidates"][k]) and all(s["candidates"][k]["errors"][q + "_ok"] for q in QUANTITIES)
+              for s in speeds.values()]
+        bad = [f"{float(v):.0f}" for v, o in zip(speeds, ok) if not o]
+        print(f"  {lab}: {sum(ok)}/{len(ok)}" + (f" (not at {', '.join(bad)} km/h)" if bad else ""))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
