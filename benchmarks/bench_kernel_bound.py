@@ -25,7 +25,6 @@ Results: benchmarks/results/kernel_bound.json.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import re
@@ -41,6 +40,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import bench_catenary_fmu as bcf  # noqa: E402
+from results_file import command, write_result  # noqa: E402
 
 CLOCK_C = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -141,16 +141,12 @@ def main(argv=None) -> int:
                     ipc["instructions_per_cycle"] = ipc["instructions_per_dof_step"] / ten["cycles_per_dof_step"]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    info = {"command": "python benchmarks/bench_kernel_bound.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+    info = {"command": command("bench_kernel_bound.py", argv),
             "date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.platform(), "cpus": os.cpu_count(),
             "cpu": _cpu_name(), "clock_ghz": ghz, "sizes": sizes, "callgrind": ipc}
-    out = Path(a.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    part = out.with_suffix(".json.part")
-    part.write_text(json.dumps(info, indent=1))
-    part.replace(out)
+    write_result(Path(a.json), info)
     print_table(info)
-    print(f"\nwritten {out}")
+    print(f"\nwritten {a.json}")
     return 0
 
 

@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_discretisation import BOUNDS, QUANTITIES, accuracy, scenario_for  # noqa: E402
+from results_file import command, write_result  # noqa: E402
 
 FG = {"beta": 1.0 / 12.0}
 NO_LOCAL = {"local_deflection": False}
@@ -136,13 +137,10 @@ def main(argv=None) -> int:
             cands.append(entry)
         by_speed[v] = {"reference": ref, "uncertainty": unc, "families": fam, "reference_runs": [r for r in mine if r["label"].startswith("ref")],
                        "candidates": cands}
-    info = {"command": "python benchmarks/bench_speeds.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+    info = {"command": command("bench_speeds.py", argv),
             "date": time.strftime("%Y-%m-%d %H:%M"), "scenario": a.scenario, "bounds": BOUNDS,
             "wall_s": time.perf_counter() - t0, "speeds": by_speed}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".json.part")
-    tmp.write_text(json.dumps(info, indent=1))
-    tmp.replace(out)
+    write_result(out, info)
     print_tables(info)
     print(f"\nwritten {out}")
     return 0
