@@ -175,12 +175,13 @@ def best_fmu(fmu: Path, rows, params: dict, repeat: int, tmp: Path, label: str) 
 
 # --------------------------------------------------------------------------- C driver
 
-def compile_driver(out: Path) -> Path:
+def compile_driver(out: Path, extra_flags: tuple[str, ...] = (), name: str = "catenary_kernel_driver") -> Path:
+    """The driver with the FMU's flags (plus ``extra_flags``) as out/name."""
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         raise SystemExit("no C compiler")
-    exe = out / "catenary_kernel_driver"
-    subprocess.run([cc, *CFLAGS, "-o", str(exe), *map(str, KERNEL_SOURCES), "-lm"], check=True)
+    exe = out / name
+    subprocess.run([cc, *CFLAGS, *extra_flags, "-o", str(exe), *map(str, KERNEL_SOURCES), "-lm"], check=True)
     return exe
 
 

@@ -18,7 +18,12 @@ bench_catenary_fmu.py over its first 3 s (or the whole section if shorter):
    10-span case), hence instructions per DOF and, with 1–2, the instructions per cycle.
    The recurrences of the twisted solve cost ≈ 6 cycles per pair of rows and sweep (a
    dependent multiply then add, 3 + 3 cycles on current x86 cores; two rows per pair), i.e.
-   ≈ 6 cycles per DOF for the two sweeps: compare with the measured cycles per DOF.
+   ≈ 6 cycles per DOF for the two sweeps: compare with the measured cycles per DOF;
+4. (x86-64) the same kernel compiled with -mavx: the same two-lane operations in the VEX
+   encoding, whose three-operand form needs none of the register copies of SSE2's
+   two-operand one — bit-identical outputs (checked), fewer instructions (callgrind); the
+   10-span passage timed alternately with the default build (min of --alternations runs each),
+   which says how much the instruction count itself costs.
 
 Results: benchmarks/results/kernel_bound.json.
 """
@@ -98,11 +103,42 @@ def instructions_per_step(exe: Path, system, options, tmp: Path, steps: int = 10
     return None if m is None else int(m[1].replace(",", "")) / steps
 
 
+def avx_encoding(exe: Path, system, options, tmp: Path, alternations: int, callgrind: bool) -> dict | None:
+    """Measurement 4: the default build against an -mavx build on the whole en50318_300 passage."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return None
+    avx = bcf.compile_driver(tmp, ("-mavx",), "catenary_kernel_driver_avx")
+    rows = bcf.history(float(system.wire_x[-1]))
+    out = {"n_dof": system.n_dof, "steps": len(rows) - 1}
+    best = {}
+    outputs = {}
+    for _ in range(alternations):
+        for name, e in (("default", exe), ("avx", avx)):
+            d = tmp / f"avx_{name}"
+            d.mkdir(exist_ok=True)
+            r = bcf.run_driver(e, system, options, rows, d, 1)
+            best[name] = min(best.get(name, float("inf")), r["us_per_step"])
+            outputs[name] = (d / "out.txt").read_bytes()
+    out.update(us_per_step_default=best["default"], us_per_step_avx=best["avx"],
+               time_ratio=best["avx"] / best["default"], outputs_identical=outputs["default"] == outputs["avx"],
+               alternations=alternations)
+    if callgrind:
+        d = tmp / "avx_callgrind"
+        d.mkdir()
+        n_default = instructions_per_step(exe, system, options, d)
+        n_avx = instructions_per_step(avx, system, options, d)
+        if n_default and n_avx:
+            out.update(instructions_per_step_default=n_default, instructions_per_step_avx=n_avx,
+                       instruction_ratio=n_avx / n_default)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--spans", type=int, nargs="+", default=[3, 5, 10, 20, 50, 100])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-callgrind", action="store_true")
+    ap.add_argument("--alternations", type=int, default=8, help="default/-mavx runs each, alternating")
     ap.add_argument("--json", default=str(ROOT / "benchmarks/results/kernel_bound.json"))
     a = ap.parse_args(argv)
     from catenary_model.discretise import discretise
@@ -139,11 +175,13 @@ def main(argv=None) -> int:
                        "instructions_per_dof_step": per_step / system.n_dof}
                 if ghz and ten:
                     ipc["instructions_per_cycle"] = ipc["instructions_per_dof_step"] / ten["cycles_per_dof_step"]
+        avx = avx_encoding(exe, discretise(bcf.spans(sc.catenary, 10)), options, tmp, a.alternations,
+                           not a.no_callgrind)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     info = {"command": command("bench_kernel_bound.py", argv),
             "date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.platform(), "cpus": os.cpu_count(),
-            "cpu": _cpu_name(), "clock_ghz": ghz, "sizes": sizes, "callgrind": ipc}
+            "cpu": _cpu_name(), "clock_ghz": ghz, "sizes": sizes, "callgrind": ipc, "avx_encoding": avx}
     write_result(Path(a.json), info)
     print_table(info)
     print(f"\nwritten {a.json}")
@@ -176,6 +214,15 @@ def print_table(info: dict) -> None:
                 f"{c['instructions_per_dof_step']:.1f} per DOF")
         if "instructions_per_cycle" in c:
             line += f", {c['instructions_per_cycle']:.2f} per cycle"
+        print(line)
+    v = info["avx_encoding"]
+    if v:
+        line = (f"\n-mavx (same operations, VEX encoding), 10 spans, whole passage, min of {v['alternations']}: "
+                f"{v['us_per_step_default']:.2f} → {v['us_per_step_avx']:.2f} µs per step (× {v['time_ratio']:.3f}), "
+                f"outputs {'bit-identical' if v['outputs_identical'] else 'DIFFERENT'}")
+        if "instruction_ratio" in v:
+            line += (f"; instructions per step {v['instructions_per_step_default']:.0f} → "
+                     f"{v['instructions_per_step_avx']:.0f} (× {v['instruction_ratio']:.3f})")
         print(line)
 
 
