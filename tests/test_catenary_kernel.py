@@ -53,17 +53,19 @@ def build(tmp_path_factory):
     asan = subprocess.Popen(asan_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     nosimd_cmd = _cmd(d / "driver_nosimd", CFLAGS + ["-DCAT_NO_SIMD"])
     nosimd = subprocess.Popen(nosimd_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    noavx_cmd = _cmd(d / "driver_noavx", CFLAGS + ["-DCAT_NO_AVX"])
+    noavx = subprocess.Popen(noavx_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     cmd = _cmd(d / "driver", CFLAGS)
     _check(subprocess.run(cmd, capture_output=True, text=True), cmd)
-    yield d, d / "driver", (asan, asan_cmd), (nosimd, nosimd_cmd)
-    for proc in (asan, nosimd):
+    yield d, d / "driver", (asan, asan_cmd), (nosimd, nosimd_cmd), (noavx, noavx_cmd)
+    for proc in (asan, nosimd, noavx):
         if proc.poll() is None:
             proc.kill()
 
 
 @pytest.fixture(scope="module")
 def asan_driver(build):
-    d, _, (proc, cmd), _ = build
+    d, _, (proc, cmd), *_ = build
     _, err = proc.communicate()
     _check(subprocess.CompletedProcess(cmd, proc.returncode, "", err), cmd)
     return d / "driver_asan"
@@ -298,15 +300,19 @@ def test_substeps_and_short_last_step_match_python(build, system, system_file, t
         assert f"sub-steps {expected}," in err, err
 
 
-def test_portable_arithmetic_gives_the_same_bits(build, system_file, tmp_path):
-    """simd.h: the SSE2 and the portable two-lane arithmetic must agree bit for bit."""
-    proc, cmd = build[3]
+@pytest.mark.parametrize("variant", ["nosimd", "noavx"])
+def test_portable_arithmetic_gives_the_same_bits(build, system_file, tmp_path, variant):
+    """simd.h and regular_sweep.c: the product build (on x86-64 with AVX: the string band's
+    sweeps in the VEX encoding), SSE2 alone (-DCAT_NO_AVX) and the portable two-lane
+    arithmetic (-DCAT_NO_SIMD) must agree bit for bit."""
+    proc, cmd = build[3] if variant == "nosimd" else build[4]
     _, err = proc.communicate()
     _check(subprocess.CompletedProcess(cmd, proc.returncode, "", err), cmd)
+    other = build[0] / f"driver_{variant}"
     rows = moving_history(t_end=0.1)
     for opts in (("--kappa", "0.01"), ("--kappa", "0.0", "--algorithm", "MI"), ("--kappa", "0.01", "--factorising")):
         a, _ = run_driver(build[1], system_file, rows, tmp_path, *opts)
-        b, _ = run_driver(build[0] / "driver_nosimd", system_file, rows, tmp_path, *opts)
+        b, _ = run_driver(other, system_file, rows, tmp_path, *opts)
         assert np.array_equal(a, b), opts
     # the rank-k sweeps and dropper space (a window over three sections)
     from catenary_model.line import LineDesign
@@ -316,7 +322,7 @@ def test_portable_arithmetic_gives_the_same_bits(build, system_file, tmp_path):
     rows = [(t, F, x - 10.0, F2, x2 - 30.0) for t, F, x, F2, x2 in rows]
     for opts in (("--kappa", "0.01"), ("--kappa", "0.0", "--algorithm", "MI")):
         a, _ = run_driver(build[1], f, rows, tmp_path, *opts)
-        b, _ = run_driver(build[0] / "driver_nosimd", f, rows, tmp_path, *opts)
+        b, _ = run_driver(other, f, rows, tmp_path, *opts)
         assert np.array_equal(a, b), ("rank 3",) + opts
 
 

@@ -327,6 +327,53 @@ void cat_sweep_clear_extra(cat_integrator *I)
     for (J = 0; J < 2 * I->par.n_loads; J++) if (I->load_pos[J] >= 0) I->sweep.extra_rhs[I->load_pos[J]] = 0.0;
 }
 
+/* The string catenary's band (half-bandwidth 2, one swept diagonal: every bundled scenario),
+ * rank 1 or K = 2 .. CAT_MAX_EA_TERMS EA terms with K at compile time (≈ 4 % faster per step
+ * than a run-time K; compile-time K everywhere tripled this file's instantiations and compile
+ * time, 5.2 s against 2.3 s, which every FMU build pays).  Returns 1 if q+ is not finite, 0,
+ * or -1 for a K out of range (not reached: step.c checks). */
+CAT_INLINE int string_sweeps(cat_integrator *I, const history_coef *H)
+{
+    double ys, sig, ysk[CAT_MAX_EA_TERMS], sigk[CAT_MAX_EA_TERMS];
+#define STEP(K_) sweep_forward_multi(I, 2, 1, K_, ysk); multi_sigma(I, ysk, sigk); \
+        return sweep_back_multi(I, sigk, H, 2, K_)
+    switch (I->n_multi) {
+    case 0:
+        ys = sweep_forward(I, 2, 1);
+        sig = I->has_ea ? I->cache.slot[0].ea_scale * ys : 0.0;
+        return sweep_back(I, sig, H, 2);
+    case 2: STEP(2);
+    case 3: STEP(3);
+    case 4: STEP(4);
+    default: return -1;
+    }
+#undef STEP
+}
+
+/* The same operations in the VEX encoding where the CPU has AVX: its three-operand form needs
+ * none of the register copies of SSE2's two-operand one (23 % fewer instructions per step).
+ * No FMA and no wider vectors, so the results are the same bits (tests/test_catenary_kernel.py
+ * compares this build with -DCAT_NO_AVX and -DCAT_NO_SIMD; benchmarks/README.md, "What bounds
+ * the kernel's step").  x86-64 with GCC or Clang only; elsewhere the one version. */
+#if !defined(CAT_NO_SIMD) && !defined(CAT_NO_AVX) && defined(__x86_64__) && defined(__GNUC__) && defined(__SSE2__)
+#define CAT_AVX_CLONE 1
+__attribute__((target("avx"))) static int string_sweeps_avx(cat_integrator *I, const history_coef *H)
+{
+    return string_sweeps(I, H);
+}
+
+static int cpu_has_avx(void)
+{
+    __builtin_cpu_init();              /* idempotent; needed if called before the library's constructors */
+    return __builtin_cpu_supports("avx");
+}
+#endif
+
+static int string_sweeps_sse2(cat_integrator *I, const history_coef *H)
+{
+    return string_sweeps(I, H);
+}
+
 /* q+ (no dropper correction yet) and the next history by the two fused sweeps.  Returns
  * CAT_OK, an error, or CAT_FALLBACK; q_next holds q1 (sigma already applied). */
 int cat_regular_sweeps(cat_integrator *I)
@@ -335,43 +382,34 @@ int cat_regular_sweeps(cat_integrator *I)
     double ys, sig, ysk[CAT_MAX_EA_TERMS], sigk[CAT_MAX_EA_TERMS];
     int bad;
     sweep_prepare_rhs(I);
-    if (I->n_multi) {
-        if (I->n_multi > CAT_MAX_EA_TERMS) return CAT_FALLBACK;    /* (not reached: step.c checks) */
-        /* The string catenary (half-bandwidth 2, one swept diagonal: every bundled scenario)
-         * gets K (2 .. CAT_MAX_EA_TERMS) at compile time, ≈ 4 % faster per step; the other
-         * bands take K as a run-time bound: compile-time K everywhere tripled this file's
-         * instantiations and compile time (5.2 s against 2.3 s; every FMU build pays it). */
-#define STEP(B_, ND_, K_) sweep_forward_multi(I, B_, ND_, K_, ysk); multi_sigma(I, ysk, sigk); \
-        bad = sweep_back_multi(I, sigk, &H, B_, K_)
-        if (I->bandwidth == 2 && I->hp.n_swept == 1) {
-            switch (I->n_multi) {
-            case 2: STEP(2, 1, 2); break;
-            case 3: STEP(2, 1, 3); break;
-            case 4: STEP(2, 1, 4); break;
-            default: return CAT_FALLBACK;               /* (not reached: 2 .. CAT_MAX_EA_TERMS) */
-            }
-        } else {
-#define CASE(B_, ND_) case (B_) * 16 + (ND_): STEP(B_, ND_, I->n_multi); break;
-            switch (I->bandwidth * 16 + I->hp.n_swept) {
-            CASE(1, 0) CASE(1, 1) CASE(2, 0) CASE(2, 1) CASE(2, 2) CASE(3, 1) CASE(3, 2) CASE(3, 3)
-            CASE(4, 1) CASE(4, 2) CASE(4, 3) CASE(4, 4)
-            default: return CAT_FALLBACK;
-            }
-#undef CASE
+    if (I->n_multi > CAT_MAX_EA_TERMS) return CAT_FALLBACK;        /* (not reached: step.c checks) */
+    if (I->bandwidth == 2 && I->hp.n_swept == 1) {
+#ifdef CAT_AVX_CLONE
+        bad = cpu_has_avx() ? string_sweeps_avx(I, &H) : string_sweeps_sse2(I, &H);
+#else
+        bad = string_sweeps_sse2(I, &H);
+#endif
+        if (bad < 0) return CAT_FALLBACK;
+    } else if (I->n_multi) {
+        /* the other bands take K as a run-time bound */
+#define CASE(B_, ND_) case (B_) * 16 + (ND_): sweep_forward_multi(I, B_, ND_, I->n_multi, ysk); \
+        multi_sigma(I, ysk, sigk); bad = sweep_back_multi(I, sigk, &H, B_, I->n_multi); break;
+        switch (I->bandwidth * 16 + I->hp.n_swept) {
+        CASE(1, 0) CASE(1, 1) CASE(2, 0) CASE(2, 2) CASE(3, 1) CASE(3, 2) CASE(3, 3)
+        CASE(4, 1) CASE(4, 2) CASE(4, 3) CASE(4, 4)
+        default: return CAT_FALLBACK;
         }
-#undef STEP
-        cat_sweep_clear_extra(I);
-        return bad ? cat_seterr(I, CAT_ERR_NONFINITE, "step produced non-finite displacements") : CAT_OK;
-    }
-#define CASE(B_, ND_) case (B_) * 16 + (ND_): ys = sweep_forward(I, B_, ND_); sig = I->has_ea ? I->cache.slot[0].ea_scale * ys : 0.0; \
-        bad = sweep_back(I, sig, &H, B_); break;
-    switch (I->bandwidth * 16 + I->hp.n_swept) {
-    CASE(1, 0) CASE(1, 1) CASE(2, 0) CASE(2, 1) CASE(2, 2) CASE(3, 1) CASE(3, 2) CASE(3, 3)
-    CASE(4, 1) CASE(4, 2) CASE(4, 3) CASE(4, 4)
-    default: return CAT_FALLBACK;             /* b = 0 or b > 4: factorising path */
-    }
 #undef CASE
+    } else {
+#define CASE(B_, ND_) case (B_) * 16 + (ND_): ys = sweep_forward(I, B_, ND_); \
+        sig = I->has_ea ? I->cache.slot[0].ea_scale * ys : 0.0; bad = sweep_back(I, sig, &H, B_); break;
+        switch (I->bandwidth * 16 + I->hp.n_swept) {
+        CASE(1, 0) CASE(1, 1) CASE(2, 0) CASE(2, 2) CASE(3, 1) CASE(3, 2) CASE(3, 3)
+        CASE(4, 1) CASE(4, 2) CASE(4, 3) CASE(4, 4)
+        default: return CAT_FALLBACK;             /* b = 0 or b > 4: factorising path */
+        }
+#undef CASE
+    }
     cat_sweep_clear_extra(I);
     return bad ? cat_seterr(I, CAT_ERR_NONFINITE, "step produced non-finite displacements") : CAT_OK;
 }
-
