@@ -19,11 +19,12 @@ bench_catenary_fmu.py over its first 3 s (or the whole section if shorter):
    The recurrences of the twisted solve cost ≈ 6 cycles per pair of rows and sweep (a
    dependent multiply then add, 3 + 3 cycles on current x86 cores; two rows per pair), i.e.
    ≈ 6 cycles per DOF for the two sweeps: compare with the measured cycles per DOF;
-4. (x86-64) the same kernel compiled with -mavx: the same two-lane operations in the VEX
-   encoding, whose three-operand form needs none of the register copies of SSE2's
-   two-operand one — bit-identical outputs (checked), fewer instructions (callgrind); the
-   10-span passage timed alternately with the default build (min of --alternations runs each),
-   which says how much the instruction count itself costs.
+4. (x86-64) the string band's sweeps in the VEX encoding, as the product runs them on a CPU
+   with AVX (regular_sweep.c: the same two-lane operations, whose three-operand form needs
+   none of the register copies of SSE2's two-operand one), against the same kernel built with
+   -DCAT_NO_AVX (SSE2 only, the kernel before that clone): bit-identical outputs (checked),
+   instructions (callgrind) and the 10-span passage timed alternately (min of
+   --alternations runs each) — how much the instruction count itself costs.
 
 Results: benchmarks/results/kernel_bound.json.
 """
@@ -104,10 +105,11 @@ def instructions_per_step(exe: Path, system, options, tmp: Path, steps: int = 10
 
 
 def avx_encoding(exe: Path, system, options, tmp: Path, alternations: int, callgrind: bool) -> dict | None:
-    """Measurement 4: the default build against an -mavx build on the whole en50318_300 passage."""
+    """Measurement 4: the product build (VEX sweeps where the CPU has AVX) against -DCAT_NO_AVX
+    on the whole en50318_300 passage."""
     if platform.machine().lower() not in ("x86_64", "amd64"):
         return None
-    avx = bcf.compile_driver(tmp, ("-mavx",), "catenary_kernel_driver_avx")
+    avx, exe = exe, bcf.compile_driver(tmp, ("-DCAT_NO_AVX",), "catenary_kernel_driver_sse2")
     rows = bcf.history(float(system.wire_x[-1]))
     out = {"n_dof": system.n_dof, "steps": len(rows) - 1}
     best = {}
@@ -217,8 +219,9 @@ def print_table(info: dict) -> None:
         print(line)
     v = info["avx_encoding"]
     if v:
-        line = (f"\n-mavx (same operations, VEX encoding), 10 spans, whole passage, min of {v['alternations']}: "
-                f"{v['us_per_step_default']:.2f} → {v['us_per_step_avx']:.2f} µs per step (× {v['time_ratio']:.3f}), "
+        line = (f"\nsweeps in the VEX encoding against SSE2 only (-DCAT_NO_AVX), 10 spans, whole passage, min of "
+                f"{v['alternations']}: {v['us_per_step_default']:.2f} → {v['us_per_step_avx']:.2f} µs per step "
+                f"(× {v['time_ratio']:.3f}), "
                 f"outputs {'bit-identical' if v['outputs_identical'] else 'DIFFERENT'}")
         if "instruction_ratio" in v:
             line += (f"; instructions per step {v['instructions_per_step_default']:.0f} → "
