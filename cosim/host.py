@@ -24,7 +24,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
-from ctypes import byref, c_bool, c_double, c_int, c_int32, c_size_t, c_uint32, c_void_p
+from ctypes import byref, c_bool, c_double, c_int, c_int32, c_size_t, c_uint32, c_void_p, cast
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +55,10 @@ def _dispatch2(env, instance, status, category, message):
 
 def process_fmi2_callbacks():
     """An FMI 2 callback structure whose logger is the process-lifetime dispatcher (messages
-    routed by instance name; fmpy's calloc/free), registered with fmpy's logger proxy.
+    routed by instance name), registered with fmpy's logger proxy; allocateMemory and
+    freeMemory are libc's calloc and free themselves (fmpy's, cast to the callback types: a
+    ctypes callback made from them would take every allocation through Python — ≈ 0.6 µs
+    each, and the pantograph allocates in every setFMUstate).
 
     The proxy formats the printf-style message and then calls the one logger it was last
     given, for every FMI 2 instance in the process — including those of other importers
@@ -67,8 +70,8 @@ def process_fmi2_callbacks():
                            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
     from fmpy.logging import addLoggerProxy
     if not _FMI2_LOGGER:
-        _FMI2_LOGGER.append((fmi2CallbackLoggerTYPE(_dispatch2), fmi2CallbackAllocateMemoryTYPE(calloc),
-                             fmi2CallbackFreeMemoryTYPE(free)))
+        _FMI2_LOGGER.append((fmi2CallbackLoggerTYPE(_dispatch2), cast(calloc, fmi2CallbackAllocateMemoryTYPE),
+                             cast(free, fmi2CallbackFreeMemoryTYPE)))
     logger, allocate, release = _FMI2_LOGGER[0]
     cb = fmi2CallbackFunctions()
     cb.logger, cb.allocateMemory, cb.freeMemory = logger, allocate, release
