@@ -125,13 +125,13 @@ class CoupledFmus:
             else:
                 self._pan_in[J].set((0.0, 0.0), t)
 
-    def pantograph_outputs(self, t):
-        """(contact forces, head displacements) of all pantographs."""
-        out = [self._pan_out[J].get(t) for J in range(self.P)]
-        return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    def pantograph_forces(self, t) -> list[float]:
+        """The contact forces of all pantographs (their whole output buffers F_contact, z_head,
+        x are read: the master records them)."""
+        return [port.get(t)[0] for port in self._pan_out]
 
-    def pantograph_positions(self, t) -> np.ndarray:
-        return np.array([self._pan_out[J].get(t)[2] for J in range(self.P)])
+    def pantograph_positions(self, t) -> list[float]:
+        return [port.get(t)[2] for port in self._pan_out]
 
     def set_speed(self, J: int, speed: float, t) -> None:
         self.pantographs[J].checked("set speed", lambda: self.pantographs[J].fmu.setReal(
@@ -145,6 +145,12 @@ class CoupledFmus:
 
     def catenary_iterations(self, t) -> int:
         return self._cat_iters.get(t)[0]
+
+    def output_buffers(self):
+        """The buffers ``catenary_outputs`` and ``pantograph_forces`` read the outputs into
+        (ctypes arrays, refilled in place): the catenary's, and per pantograph F_contact,
+        z_head, x."""
+        return self._cat_out.buf, [port.buf for port in self._pan_out]
 
     # -- vehicles -------------------------------------------------------------------------
     def couple_vehicles(self, t) -> None:

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-import time
 from collections.abc import Callable, Iterable, Mapping
 from ctypes import byref, c_bool, c_double, c_int, c_int32, c_size_t, c_uint32, c_void_p, cast
 from pathlib import Path
+from time import perf_counter
 from typing import Any
 
 from fmpy import extract, read_model_description
@@ -108,7 +108,7 @@ class FmuInstance:
         self._state = c_void_p()      # the fast path's reusable FMU-state slot (overwritten in place)
         self._flags = (c_bool(), c_bool(), c_bool(), c_double())   # FMI 3 doStep out-arguments
         self._component = None        # c_void_p of the instance (``component``)
-        self._do_step = None          # the bare doStep of ``fast_step``
+        self._do_step = None          # ``fast_step``'s step_call without, with rollback
         self._freed = True
         identifier = self.md.coSimulation.modelIdentifier
         common = dict(unzipDirectory=str(self.unzip_dir), modelIdentifier=identifier, instanceName=instance_name)
@@ -311,35 +311,45 @@ class FmuInstance:
     def real_port(self, names, integer: bool = False) -> "RealPort":
         return RealPort(self, self.value_references(names), integer)
 
+    def step_call(self, rollback_possible: bool):
+        """(do_step, t, H, args): the bare doStep and its arguments, made once — set
+        ``t.value``, ``H.value`` (c_double) and call ``do_step(*args)``; saves creating the
+        ctypes arguments on every call of the fast path."""
+        do_step = self._raw("fmi2DoStep", "fmi3DoStep")
+        t, H = c_double(), c_double()
+        if self.version == 2:     # noSetFMUStatePriorToCurrentPoint
+            args = (self.component, t, H, c_int(0 if rollback_possible else 1))
+        else:
+            args = (self.component, t, H, c_bool(not rollback_possible)) + tuple(byref(x) for x in self._flags)
+        return do_step, t, H, args
+
     def fast_step(self, t: float, H: float, rollback_possible: bool) -> None:
         """doStep without fmpy's per-call wrapping (its cost is the master's, not the FMU's)."""
         if self._do_step is None:
-            self._do_step = self._raw("fmi2DoStep", "fmi3DoStep")
-        t_in = time.perf_counter()
-        if self.version == 2:
-            st = self._do_step(self.component, c_double(t), c_double(H), c_int(0 if rollback_possible else 1))
-        else:
-            b1, b2, b3, d1 = self._flags
-            st = self._do_step(self.component, c_double(t), c_double(H), c_bool(not rollback_possible),
-                               byref(b1), byref(b2), byref(b3), byref(d1))
-        self.step_time += time.perf_counter() - t_in
+            self._do_step = (self.step_call(False), self.step_call(True))
+        do_step, t_c, H_c, args = self._do_step[bool(rollback_possible)]
+        t_c.value = t
+        H_c.value = H
+        t_in = perf_counter()
+        st = do_step(*args)
+        self.step_time += perf_counter() - t_in
         if st > 1:
             self._raise_status(st, "doStep", t)
 
     def save_state(self, t) -> None:
         """Save the FMU state into this instance's one reusable state slot."""
         fn = self._raw("fmi2GetFMUstate", "fmi3GetFMUState")
-        t_in = time.perf_counter()
+        t_in = perf_counter()
         st = fn(self.component, byref(self._state))
-        self.step_time += time.perf_counter() - t_in
+        self.step_time += perf_counter() - t_in
         if st > 1:
             self._raise_status(st, "getFMUstate", t)
 
     def restore_state(self, t) -> None:
         fn = self._raw("fmi2SetFMUstate", "fmi3SetFMUState")
-        t_in = time.perf_counter()
+        t_in = perf_counter()
         st = fn(self.component, self._state)
-        self.step_time += time.perf_counter() - t_in
+        self.step_time += perf_counter() - t_in
         if st > 1:
             self._raise_status(st, "setFMUstate", t)
 

@@ -24,8 +24,81 @@ from .schemes import StepContext, make_scheme
 __all__ = ["run_cosim_fmus", "PantographSpec", "VehicleSpec", "CosimError"]
 
 
-def _positions(motions, t):
-    return np.array([m.position(t) for m in motions])
+def _positions(motions, t) -> list[float]:
+    return [m.position(t) for m in motions]
+
+
+class _Recording:
+    """The output series of a run.  Per step each FMU's output buffer is copied whole into a
+    preallocated array (one row copy through a NumPy view of the buffer: no per-value
+    conversion in the time loop); ``arrays`` cuts the result's series from them at the end."""
+
+    def __init__(self, fmus: CoupledFmus, nt: int, support_x, line: bool, uplift_series: bool):
+        self.fmus = fmus
+        P = fmus.P
+        cat_buf, pan_bufs = fmus.output_buffers()
+        self.cat = np.empty((nt, len(cat_buf)))       # z_wire_J, v_wire_J, uplift... per step
+        self.pan = np.empty((P, nt, 3))               # F_contact, z_head, x per pantograph and step
+        self._copies = [(np.frombuffer(cat_buf), self.cat)] + [(np.frombuffer(b), rows)
+                                                                for b, rows in zip(pan_bufs, self.pan)]
+        self.x = []                                   # the positions the steps were made for
+        self.iterations = np.zeros(nt, int)
+        # a line: the uplift of the masts around the pantographs, found per step (FMU outputs
+        # uplift_J_k, uplift_x_J_k), the largest per mast, the series if ``uplift_series``
+        self.line = line
+        self.support_x = np.asarray(support_x if support_x is not None else [], float)
+        n_sup = len(self.support_x)
+        self.uplift_max = np.zeros(n_sup) if line else None
+        self.uplift_series = uplift_series
+        self.uplift = np.zeros((n_sup if uplift_series else 0, nt)) if line else None
+        self.vehicles = bool(fmus.vehicles)
+        if self.vehicles:
+            self.F_base = np.full((P, nt), np.nan)
+            self.z_base = np.full((P, nt), np.nan)
+
+    def record(self, n: int, t: float, xs) -> list[float]:
+        """The outputs at step n (time t, the pantographs at xs); returns the contact forces."""
+        fmus = self.fmus
+        fmus.catenary_outputs(t)
+        F = fmus.pantograph_forces(t)
+        for view, rows in self._copies:
+            rows[n] = view
+        self.x.append(xs)
+        if n:
+            self.iterations[n] = fmus.catenary_iterations(t)
+        if self.line and len(self.support_x):
+            self._masts(n)
+        if self.vehicles:
+            for J, fb in fmus.base_forces(t).items():
+                self.F_base[J, n] = fb
+            for J, zb in fmus.roof_displacements(t).items():
+                self.z_base[J, n] = zb
+        return F
+
+    def _masts(self, n: int) -> None:
+        P, sup = self.fmus.P, self.support_x
+        n_sup, m = len(sup), 3 * P
+        b = self.cat[n]
+        u, ux = b[2 * P:2 * P + m], b[2 * P + m:2 * P + 2 * m]
+        idx = np.searchsorted(sup, ux)
+        ok = (idx < n_sup) & (sup[np.minimum(idx, n_sup - 1)] == ux)
+        for i, v in zip(idx[ok], u[ok]):
+            self.uplift_max[i] = max(self.uplift_max[i], v)
+            if self.uplift_series:
+                self.uplift[i, n] = v
+
+    def arrays(self) -> dict:
+        """The result's arrays: (P, nt) x, force and z_wire (NaN off the line), z_head; the
+        uplift; the catenary's iterations; F_base, z_base with vehicles."""
+        fmus, P = self.fmus, self.fmus.P
+        x = np.array(self.x, float).T
+        on = (fmus.lo <= x) & (x < fmus.hi)
+        out = {"x": x, "force": np.where(on, self.pan[:, :, 0], np.nan), "z_head": self.pan[:, :, 1],
+               "z_wire": np.where(on, self.cat[:, :P].T, np.nan),
+               "uplift": self.uplift if self.line else self.cat[:, 2 * P:].T, "iterations": self.iterations}
+        if self.vehicles:
+            out.update(F_base=self.F_base, z_base=self.z_base)
+        return {k: np.ascontiguousarray(v) for k, v in out.items()}
 
 
 def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[PantographSpec],
@@ -90,7 +163,6 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
 
         def t_of(n):
             return float(n * H_ns) / 1e9
-    P = len(pantographs)
     scheme = make_scheme(coupling, tolerance, max_iterations)
     n_sup = len(support_x) if support_x is not None else 0
     fmus = None
@@ -99,7 +171,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         fmus = CoupledFmus(catenary_fmu, pantograph_fmu, pantographs, catenary_parameters, section, n_sup,
                            vehicles, around_masts=3 if line else 0)
         has_vehicles = bool(fmus.vehicles)
-        speeds = np.array([p.speed for p in pantographs], float)
+        speeds = [float(p.speed) for p in pantographs]
         motions = [p.motion for p in pantographs]
         profiled = [J for J, p in enumerate(pantographs) if p.speed_profile is not None]
 
@@ -114,7 +186,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                 fmus.set_catenary_inputs(F, xs0, 0.0)
                 z, v = fmus.wire(0.0)
                 fmus.set_pantograph_inputs(z, v, xs0, 0.0)
-                F_new, _ = fmus.pantograph_outputs(0.0)
+                F_new = np.array(fmus.pantograph_forces(0.0))
                 if np.max(np.abs(F_new - F), initial=0.0) <= tolerance:
                     F = F_new
                     break
@@ -130,52 +202,17 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         if positions == "pantograph":
             xs0 = fmus.pantograph_positions(0.0)
 
-        out_F = np.full((P, nt), np.nan)
-        out_zh = np.zeros((P, nt)); out_zw = np.full((P, nt), np.nan); out_x = np.zeros((P, nt))
-        series = not line or n_sup <= uplift_series_masts
-        uplift = np.zeros((n_sup if series else 0, nt)); c_it = np.zeros(nt, int); cat_it = np.zeros(nt, int)
-        sup_arr = np.asarray(support_x if support_x is not None else [], float)
-        uplift_max = np.zeros(n_sup) if line else None
-        out_Fb = np.full((P, nt), np.nan) if has_vehicles else None
-        out_zb = np.full((P, nt), np.nan) if has_vehicles else None
-
-        def record(n, t, xs):
-            b = fmus.catenary_outputs(t)
-            F_o, zh = fmus.pantograph_outputs(t)
-            for J in range(P):
-                on = fmus.lo <= xs[J] < fmus.hi
-                out_x[J, n] = xs[J]
-                out_F[J, n] = F_o[J] if on else np.nan
-                out_zh[J, n] = zh[J]
-                out_zw[J, n] = b[J] if on else np.nan
-            if line and n_sup:
-                m = 3 * P
-                u, ux = np.asarray(b[2 * P:2 * P + m]), np.asarray(b[2 * P + m:2 * P + 2 * m])
-                idx = np.searchsorted(sup_arr, ux)
-                ok = (idx < n_sup) & (sup_arr[np.minimum(idx, n_sup - 1)] == ux)
-                for i, v in zip(idx[ok], u[ok]):
-                    uplift_max[i] = max(uplift_max[i], v)
-                    if series:
-                        uplift[i, n] = v
-            elif n_sup:
-                uplift[:, n] = b[2 * P:]
-            cat_it[n] = fmus.catenary_iterations(t) if n else 0
-            if has_vehicles:
-                for J, fb in fmus.base_forces(t).items():
-                    out_Fb[J, n] = fb
-                for J, zb in fmus.roof_displacements(t).items():
-                    out_zb[J, n] = zb
-            return F_o
-
-        F_now = record(0, 0.0, xs0)
+        rec = _Recording(fmus, nt, support_x, line, uplift_series=not line or n_sup <= uplift_series_masts)
+        c_it = np.zeros(nt, int)
+        F_now = rec.record(0, 0.0, xs0)
         F_prev = F_now
         x_prev = xs0
+        t1 = t_of(0)
         for n in range(1, nt):
-            t0 = t_of(n - 1)
-            t1 = t_of(n)
+            t0, t1 = t1, t_of(n)
             Hn = H if time_grid == "float" else t1 - t0
-            x1s = (_positions(motions, t1) if positions == "scenario"
-                   else x_prev + speeds * Hn)       # the pantograph FMU's own update: x += speed * step
+            x1s = (_positions(motions, t1) if positions == "scenario"     # the pantograph FMU's own update:
+                   else [x + v * Hn for x, v in zip(x_prev, speeds)])      # x += speed * step
             if profiled:
                 # the pantograph's speed input (aerodynamic force, its x): at the end of the step
                 # for the schemes that use end-of-step interface values, at its start for Jacobi
@@ -188,22 +225,23 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             if has_vehicles:
                 fmus.step_vehicles(t0, Hn)
             x_prev = x1s if positions == "scenario" else fmus.pantograph_positions(t1)
-            F_prev, F_now = F_now, record(n, t1, x_prev)
+            F_prev, F_now = F_now, rec.record(n, t1, x_prev)
             if progress is not None and n % 100 == 0:
                 progress(t1, t_end, time.perf_counter() - wall0)
         fmus.terminate()
+        out = rec.arrays()
         wall = time.perf_counter() - wall0
         details = {"coupling": coupling, "communication_step": H}
         if has_vehicles:
-            details.update(F_base=out_Fb, z_base=out_zb)
-        r = RunResult(mode="cosim", t=np.array([t_of(n) for n in range(nt)]), x=out_x, force=out_F,
-                      z_head=out_zh, z_wire=out_zw, uplift=uplift,
+            details.update(F_base=out["F_base"], z_base=out["z_base"])
+        r = RunResult(mode="cosim", t=np.array([t_of(n) for n in range(nt)]), x=out["x"], force=out["force"],
+                      z_head=out["z_head"], z_wire=out["z_wire"], uplift=out["uplift"],
                       support_x=np.asarray(support_x if support_x is not None else []),
-                      iterations=cat_it, wall_time=wall, coupling_iterations=c_it,
+                      iterations=out["iterations"], wall_time=wall, coupling_iterations=c_it,
                       fmu_time=fmus.fmu_time,
                       details=details)
         if line:
-            r.uplift_max = uplift_max
+            r.uplift_max = rec.uplift_max
         return r
     finally:
         if fmus is not None:

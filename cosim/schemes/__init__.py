@@ -8,20 +8,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from numerics.defaults import COUPLINGS
 
 
-@dataclass
+@dataclass(slots=True)
 class StepContext:
     t0: float
     t1: float
     H: float                 # this step's size (t1 − t0 on libcosim's ns clock)
-    x0: np.ndarray           # pantograph positions at t0 and t1
-    x1: np.ndarray
-    F_now: np.ndarray        # contact forces at t0 and at the step before
-    F_prev: np.ndarray
+    x0: list[float]          # pantograph positions at t0 and t1
+    x1: list[float]
+    F_now: list[float]       # contact forces at t0 and at the step before
+    F_prev: list[float]
 
 
 def make_scheme(name: str, tolerance: float, max_iterations: int):

@@ -65,6 +65,9 @@ class Compliance:
             cat.real_port(["lookahead_available"], integer=True), cat), P)
         self.Dz = [None] * P
         self.Dv = [None] * P
+        # _step1's pantograph, FMU calls and buffers, bound once
+        self._one = (self._raw[0], self._save[0], fmus._cat_in.buf, self._cin_set, self._la_get, self._F_set,
+                     self._F.buf)
 
     # -- the pantographs ------------------------------------------------------------------
     def _pan_eval(self, fmus, J, z, v, t0, H, restore):
@@ -102,8 +105,7 @@ class Compliance:
         P = fmus.P
         t0, H, tol = s.t0, s.H, self.tolerance
         lo, hi, x_top = fmus.lo, fmus.hi, fmus.x_top
-        x1 = s.x1.tolist()
-        Fn, Fo = s.F_now.tolist(), s.F_prev.tolist()
+        x1, Fn, Fo = s.x1, s.F_now, s.F_prev
         raw, save = self._raw, self._save
         on = [lo <= x < hi for x in x1]
         # catenary inputs (as CoupledFmus.set_catenary_inputs): F extrapolated from the last two
@@ -182,25 +184,22 @@ class Compliance:
     def _step1(self, fmus, s) -> int:
         """step() for one pantograph, the same operations on scalars (the common case)."""
         t0, H, tol = s.t0, s.H, self.tolerance
-        x = float(s.x1[0])
-        lo = fmus.lo
-        on = lo <= x < fmus.hi
-        raw = self._raw[0]
-        self._save[0](t0)
-        buf = fmus._cat_in.buf
-        buf[1] = lo if x < lo else (fmus.x_top if x > fmus.x_top else x)
-        if not on:                                  # off the line: nothing to couple
+        x = s.x1[0]
+        lo, hi, x_top = fmus.lo, fmus.hi, fmus.x_top
+        raw, save, buf, cin_set, la_get, F_set, Fbuf = self._one
+        save(t0)
+        buf[1] = lo if x < lo else (x_top if x > x_top else x)
+        if not lo <= x < hi:                        # off the line: nothing to couple
             buf[0] = 0.0
-            self._cin_set(t0)
+            cin_set(t0)
             raw(0.0, 0.0, t0, H, False)
             fmus.step_catenary(t0, H)
             return 1
-        Fc = self.guess(float(s.F_now[0]), float(s.F_prev[0]))
+        Fc = self.guess(s.F_now[0], s.F_prev[0])
         if Fc < 0.0:
             Fc = 0.0
         buf[0] = Fc
-        self._cin_set(t0)
-        la_get, F_set, Fbuf = self._la_get, self._F_set, self._F.buf
+        cin_set(t0)
         it = 1
         b = la_get(t0)
         while True:
@@ -233,7 +232,7 @@ class Compliance:
     def _step2(self, fmus, s) -> int:
         """step() for two pantographs, unrolled (the same operations)."""
         t0, H, tol = s.t0, s.H, self.tolerance
-        x0, x1 = s.x1.tolist()
+        x0, x1 = s.x1
         lo, hi, x_top = fmus.lo, fmus.hi, fmus.x_top
         on0, on1 = lo <= x0 < hi, lo <= x1 < hi
         raw0, raw1 = self._raw
@@ -241,8 +240,8 @@ class Compliance:
         save0(t0)
         save1(t0)
         guess = self.guess
-        Fn0, Fn1 = s.F_now.tolist()
-        Fo0, Fo1 = s.F_prev.tolist()
+        Fn0, Fn1 = s.F_now
+        Fo0, Fo1 = s.F_prev
         F0 = guess(Fn0, Fo0) if on0 else 0.0
         F1 = guess(Fn1, Fo1) if on1 else 0.0
         if F0 < 0.0:
@@ -334,14 +333,11 @@ def _solve(A, r):
 def _raw_pantograph(pi, pan_in, pan_out):
     """eval(z, v, t0, H, restore) -> F_contact of pantograph instance pi: optionally restore
     its saved state, set z_wire, v_wire, doStep, read F — raw FMI calls on the ports'
-    preallocated buffers (the scheme's inner loop; failures become CosimError)."""
-    from ctypes import byref, c_bool, c_double, c_int
+    preallocated buffers and the step's preallocated arguments (the scheme's inner loop;
+    failures become CosimError)."""
     comp = pi.component
-    v2 = pi.version == 2
     set_state = pi._raw("fmi2SetFMUstate", "fmi3SetFMUState")
-    do_step = pi._raw("fmi2DoStep", "fmi3DoStep")
-    flags = tuple(byref(x) for x in pi._flags)
-    rollback = c_int(0) if v2 else c_bool(False)
+    do_step, t_c, H_c, step_args = pi.step_call(rollback_possible=True)
     state = pi._state
     set_in, in_args, in_buf = pan_in._set, pan_in._args, pan_in.buf
     get_out, out_args, out_buf = pan_out._get, pan_out._args, pan_out.buf
@@ -359,8 +355,9 @@ def _raw_pantograph(pi, pan_in, pan_out):
         st = set_in(*in_args)
         if st > 1:
             fail(st, "set inputs", t0)
-        st = (do_step(comp, c_double(t0), c_double(H), rollback) if v2
-              else do_step(comp, c_double(t0), c_double(H), rollback, *flags))
+        t_c.value = t0
+        H_c.value = H
+        st = do_step(*step_args)
         if st > 1:
             fail(st, "doStep", t0)
         st = get_out(*out_args)

@@ -14,7 +14,7 @@ class GaussSeidel:
         z, v = fmus.wire(s.t0)
         fmus.set_pantograph_inputs(z, v, s.x0, s.t0)
         fmus.step_pantographs(s.t0, s.H)
-        F_new, _ = fmus.pantograph_outputs(s.t1)
+        F_new = fmus.pantograph_forces(s.t1)
         fmus.set_catenary_inputs(F_new, s.x1, s.t0)
         fmus.step_catenary(s.t0, s.H)
         return 1

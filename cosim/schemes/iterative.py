@@ -36,10 +36,10 @@ class Iterative:
             z, v = fmus.wire(s.t1)
             fmus.set_pantograph_inputs(z, v, s.x1, s.t0)
             fmus.step_pantographs(s.t0, s.H, rollback=True)
-            return np.where(on, fmus.pantograph_outputs(s.t1)[0], 0.0)
+            return np.where(on, fmus.pantograph_forces(s.t1), 0.0)
 
         # first guess: the forces extrapolated linearly from the last two steps
-        Fg = np.where(on, 2.0 * s.F_now - s.F_prev, 0.0)
+        Fg = np.where(on, 2.0 * np.asarray(s.F_now) - np.asarray(s.F_prev), 0.0)
         R = G(Fg) - Fg
         iters = 1
         while np.max(np.abs(R), initial=0.0) > self.tolerance:
