@@ -126,8 +126,7 @@ class CoupledFmus:
                 self._pan_in[J].set((0.0, 0.0), t)
 
     def pantograph_forces(self, t) -> list[float]:
-        """The contact forces of all pantographs (their whole output buffers F_contact, z_head,
-        x are read: the master records them)."""
+        """The contact forces of all pantographs."""
         return [port.get(t)[0] for port in self._pan_out]
 
     def pantograph_positions(self, t) -> list[float]:
@@ -137,20 +136,6 @@ class CoupledFmus:
         self.pantographs[J].checked("set speed", lambda: self.pantographs[J].fmu.setReal(
             self._pan_speed[J], [speed]) if self.pantographs[J].version == 2
             else self.pantographs[J].fmu.setFloat64(self._pan_speed[J], [speed]), t)
-
-    def catenary_outputs(self, t):
-        """The catenary's whole output buffer: z_wire_J, v_wire_J, uplift_support_K (a line:
-        uplift_J_k, then uplift_x_J_k)."""
-        return self._cat_out.get(t)
-
-    def catenary_iterations(self, t) -> int:
-        return self._cat_iters.get(t)[0]
-
-    def output_buffers(self):
-        """The buffers ``catenary_outputs`` and ``pantograph_forces`` read the outputs into
-        (ctypes arrays, refilled in place): the catenary's, and per pantograph F_contact,
-        z_head, x."""
-        return self._cat_out.buf, [port.buf for port in self._pan_out]
 
     # -- vehicles -------------------------------------------------------------------------
     def couple_vehicles(self, t) -> None:

@@ -36,11 +36,14 @@ class _Recording:
     def __init__(self, fmus: CoupledFmus, nt: int, support_x, line: bool, uplift_series: bool):
         self.fmus = fmus
         P = fmus.P
-        cat_buf, pan_bufs = fmus.output_buffers()
-        self.cat = np.empty((nt, len(cat_buf)))       # z_wire_J, v_wire_J, uplift... per step
-        self.pan = np.empty((P, nt, 3))               # F_contact, z_head, x per pantograph and step
-        self._copies = [(np.frombuffer(cat_buf), self.cat)] + [(np.frombuffer(b), rows)
-                                                                for b, rows in zip(pan_bufs, self.pan)]
+        # the exchange's output ports, read directly (fewer Python calls per step)
+        self._cat, self._pans, self._iters = fmus._cat_out, fmus._pan_out, fmus._cat_iters
+        # per step: the catenary's output buffer (z_wire_J, v_wire_J, then uplift_support_K or, on
+        # a line, uplift_J_k and uplift_x_J_k) and each pantograph's (F_contact, z_head, x)
+        self.cat = np.empty((nt, self._cat.n))
+        self.pan = np.empty((P, nt, 3))
+        self._copies = [(np.frombuffer(port.buf), rows)
+                        for port, rows in zip([self._cat] + self._pans, [self.cat] + list(self.pan))]
         self.x = []                                   # the positions the steps were made for
         self.iterations = np.zeros(nt, int)
         # a line: the uplift of the masts around the pantographs, found per step (FMU outputs
@@ -59,13 +62,13 @@ class _Recording:
     def record(self, n: int, t: float, xs) -> list[float]:
         """The outputs at step n (time t, the pantographs at xs); returns the contact forces."""
         fmus = self.fmus
-        fmus.catenary_outputs(t)
-        F = fmus.pantograph_forces(t)
+        self._cat.get(t)
+        F = [port.get(t)[0] for port in self._pans]
         for view, rows in self._copies:
             rows[n] = view
         self.x.append(xs)
         if n:
-            self.iterations[n] = fmus.catenary_iterations(t)
+            self.iterations[n] = self._iters.get(t)[0]
         if self.line and len(self.support_x):
             self._masts(n)
         if self.vehicles:
