@@ -108,7 +108,7 @@ class FmuInstance:
         self._state = c_void_p()      # the fast path's reusable FMU-state slot (overwritten in place)
         self._flags = (c_bool(), c_bool(), c_bool(), c_double())   # FMI 3 doStep out-arguments
         self._component = None        # c_void_p of the instance (``component``)
-        self._do_step = None          # ``fast_step``'s step_call without, with rollback
+        self._do_step = None          # ``fast_step``'s step_call for rollback_possible False, True
         self._freed = True
         identifier = self.md.coSimulation.modelIdentifier
         common = dict(unzipDirectory=str(self.unzip_dir), modelIdentifier=identifier, instanceName=instance_name)
