@@ -125,26 +125,17 @@ class CoupledFmus:
             else:
                 self._pan_in[J].set((0.0, 0.0), t)
 
-    def pantograph_outputs(self, t):
-        """(contact forces, head displacements) of all pantographs."""
-        out = [self._pan_out[J].get(t) for J in range(self.P)]
-        return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    def pantograph_forces(self, t) -> list[float]:
+        """The contact forces of all pantographs."""
+        return [port.get(t)[0] for port in self._pan_out]
 
-    def pantograph_positions(self, t) -> np.ndarray:
-        return np.array([self._pan_out[J].get(t)[2] for J in range(self.P)])
+    def pantograph_positions(self, t) -> list[float]:
+        return [port.get(t)[2] for port in self._pan_out]
 
     def set_speed(self, J: int, speed: float, t) -> None:
         self.pantographs[J].checked("set speed", lambda: self.pantographs[J].fmu.setReal(
             self._pan_speed[J], [speed]) if self.pantographs[J].version == 2
             else self.pantographs[J].fmu.setFloat64(self._pan_speed[J], [speed]), t)
-
-    def catenary_outputs(self, t):
-        """The catenary's whole output buffer: z_wire_J, v_wire_J, uplift_support_K (a line:
-        uplift_J_k, then uplift_x_J_k)."""
-        return self._cat_out.get(t)
-
-    def catenary_iterations(self, t) -> int:
-        return self._cat_iters.get(t)[0]
 
     # -- vehicles -------------------------------------------------------------------------
     def couple_vehicles(self, t) -> None:
