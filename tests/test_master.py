@@ -87,6 +87,9 @@ def test_fmu_error_becomes_cosim_error_and_cleans_up(short_scenario, monkeypatch
         return d
 
     monkeypatch.setattr("cosim.host.tempfile.mkdtemp", spy)
+    # every instance unzips into a temporary folder (as with a read-only FMU cache), whether or
+    # not the cache already holds the FMUs unzipped
+    monkeypatch.setattr("cosim.exchange.unzipped_in_cache", lambda fmu: None)
     bad = replace(short_scenario, run=replace(short_scenario.run, max_iterations=1))
     with pytest.raises(CosimError) as e:
         run_cosim(bad, coupling="jacobi")
