@@ -202,8 +202,10 @@ def test_signal_late_in_a_run_leaves_old_or_new_result(small, tmp_path, sig, cod
     longer = tmp_path / "longer.toml"
     longer.write_text(_edit(small.read_text(), "[run]\n", "[run]\nextra_time = 600.0\n"))
     long_cmd = [str(longer) if c == str(small) else c for c in cmd]
-    proc = subprocess.Popen(long_cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    # the child as a terminal starts it: a shell's background job (e.g. a CI runner's) ignores
+    # SIGINT, and Python then keeps it ignored instead of raising KeyboardInterrupt
+    proc = subprocess.Popen(long_cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         time.sleep(6.0)                 # well into the run (the start takes about a second)
         assert proc.poll() is None, proc.communicate()
