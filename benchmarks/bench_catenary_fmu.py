@@ -190,11 +190,16 @@ DRIVER_LINE = re.compile(r"n_dof (\d+), (\d+) steps x (\d+) runs, simulated ([\d
                          r"factorisations (\d+), dropper-space (\w+), fallbacks (\d+)")
 
 
-def run_driver(exe: Path, system, options, rows, tmp: Path, repeat: int, algorithm="MK") -> dict:
-    sys_file = tmp / "system.txt"
+def driver_inputs(system, options, rows, tmp: Path) -> tuple[Path, Path]:
+    """The driver's system file and load history (t, F, x rows) in tmp."""
+    sys_file, loads = tmp / "system.txt", tmp / "loads.txt"
     sys_file.write_text(system_text(system, options))
-    loads = tmp / "loads.txt"
     loads.write_text("".join(f"{t:.17g} {F:.17g} {x:.17g}\n" for t, F, x in rows))
+    return sys_file, loads
+
+
+def run_driver(exe: Path, system, options, rows, tmp: Path, repeat: int, algorithm="MK") -> dict:
+    sys_file, loads = driver_inputs(system, options, rows, tmp)
     best = None
     for _ in range(repeat):
         p = subprocess.run([str(exe), str(sys_file), str(loads), str(tmp / "out.txt"), "--algorithm", algorithm],

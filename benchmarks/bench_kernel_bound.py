@@ -91,12 +91,10 @@ def instructions_per_step(exe: Path, system, options, tmp: Path, steps: int = 10
     """Instructions executed inside cat_step per step (callgrind, inclusive), or None."""
     if shutil.which("valgrind") is None or shutil.which("callgrind_annotate") is None:
         return None
-    (tmp / "system.txt").write_text(bcf.system_text(system, options))
-    rows = bcf.history(1e9, t_end=steps * bcf.H)
-    (tmp / "loads.txt").write_text("".join(f"{t:.17g} {F:.17g} {x:.17g}\n" for t, F, x in rows))
+    sys_file, loads = bcf.driver_inputs(system, options, bcf.history(1e9, t_end=steps * bcf.H), tmp)
     out = tmp / "callgrind.out"
     subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(exe),
-                    str(tmp / "system.txt"), str(tmp / "loads.txt"), str(tmp / "out.txt")],
+                    str(sys_file), str(loads), str(tmp / "out.txt")],
                    capture_output=True, check=True, timeout=1800)
     ann = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], capture_output=True, text=True,
                          check=True).stdout
