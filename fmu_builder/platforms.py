@@ -209,17 +209,20 @@ def _run(command: list[str], cwd: Path, what: str) -> None:
                      f"{result.stdout}{result.stderr}")
 
 
-def _compile_and_link(compiler: list[str], link_flags: list[str], sources: list[str], libs: list[str],
-                      out_dir: Path, output: Path, what: str) -> None:
-    """Each source to an object file, as many at once as the machine has cores (the kernel's
-    sweeps are one large translation unit, the rest many small ones), then one link."""
+def _compile_and_link(tool: list[str], flags: list[str], link_flags: list[str], sources: list[str],
+                      libs: list[str], out_dir: Path, output: Path, what: str) -> None:
+    """Each source to an object file (from the object cache, fmu_builder/objects.py, when it
+    was compiled so before), as many at once as the machine has cores (the kernel's sweeps
+    are one large translation unit, the rest many small ones), then one link."""
     from concurrent.futures import ThreadPoolExecutor
+    from .objects import compile_object
     objects = [out_dir / f"{k:02d}_{Path(src).stem}.o" for k, src in enumerate(sources)]
-    jobs = [[*compiler, "-c", "-o", str(obj), src] for obj, src in zip(objects, sources)]
-    with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
-        for done in [pool.submit(_run, job, out_dir, what) for job in jobs]:
+    with ThreadPoolExecutor(max_workers=max(1, min(len(sources), os.cpu_count() or 1))) as pool:
+        jobs = [pool.submit(compile_object, tool, flags, src, obj, out_dir, what, _run)
+                for obj, src in zip(objects, sources)]
+        for done in jobs:
             done.result()                   # the first failure, with its compiler output
-    _run([*compiler, *link_flags, "-o", str(output), *map(str, objects), *libs], out_dir, what)
+    _run([*tool, *flags, *link_flags, "-o", str(output), *map(str, objects), *libs], out_dir, what)
 
 
 def compile_binaries(binaries_dir: Path, name: str, fmi_version: int, src_dir: Path, c_files: Sequence[str],
@@ -246,9 +249,9 @@ def compile_binaries(binaries_dir: Path, name: str, fmi_version: int, src_dir: P
             out_dir = scratch / p.tuple
             out_dir.mkdir()
             output = out_dir / f"{name}{p.suffix}"
-            compiler = ([cc or os.environ.get("CC", "cc"), *common] if p == host
-                        else [*zig_command(), "-target", p.zig_target, *common, *CROSS_FLAGS])
-            _compile_and_link(compiler, p.link_flags(name), sources, libs, out_dir, output,
+            tool, tool_flags = (([cc or os.environ.get("CC", "cc")], common) if p == host
+                                else ([*zig_command(), "-target", p.zig_target], [*common, *CROSS_FLAGS]))
+            _compile_and_link(tool, tool_flags, p.link_flags(name), sources, libs, out_dir, output,
                               f"{name} (FMI {fmi_version}) for {p.tuple} ({p.description})")
             if not output.is_file():
                 raise _error(f"{name} (FMI {fmi_version}) for {p.tuple}: the compiler wrote no {output.name}")

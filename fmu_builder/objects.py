@@ -1,0 +1,137 @@
+"""Compiled object files, kept by what they are made from, so an FMU is compiled only once.
+
+An FMU's binary is made of the model's C sources, which do not change from one catenary
+design to the next, and a small generated variable table (fmu_variables.c/.h, which holds the
+instantiation token and so differs per design).  Without this cache every new design, FMI
+version or sweep case recompiled the whole kernel (≈ 12 s of CPU per platform, most of it the
+sweeps in regular_sweep.c); with it only the files that see the table are compiled again.
+
+The key is the one ccache's preprocessor mode uses: the compiler's identity (its ``--version``
+and the file it runs), the flags that reach code generation, and the **preprocessed** source
+(``-E -P``: every header it includes, every macro expanded).  So a changed header, a changed
+``-D`` or another compiler can never hit an old object, and the FMI 2 and FMI 3 builds of a
+kernel file, whose preprocessed text is the same, share one object.  ``-I`` and ``-D`` flags
+are left out of the key because their whole effect is in the preprocessed text (and ``-I``
+names temporary folders).
+
+The objects live in ``<cache>/objects`` (``CATENARY_COSIM_CACHE``, numerics.defaults); a file
+is written whole (a temporary file renamed into place) under a lock, so concurrent builders
+compile an object once.  When the cache cannot be written the object is just compiled.
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from numerics.defaults import cache_folder
+
+__all__ = ["compile_object", "object_key"]
+
+# The preprocessor-only flags: their effect is all in the preprocessed text.
+_PREPROCESSOR_FLAGS = ("-I", "-D", "-U")
+
+
+@functools.lru_cache(maxsize=None)
+def _compiler_identity(tool: tuple[str, ...]) -> str:
+    """What says which compiler ``tool`` is: its ``--version`` and the file it runs."""
+    exe = shutil.which(tool[0]) or tool[0]
+    try:
+        st = os.stat(exe)
+        stamp = f"{os.path.realpath(exe)} {st.st_size} {st.st_mtime_ns}"
+    except OSError:
+        stamp = exe
+    try:
+        out = subprocess.run([*tool, "--version"], capture_output=True, text=True, timeout=60)
+        version = out.stdout + out.stderr
+    except (OSError, subprocess.SubprocessError):
+        version = "?"
+    return f"{stamp}\n{version}"
+
+
+def _codegen_flags(flags: Sequence[str]) -> list[str]:
+    out, skip = [], False
+    for f in flags:
+        if skip:
+            skip = False
+        elif f in _PREPROCESSOR_FLAGS:
+            skip = True                     # "-I dir": the next argument is the folder
+        elif not f.startswith(_PREPROCESSOR_FLAGS):
+            out.append(f)
+    return out
+
+
+def object_key(tool: Sequence[str], flags: Sequence[str], source: str, cwd: Path) -> str | None:
+    """The cache key of compiling ``source`` with ``tool flags``, or None when the source does
+    not preprocess (the compile itself then reports why)."""
+    try:
+        pre = subprocess.run([*tool, *flags, "-E", "-P", source], capture_output=True, cwd=cwd, timeout=300)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if pre.returncode != 0:
+        return None
+    h = hashlib.sha256()
+    for part in (_compiler_identity(tuple(tool)), "\0".join(tool), "\0".join(_codegen_flags(flags))):
+        h.update(part.encode())
+        h.update(b"\0\0")
+    h.update(pre.stdout)
+    return h.hexdigest()[:32]
+
+
+class _Lock:
+    """An exclusive lock on a file (POSIX); no lock where fcntl does not exist."""
+
+    def __init__(self, path: Path):
+        self.path, self.fd = path, None
+
+    def __enter__(self):
+        try:
+            import fcntl
+            self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            fcntl.flock(self.fd, fcntl.LOCK_EX)
+        except (ImportError, OSError):
+            self.fd = None
+        return self
+
+    def __exit__(self, *exc):
+        if self.fd is not None:
+            os.close(self.fd)               # closing releases the lock
+
+
+def compile_object(tool: Sequence[str], flags: Sequence[str], source: str, obj: Path, cwd: Path, what: str,
+                   run: Callable[[list[str], Path, str], None], cache_root=None) -> bool:
+    """Make ``obj`` from ``source``: copied from the cache when an identical compile was done
+    before, otherwise compiled by ``run(command, cwd, what)`` (which raises on a compiler error)
+    and stored.  Returns whether it came from the cache."""
+    command = [*tool, *flags, "-c", "-o", str(obj), source]
+    key = object_key(tool, flags, source, cwd)
+    if key is None:
+        run(command, cwd, what)
+        return False
+    store = cache_folder(cache_root) / "objects"
+    cached = store / f"{key}.o"
+    try:
+        store.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        run(command, cwd, what)
+        return False
+    with _Lock(store / f"{key}.lock"):
+        if cached.is_file():
+            shutil.copyfile(cached, obj)
+            return True
+        run(command, cwd, what)
+        tmp = None
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f"{key}.", suffix=".tmp", dir=store)
+            os.close(fd)
+            shutil.copyfile(obj, tmp)
+            os.replace(tmp, cached)
+        except OSError:                     # a cache that cannot be written: the object is built all the same
+            if tmp is not None and os.path.exists(tmp):
+                os.unlink(tmp)
+    return False
