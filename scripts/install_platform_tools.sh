@@ -50,11 +50,16 @@ if [ "${1:-}" != "--no-pip" ]; then
 fi
 
 # zig builds its C runtimes for each target on first use (mingw-w64 CRT, glibc stubs,
-# compiler-rt: a few minutes on 2 cores); do it here, once per machine and zig version, so
-# that builds and tests do not pay for it.  The stamp makes the next call instant.
+# compiler-rt: a few minutes on 2 cores); do it here, once per zig installation, so that
+# builds and tests do not pay for it.  Zig's cache keys these by the path of its own lib
+# folder, so a zig in a new virtual environment (a fresh clone) builds them anew (2 min 44 s
+# for the Windows runtime alone, measured 2026-12-18): the stamp names the version and the
+# folder.  It makes the next call instant.
 if [ "${1:-}" != "--no-pip" ] || "$PYTHON" -c "import ziglang" >/dev/null 2>&1; then
     zig_version=$("$PYTHON" -m ziglang version)
-    stamp="${XDG_CACHE_HOME:-$HOME/.cache}/catenary-cosim/zig-runtimes-$zig_version"
+    zig_where=$("$PYTHON" -c 'import hashlib, os, ziglang
+print(hashlib.sha256(os.path.dirname(os.path.abspath(ziglang.__file__)).encode()).hexdigest()[:12])')
+    stamp="${XDG_CACHE_HOME:-$HOME/.cache}/catenary-cosim/zig-runtimes-$zig_version-$zig_where"
     if [ ! -e "$stamp" ]; then
         echo "install_platform_tools: building zig $zig_version C runtimes for the cross targets (once)"
         "$PYTHON" -m fmu_builder.platforms --warm-up all
