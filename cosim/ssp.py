@@ -35,6 +35,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from numerics.files import atomic_path
+
 __all__ = ["SspComponent", "SspSystem", "OSP_NAMESPACE", "write_ssp", "validate_ssp", "read_parameter_sets"]
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
@@ -251,8 +253,7 @@ def write_ssp(system: SspSystem, path: str | Path) -> Path:
         problems = validate_ssp(package)
         if problems:
             raise ValueError(f"the SSP written for {system.name!r} is not valid:\n  " + "\n  ".join(problems))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(package, path)
+        atomic_path(path, lambda tmp: shutil.copyfile(package, tmp))   # whole or not at all
     return path
 
 

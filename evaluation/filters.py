@@ -18,12 +18,11 @@ the whole 7.2 s simulation's master loop on some machines — for these few line
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 
 import numpy as np
 
 from numerics.defaults import cache_folder
+from numerics.files import atomic_write
 
 _DESIGNS: dict = {}         # (order, cutoff, fs) → (sos, zi) in this process
 
@@ -61,11 +60,7 @@ def _store(path, data) -> None:
     """Write the design file whole (a temporary file renamed into place), or not at all: a
     read-only cache only costs the design again next time."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f)
-        os.replace(tmp, path)
+        atomic_write(path, json.dumps(data))
     except OSError:
         pass
 

@@ -7,13 +7,13 @@ builder's Python files) plus the exported system, so a changed source or design 
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from numerics.defaults import cache_folder
+from numerics.files import atomic_write
 
 from .build import FMU_SRC, build_fmu
 from .resource import system_text
@@ -94,10 +94,7 @@ def _indexed_fmus(root: Path, index: Path, build) -> tuple[Path, Path, dict]:
     except (OSError, ValueError, KeyError, TypeError):
         pass
     meta = build()
-    index.parent.mkdir(parents=True, exist_ok=True)
-    tmp = index.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(meta))
-    os.replace(tmp, index)
+    atomic_write(index, json.dumps(meta))
     return root / meta["folder"] / "catenary.fmu", root / meta["folder"] / "pantograph.fmu", meta
 
 

@@ -25,11 +25,11 @@ import hashlib
 import os
 import shutil
 import subprocess
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from numerics.defaults import cache_folder
+from numerics.files import atomic_path
 
 __all__ = ["compile_object", "object_key"]
 
@@ -125,13 +125,8 @@ def compile_object(tool: Sequence[str], flags: Sequence[str], source: str, obj: 
             shutil.copyfile(cached, obj)
             return True
         run(command, cwd, what)
-        tmp = None
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f"{key}.", suffix=".tmp", dir=store)
-            os.close(fd)
-            shutil.copyfile(obj, tmp)
-            os.replace(tmp, cached)
-        except OSError:                     # a cache that cannot be written: the object is built all the same
-            if tmp is not None and os.path.exists(tmp):
-                os.unlink(tmp)
+            atomic_path(cached, lambda tmp: shutil.copyfile(obj, tmp))
+        except OSError:
+            pass                            # a cache that cannot be written: the object is built all the same
     return False

@@ -147,6 +147,8 @@ def _export_ssp(args) -> int:
     out = Path(args.output)
     if out.is_dir() or (out.parent.exists() and not out.parent.is_dir()):
         raise ScenarioError("", "--output", str(out), "a file path for the .ssp package (not a folder)")
+    from .runner import check_output_file
+    check_output_file(out, "--output")
     from simulation.ssp_export import export_ssp
     sc = load_scenario(scenario_path(args.scenario), _overrides(args, {"communication_step": "cosim.communication_step"}))
     out = export_ssp(sc, args.output, args.fmi, args.t_end, None,

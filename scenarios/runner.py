@@ -15,7 +15,7 @@ from simulation.case import Scenario, end_time
 from simulation.run import run
 from simulation.summary import statistics_table, summarize, timeseries_columns, write_csv
 
-__all__ = ["run_scenario", "progress_bar", "check_output_dir", "write_outputs", "statistics_table"]
+__all__ = ["run_scenario", "progress_bar", "check_output_dir", "check_output_file", "write_outputs", "statistics_table"]
 
 
 class OutputError(ValueError):
@@ -45,14 +45,31 @@ def check_output_dir(out: Path, option: str = "--out") -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{option} {str(out)!r}: exists and is not a folder (allowed: a folder, new or existing)")
-    p = out if out.exists() else out.parent
+    _check_writable_ancestor(out, out if out.exists() else out.parent, option)
+    return out
+
+
+def check_output_file(out: Path, option: str) -> Path:
+    """The output file can be written: not a folder, and the nearest existing ancestor of its
+    folder is a writable folder.  Raises OutputError naming the option and the path."""
+    out = Path(out)
+    if out.is_dir():
+        raise OutputError(f"{option} {str(out)!r}: is a folder (allowed: a file path)")
+    _check_writable_ancestor(out, out.parent, option)
+    return out
+
+
+def _check_writable_ancestor(out: Path, p: Path, option: str) -> None:
     while not p.exists():
         p = p.parent
     if not p.is_dir():
         raise OutputError(f"{option} {str(out)!r}: {str(p)!r} is a file, so the folder cannot be made there")
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise OutputError(f"{option} {str(out)!r}: {str(p)!r} is not writable")
-    return out
+    # Make and remove a folder there: permission bits do not tell (root, read-only or
+    # virtual file systems such as /proc), a real attempt does.
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".catenary-cosim-check-", dir=p))
+    except OSError as exc:
+        raise OutputError(f"{option} {str(out)!r}: {str(p)!r} is not writable ({exc.strerror or exc})") from None
 
 
 def write_outputs(out_dir: Path, summary: dict, columns: dict, plots=None) -> Path:

@@ -12,10 +12,10 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
+
+from numerics.files import atomic_path, atomic_write
 
 from . import run_case
 
@@ -24,29 +24,6 @@ RESULT = "result.json"
 
 def case_dir(out: Path, cid: str) -> Path:
     return Path(out) / "cases" / cid
-
-
-def atomic_write(path: Path, data: str | bytes | None = None, writer=None):
-    """Write to a temporary file in the same folder, fsync, then os.replace: a reader (or a
-    rerun after a kill) sees the old file or the whole new one, never a part."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w", newline="" if writer else None) as fh:
-            if writer is not None:
-                writer(fh)
-            else:
-                fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 # ---------------------------------------------------------------- a minimal TOML writer
@@ -106,24 +83,10 @@ def write_case(out: Path, case, record: dict, columns: dict | None = None, summa
     d.mkdir(parents=True, exist_ok=True)
     atomic_write(d / "scenario.toml", f"# sweep case {case.id}: {case.source}\n" + toml_dumps(case.data))
     if columns is not None:
-        _atomic_path(d / "timeseries.csv", lambda p: run_case.write_timeseries(p, columns))
+        atomic_path(d / "timeseries.csv", lambda p: run_case.write_timeseries(p, columns))
     if summary is not None:
         atomic_write(d / "summary.json", json.dumps(summary, indent=2))
     atomic_write(d / RESULT, json.dumps(record, indent=2))
-
-
-def _atomic_path(path: Path, fill):
-    """Like atomic_write, for a writer that takes a path: fill(temporary path)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        fill(Path(tmp))
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def read_record(out: Path, cid: str) -> dict | None:

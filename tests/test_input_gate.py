@@ -104,6 +104,9 @@ def test_out_checked_before_the_run(small, tmp_path, capsys, nothing_runs):
     assert "exists and is not a folder" in error_line(capsys)
     assert cli.main(["run", str(small), "--out", str(f / "sub")]) == 2
     assert "is a file" in error_line(capsys)
+    if os.path.isdir("/proc/self"):               # a folder where nothing can be made, even as root
+        assert cli.main(["run", str(small), "--out", "/proc/catenary-out"]) == 2
+        assert "'/proc' is not writable" in error_line(capsys)
 
 
 def test_python_api_goes_through_the_same_gate(small, request):
@@ -142,6 +145,11 @@ def test_export_ssp_options(capsys, tmp_path):
     assert "option --t-end" in error_line(capsys)
     assert cli.main(["export-ssp", "en50318_300", "-o", str(tmp_path)]) == 2
     assert "option --output" in error_line(capsys)
+    if os.path.isdir("/proc/self"):               # refused before the FMUs are built
+        t0 = time.perf_counter()
+        assert cli.main(["export-ssp", "en50318_300", "-o", "/proc/system.ssp"]) == 2
+        assert "--output '/proc/system.ssp': '/proc' is not writable" in error_line(capsys)
+        assert time.perf_counter() - t0 < 5.0
 
 
 def test_export_ssp_without_the_interop_extra(capsys, monkeypatch):
