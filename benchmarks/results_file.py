@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from numerics.files import atomic_write
+
 
 def command(script: str, argv=None) -> str:
     """The command line that reproduces this run, for the result's "command" field."""
@@ -13,7 +15,4 @@ def command(script: str, argv=None) -> str:
 
 
 def write_result(out: Path, info: dict) -> None:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    part = out.with_suffix(out.suffix + ".part")
-    part.write_text(json.dumps(info, indent=1))
-    part.replace(out)
+    atomic_write(out, json.dumps(info, indent=1))
