@@ -16,7 +16,9 @@ names temporary folders).
 
 The objects live in ``<cache>/objects`` (``CATENARY_COSIM_CACHE``, numerics.defaults); a file
 is written whole (a temporary file renamed into place) under a lock, so concurrent builders
-compile an object once.  When the cache cannot be written the object is just compiled.
+compile an object once.  When the cache cannot be written the object is just compiled.  The
+cache keeps the MAX_OBJECTS objects used last (an edited source leaves its old objects
+behind; they are pruned once there are too many).
 """
 from __future__ import annotations
 
@@ -31,10 +33,15 @@ from pathlib import Path
 from numerics.defaults import cache_folder
 from numerics.files import atomic_path
 
-__all__ = ["compile_object", "object_key"]
+__all__ = ["compile_object", "object_key", "prune", "MAX_OBJECTS"]
 
 # The preprocessor-only flags: their effect is all in the preprocessed text.
 _PREPROCESSOR_FLAGS = ("-I", "-D", "-U")
+
+# At most this many objects are kept, the least recently used going first: 160 kB each on
+# average in the cache the whole test suite leaves (173 objects, 28 MB, sanitizer builds with
+# debug information the largest), so ≈ 160 MB at the most.
+MAX_OBJECTS = 1000
 
 
 @functools.lru_cache(maxsize=None)
@@ -121,12 +128,37 @@ def compile_object(tool: Sequence[str], flags: Sequence[str], source: str, obj: 
         run(command, cwd, what)
         return False
     with _Lock(store / f"{key}.lock"):
-        if cached.is_file():
+        try:
             shutil.copyfile(cached, obj)
+            os.utime(cached)                # its last use, for the pruning
             return True
+        except FileNotFoundError:           # not there (or pruned by another builder just now)
+            pass
         run(command, cwd, what)
         try:
             atomic_path(cached, lambda tmp: shutil.copyfile(obj, tmp))
         except OSError:
-            pass                            # a cache that cannot be written: the object is built all the same
+            return False                    # a cache that cannot be written: the object is built all the same
+    prune(store)
     return False
+
+
+def prune(store: Path, most: int = MAX_OBJECTS) -> int:
+    """Keep the ``most`` objects used last (a hit renews an object's time): with more, the
+    oldest go until three quarters of ``most`` are left.  Returns how many were removed."""
+    try:
+        entries = [(e.stat().st_mtime, e.path) for e in os.scandir(store) if e.name.endswith(".o")]
+    except OSError:
+        return 0
+    if len(entries) <= most:
+        return 0
+    entries.sort()
+    removed = 0
+    for _, path in entries[:len(entries) - (3 * most) // 4]:
+        for f in (path, path[:-2] + ".lock"):
+            try:
+                os.unlink(f)
+            except OSError:
+                pass
+        removed += 1
+    return removed

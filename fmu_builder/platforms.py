@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import os
 import platform as _platform
+import shlex
 import shutil
 import struct
 import subprocess
@@ -249,7 +250,7 @@ def compile_binaries(binaries_dir: Path, name: str, fmi_version: int, src_dir: P
             out_dir = scratch / p.tuple
             out_dir.mkdir()
             output = out_dir / f"{name}{p.suffix}"
-            tool, tool_flags = (([cc or os.environ.get("CC", "cc")], common) if p == host
+            tool, tool_flags = ((shlex.split(cc or os.environ.get("CC", "cc")), common) if p == host
                                 else ([*zig_command(), "-target", p.zig_target], [*common, *CROSS_FLAGS]))
             _compile_and_link(tool, tool_flags, p.link_flags(name), sources, libs, out_dir, output,
                               f"{name} (FMI {fmi_version}) for {p.tuple} ({p.description})")

@@ -10,6 +10,7 @@ a second FMU build of another design compiles only the files that see its variab
 from __future__ import annotations
 
 import os
+import shlex
 import shutil
 import threading
 from pathlib import Path
@@ -20,7 +21,7 @@ from fmu_builder.build import BuildError
 from fmu_builder.objects import compile_object, object_key
 from fmu_builder.platforms import _run
 
-CC = [os.environ.get("CC", "cc")]
+CC = shlex.split(os.environ.get("CC", "cc"))
 FLAGS = ["-std=c99", "-O2", "-Wall", "-Werror", "-fPIC"]
 
 
@@ -162,3 +163,36 @@ def test_second_design_compiles_only_the_table_files(tmp_path, monkeypatch):
     # what the second build compiled: the files that include the generated variable table
     assert set(compiled) <= {"fmu_variables.c", "model.c", "cosimulation.c", "fmi2Functions.c", "fmi3Functions.c"}
     assert "fmu_variables.c" in compiled
+
+
+def test_pruning_keeps_the_objects_used_last(tmp_path):
+    from fmu_builder.objects import prune
+    store = tmp_path / "objects"
+    store.mkdir()
+    for k in range(8):
+        (store / f"{k:02d}.o").write_bytes(b"o")
+        (store / f"{k:02d}.lock").write_bytes(b"")
+        os.utime(store / f"{k:02d}.o", (1000.0 + k, 1000.0 + k))
+    os.utime(store / "00.o", (5000.0, 5000.0))          # the oldest, but just used
+    assert prune(store, most=10) == 0                   # within the limit: nothing goes
+    assert prune(store, most=4) == 5                    # down to 3 of 8: the five least recent
+    assert sorted(p.name for p in store.iterdir()) == ["00.lock", "00.o", "06.lock", "06.o", "07.lock", "07.o"]
+
+
+def test_a_hit_renews_the_object(tmp_path):
+    cache = tmp_path / "cache"
+    src = project(tmp_path / "a") / "f.c"
+    build(src, cache)
+    (obj,) = (cache / "objects").glob("*.o")
+    os.utime(obj, (1000.0, 1000.0))
+    assert build(src, cache)[0]
+    assert obj.stat().st_mtime > 1e9
+
+
+def test_a_compiler_command_with_a_wrapper(tmp_path, monkeypatch):
+    """CC may be a command line (as "ccache gcc"); its identity is what --version says."""
+    from fmu_builder.build import build_fmu
+    monkeypatch.setenv("CATENARY_COSIM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", f"env {CC[0]}")
+    fmu = build_fmu("pantograph", tmp_path, 2)
+    assert fmu.is_file() and list((tmp_path / "cache" / "objects").glob("*.o"))
