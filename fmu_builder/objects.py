@@ -53,6 +53,12 @@ def _compiler_identity(tool: tuple[str, ...]) -> str:
         stamp = f"{os.path.realpath(exe)} {st.st_size} {st.st_mtime_ns}"
     except OSError:
         stamp = exe
+    if len(tool) > 2 and tool[1] == "-m":   # a compiler from a Python package (python -m ziglang cc)
+        try:
+            from importlib.metadata import version as package_version
+            stamp += f" {tool[2]} {package_version(tool[2])}"
+        except Exception:                   # not an installed distribution: the rest must tell
+            pass
     try:
         out = subprocess.run([*tool, "--version"], capture_output=True, text=True, timeout=60)
         version = out.stdout + out.stderr
