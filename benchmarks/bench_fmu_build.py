@@ -45,7 +45,7 @@ def build_sequence(platforms, cached: bool, scratch: Path) -> list[float]:
     os.environ["CATENARY_COSIM_CACHE"] = str(cache)
     if not cached:      # compile every object, as the builder did before the object cache
         def compile_object(tool, flags, source, obj, cwd, what, run, cache_root=None):
-            run([*tool, *flags, "-c", "-o", str(obj), source], cwd, what)
+            run(objects.compile_command(tool, flags, source, obj), cwd, what)
             return False
         saved, objects.compile_object = objects.compile_object, compile_object
     times = []

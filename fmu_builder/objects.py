@@ -33,7 +33,7 @@ from pathlib import Path
 from numerics.defaults import cache_folder
 from numerics.files import atomic_path
 
-__all__ = ["compile_object", "object_key", "prune", "MAX_OBJECTS"]
+__all__ = ["compile_object", "compile_command", "object_key", "prune", "MAX_OBJECTS"]
 
 # The preprocessor-only flags: their effect is all in the preprocessed text.
 _PREPROCESSOR_FLAGS = ("-I", "-D", "-U")
@@ -116,12 +116,17 @@ class _Lock:
             os.close(self.fd)               # closing releases the lock
 
 
+def compile_command(tool: Sequence[str], flags: Sequence[str], source: str, obj: Path) -> list[str]:
+    """The compiler command that makes ``obj`` from ``source``."""
+    return [*tool, *flags, "-c", "-o", str(obj), source]
+
+
 def compile_object(tool: Sequence[str], flags: Sequence[str], source: str, obj: Path, cwd: Path, what: str,
                    run: Callable[[list[str], Path, str], None], cache_root=None) -> bool:
     """Make ``obj`` from ``source``: copied from the cache when an identical compile was done
     before, otherwise compiled by ``run(command, cwd, what)`` (which raises on a compiler error)
     and stored.  Returns whether it came from the cache."""
-    command = [*tool, *flags, "-c", "-o", str(obj), source]
+    command = compile_command(tool, flags, source, obj)
     key = object_key(tool, flags, source, cwd)
     if key is None:
         run(command, cwd, what)
