@@ -109,7 +109,9 @@ def fmu_cost(sc, repeat: int, driver: Path | None = None) -> dict:
     from fmu_builder.cache import cached_fmus
     from simulation.case import solver_options
     from simulation.parameters import catenary_parameters
+    from catenary_model.solver import check_stability
     system = discretise(sc.catenary)
+    check_stability(system, solver_options(sc))     # the gate of a run: an unstable step is refused, not timed
     fmu, _ = cached_fmus(system, solver_options(sc))
     h = sc.run.time_step
     length = float(system.wire_x[-1])
@@ -492,6 +494,7 @@ def main(argv=None) -> int:
     jobs = [(a.scenario, el, h, a.spans, sets, run_sets, 0) for el in a.elements for h in a.steps]
     t0 = time.perf_counter()
     if a.cost_only:
+        from catenary_model.solver import SolverError
         sys.path.insert(0, str(ROOT / "benchmarks"))
         import bench_catenary_fmu as bcf
         drv_dir = Path(tempfile.mkdtemp(prefix="bench_disc_exe_"))
@@ -500,9 +503,13 @@ def main(argv=None) -> int:
         for el in a.elements:
             for h in a.steps:
                 load0 = list(os.getloadavg())
-                r = {"element_m": el, "h_s": h,
-                     **fmu_cost(scenario_for(a.scenario, el, h, a.spans, sets, run_sets), max(a.repeat, 1), driver),
-                     "load_average_before": load0}
+                try:
+                    cost = fmu_cost(scenario_for(a.scenario, el, h, a.spans, sets, run_sets), max(a.repeat, 1), driver)
+                except SolverError as e:
+                    rows.append({"element_m": el, "h_s": h, "refused": str(e)})
+                    print(f"{el:g} m, {1e3 * h:g} ms: refused ({e})", flush=True)
+                    continue
+                r = {"element_m": el, "h_s": h, **cost, "load_average_before": load0}
                 rows.append(r)
                 print(f"{el:g} m, {1e3 * h:g} ms: C kernel {r['kernel_us_per_ms']:.1f} µs per ms, FMU loop "
                       f"{r['us_per_ms_loop']:.1f} µs per ms (doStep {r['us_per_ms_dostep']:.1f}), real-time factor "

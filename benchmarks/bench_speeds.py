@@ -92,6 +92,27 @@ def reference(rows: list[dict]) -> tuple[dict, dict, dict]:
     return ref, unc, fam
 
 
+FAMILIES = {"trapezoidal-local": ("trapezoidal, local deflection", {}, {}),
+            "fg-local": ("FG, local deflection", {}, FG),
+            "fg-nolocal": ("FG, no local deflection", NO_LOCAL, FG)}
+
+
+def parse_candidate(text: str):
+    """'0.25,1.7e-3,fg-nolocal' → (label, (element, step, design fields, [run] fields))."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 3 or parts[2] not in FAMILIES:
+            raise ValueError
+        el, h = float(parts[0]), float(parts[1])
+        if not (el > 0 and h > 0):
+            raise ValueError
+    except ValueError:
+        raise SystemExit(f"--candidate {text!r}: expected ELEMENT,STEP,FAMILY with ELEMENT and STEP > 0 "
+                         f"(m, s) and FAMILY one of {', '.join(FAMILIES)}") from None
+    name, fields, run = FAMILIES[parts[2]]
+    return f"{name}, {el:g} m / {1e3 * h:g} ms", (el, h, fields, run)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="en50318_300")
@@ -99,13 +120,20 @@ def main(argv=None) -> int:
                     help="km/h (default 150, 160, …, 350)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--finer", action="store_true", help="the finer candidates (FINER) instead of CANDIDATES")
+    ap.add_argument("--candidate", action="append", default=[], metavar="ELEMENT,STEP,FAMILY",
+                    help="a discretisation instead of CANDIDATES (repeatable): element [m], step [s] and "
+                         "FAMILY one of " + ", ".join(FAMILIES) + ", e.g. 0.25,1.7e-3,fg-nolocal")
     ap.add_argument("--reference-from", metavar="RESULT.json",
                     help="take the reference runs of these speeds from an earlier result (no reference runs)")
     ap.add_argument("--json", default=None,
-                    help="default benchmarks/results/discretisation/speeds.json (speeds_finer.json with --finer)")
+                    help="default benchmarks/results/discretisation/speeds.json (speeds_finer.json with --finer, "
+                         "speeds_candidates.json with --candidate)")
     a = ap.parse_args(argv)
     candidates = FINER if a.finer else CANDIDATES
-    out = Path(a.json or ROOT / "benchmarks/results/discretisation" / ("speeds_finer.json" if a.finer else "speeds.json"))
+    if a.candidate:
+        candidates = dict(parse_candidate(c) for c in a.candidate)
+    default_name = "speeds_candidates.json" if a.candidate else "speeds_finer.json" if a.finer else "speeds.json"
+    out = Path(a.json or ROOT / "benchmarks/results/discretisation" / default_name)
     earlier = {}
     if a.reference_from:
         old = json.loads(Path(a.reference_from).read_text())["speeds"]

@@ -109,11 +109,14 @@ class _Pantographs:
 
 
 def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantographs", runs, on: list[int],
-                 x_on: list[float], c: NewmarkCoefficients, rhs: np.ndarray, opts: SolverOptions):
+                 x_on: list[float], c: NewmarkCoefficients, rhs: np.ndarray, opts: SolverOptions,
+                 wire_offset: np.ndarray | None = None):
     """One Newmark step of the catenary with the pantographs ``on`` the line in contact at
     ``x_on`` (the system's abscissae): each head's prediction and compliance, the contact
     spring-damper with its history term, the unilateral contact solved exactly inside every
-    dropper iteration.  Returns (q, StepInfo, {J: ((z0, zF), F_J)})."""
+    dropper iteration.  ``wire_offset`` (per pantograph on the line, m) is added to the wire
+    displacement the contact spring sees (a diagnostic's hook: scripts/local_deflection_diagnostic.py).
+    Returns (q, StepInfo, {J: ((z0, zF), F_J)})."""
     Nmat = np.column_stack([system.wire_vector(x) for x in x_on])
     preds = {J: pan.prediction(J, c) for J in on}
     ks = np.array([runs[J].design.contact_stiffness for J in on])
@@ -133,6 +136,8 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
         w0 = Nmat.T @ u0
         G = Nmat.T @ A
         g0 = Fs + keff * (p - w0) + cs * hist
+        if wire_offset is not None:
+            g0 = g0 - keff * wire_offset
         Kw = keff[:, None] * (np.diag(wp + cb) + G)
         return _contact_lcp(g0, Kw)
 

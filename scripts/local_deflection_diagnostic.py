@@ -5,7 +5,18 @@ variants, to see what the pantograph responds to.
     python scripts/local_deflection_diagnostic.py [--element 0.5] [--h 5e-4]
 
 variants: 'exact' a b/(T l) (the default correction), 'none', 'mean' its element average
-l/(6T) (constant along the element: the same mean compliance without the modulation at v/l).
+l/(6T) (constant along the element: the same mean compliance without the modulation at v/l);
+'bspline' the contact spread over three nodes by the quadratic B-spline (load and read-out:
+the same weights, which reproduce constants and linears) with its static shortfall 7l/(30T)
+as a constant compliance, 'bspline-none' the same without it (scripts/moving_load_lattice.py
+gives the shortfalls); 'lowpass' the local deflection as a first-order low-pass of the contact
+force, τ dz/dt + z = C0 F (trapezoidal in time), z added to the wire displacement the contact
+spring sees — C0 = ``--c0`` l/T (1/6: the static mean), corner ``--corner`` Hz (one per run; the
+low-pass fitted to the lattice's missing compliance comes from
+``scripts/moving_load_lattice.py --fit``).
+
+    python scripts/local_deflection_diagnostic.py --variants lowpass --corner 20 30 50 100
+    python scripts/local_deflection_diagnostic.py --element 0.25 --variants lowpass --c0 0.1840 --corner 57.4
 Fox–Goodwin (β = 1/12) so the time error is negligible at h = 0.5 ms.
 """
 from __future__ import annotations
@@ -23,9 +34,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--element", type=float, default=0.5)
     ap.add_argument("--h", type=float, default=5e-4)
-    ap.add_argument("--variants", nargs="+", default=["exact", "none", "mean"])
+    ap.add_argument("--variants", nargs="+", default=["exact", "none", "mean"],
+                    choices=["exact", "none", "mean", "bspline", "bspline-none", "lowpass"])
+    ap.add_argument("--c0", type=float, default=1.0 / 6.0, help="lowpass: static compliance in l/T")
+    ap.add_argument("--corner", type=float, nargs="+", default=[50.0], help="lowpass: corner frequencies [Hz]")
     a = ap.parse_args(argv)
     import numpy as np
+    import catenary_model.monolithic as monolithic
     from catenary_model.discretise import CatenarySystem, discretise
     from scenarios.scenario import load_scenario, scenario_path
     from simulation.run import run_monolithic
@@ -36,24 +51,79 @@ def main(argv=None):
     T = base.contact_tension
     exact = CatenarySystem.local_compliance
 
-    def mean(self, x):
+    linear = CatenarySystem.wire_interpolation
+
+    def element_length(self, x):
         xs = self.wire_x
         e = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
-        return (xs[e + 1] - xs[e]) / (6.0 * T)
+        return xs[e + 1] - xs[e]
+
+    def mean(self, x):
+        return element_length(self, x) / (6.0 * T)
+
+    def bspline_shortfall(self, x):
+        return 7.0 * element_length(self, x) / (30.0 * T)
+
+    def bspline(self, x):
+        """Quadratic B-spline weights of the nearest node k and its neighbours (uniform-spacing
+        form with the local spacing; at the section ends the linear element)."""
+        xs = self.wire_x
+        k = int(np.argmin(np.abs(xs - x)))
+        if k == 0 or k == len(xs) - 1:
+            return linear(self, x)
+        el = 0.5 * (xs[k + 1] - xs[k - 1])
+        u = (x - xs[k]) / el
+        dofs = (int(self.wire_dof[k - 1]), int(self.wire_dof[k]), int(self.wire_dof[k + 1]))
+        return dofs, (0.5 * (0.5 - u) ** 2, 0.75 - u * u, 0.5 * (0.5 + u) ** 2)
+
+    contact_step = monolithic.contact_step
+
+    def lowpass_contact(c0, corner):
+        """monolithic.contact_step with the local deflection z: τ dz/dt + z = C0 F (one pantograph)."""
+        C0 = c0 * a.element / T
+        tau_h = 1.0 / (2 * np.pi * corner * a.h)
+        A, B = (tau_h - 0.5) / (tau_h + 0.5), 0.5 / (tau_h + 0.5)
+        state = {"z": None, "F": 0.0}
+
+        def step(system, cat, pan, runs, on, x_on, c, rhs, opts):
+            if state["z"] is None:                       # the static equilibrium: the static compliance
+                CatenarySystem.local_compliance = lambda self, x: C0
+                q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts)
+                state["F"] = float(info.forces[0])
+                state["z"] = C0 * state["F"]
+                return q, info, parts
+            r = A * state["z"] + B * C0 * state["F"]     # z_{n+1} = r + B C0 F_{n+1}
+            CatenarySystem.local_compliance = lambda self, x: B * C0
+            q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts,
+                                          wire_offset=np.array([r]))
+            state["F"] = float(info.forces[0])
+            state["z"] = r + B * C0 * state["F"]
+            return q, info, parts
+        return step
 
     print(f"en50318_300, {a.element:g} m, h = {1e3 * a.h:g} ms, Fox-Goodwin, Python monolithic\n")
     print("| contact compliance under the load | σ [N] | max [N] | min [N] | uplift [mm] |")
     print("|---|---|---|---|---|")
-    for v in a.variants:
-        system = base if v != "none" else replace(base, contact_tension=0.0)
-        CatenarySystem.local_compliance = {"exact": exact, "none": exact, "mean": mean}[v]
+    runs = [(v, None) for v in a.variants if v != "lowpass"]
+    runs += [("lowpass", f) for f in a.corner] if "lowpass" in a.variants else []
+    for v, corner in runs:
+        system = base if v not in ("none", "bspline-none") else replace(base, contact_tension=0.0)
+        CatenarySystem.local_compliance = {"exact": exact, "none": exact, "mean": mean, "lowpass": exact,
+                                           "bspline": bspline_shortfall, "bspline-none": exact}[v]
+        if v.startswith("bspline"):
+            CatenarySystem.wire_interpolation = bspline
+        if v == "lowpass":
+            monolithic.contact_step = lowpass_contact(a.c0, corner)
         try:
             r = run_monolithic(sc, system=system, h=a.h, beta=1.0 / 12.0)
         finally:
             CatenarySystem.local_compliance = exact
+            CatenarySystem.wire_interpolation = linear
+            monolithic.contact_step = contact_step
         s = summarize(sc, r)
         p = s["pantographs"][0]
-        print(f"| {v} | {p['std_force_N']:.3f} | {p['max_force_N']:.2f} | {p['min_force_N']:.2f} | "
+        name = v if corner is None else f"lowpass C0 = {a.c0:.4f} l/T, corner {corner:g} Hz"
+        print(f"| {name} | {p['std_force_N']:.3f} | {p['max_force_N']:.2f} | {p['min_force_N']:.2f} | "
               f"{s['max_uplift_at_support_mm']:.3f} |", flush=True)
 
 

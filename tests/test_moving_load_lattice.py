@@ -1,0 +1,45 @@
+"""scripts/moving_load_lattice.py: the moving-frame Fourier formula for the receptance under a
+moving contact, against what is exact (the static local deflection) and against an independent
+time-domain run of the same lattice (docs/verification.md §7.1)."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def lattice():
+    spec = importlib.util.spec_from_file_location("moving_load_lattice", ROOT / "scripts/moving_load_lattice.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_static_missing_compliance_is_the_mean_local_deflection(lattice):
+    # at rest the nodal solution of a string is exact, so what the interpolation misses under the
+    # load is the mean of a b/(T l) over the element, l/(6T); the foundation (a regulariser)
+    # perturbs it by O(k_f l²/T) relative: 1 % is ≈ 2× that at 0.25 m
+    for el in (0.5, 0.25):
+        m = lattice.missing_compliance(0.0, 0.0, el)
+        assert abs(m.imag) < 1e-9
+        assert m.real == pytest.approx(1.0 / 6.0, rel=0.015 if el == 0.5 else 0.01)
+
+
+def test_formula_matches_a_time_domain_run_of_the_lattice(lattice):
+    # a moving constant force at v/c = 0.68 on meshes 0.5 and 0.25 m, Newmark in the time domain:
+    # the change of the mean displacement under the load between the meshes (the part the study is
+    # about) agrees with the formula to 2 %; the absolute values also carry the slowly decaying
+    # start-up transient of the run (≈ 0.3 % here), which cancels in the difference
+    alpha, h = 0.68, 1e-4
+    td = {el: lattice.time_domain(el, alpha, h, t_end=2.0, t_avg=0.8) for el in (0.5, 0.25)}
+    fo = {el: lattice.receptance(alpha, 0.0, el).real for el in (0.5, 0.25)}
+    assert td[0.25] - td[0.5] == pytest.approx(fo[0.25] - fo[0.5], rel=0.02)
+    for el in td:
+        assert td[el] == pytest.approx(fo[el], rel=0.01)
+    # and both approach the continuum from below (the lattice is too stiff under the load)
+    hc = lattice.receptance(alpha, 0.0, 0.0).real
+    assert fo[0.5] < fo[0.25] < hc
