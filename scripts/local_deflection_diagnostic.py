@@ -13,7 +13,10 @@ gives the shortfalls); 'lowpass' the local deflection as a first-order low-pass 
 force, τ dz/dt + z = C0 F (trapezoidal in time), z added to the wire displacement the contact
 spring sees — C0 = ``--c0`` l/T (1/6: the static mean), corner ``--corner`` Hz (one per run; the
 low-pass fitted to the lattice's missing compliance comes from
-``scripts/moving_load_lattice.py --fit``).
+``scripts/moving_load_lattice.py --fit``); 'kernel' the missing compliance of the lattice under
+the moving contact (``moving_load_lattice.correction_kernel``: H_c − H_l of the uniform wire at this
+speed, element and step) as a causal convolution of the contact force, z_{n} = Σ_k g_k F_{n-k} —
+no parameter chosen.
 
     python scripts/local_deflection_diagnostic.py --variants lowpass --corner 20 30 50 100
     python scripts/local_deflection_diagnostic.py --element 0.25 --variants lowpass --c0 0.1840 --corner 57.4
@@ -32,10 +35,12 @@ sys.path.insert(0, str(ROOT))
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="en50318_300", help="a bundled scenario on the EN 50318 catenary")
+    ap.add_argument("--speed", type=float, default=None, help="km/h (default: the scenario's)")
     ap.add_argument("--element", type=float, default=0.5)
     ap.add_argument("--h", type=float, default=5e-4)
     ap.add_argument("--variants", nargs="+", default=["exact", "none", "mean"],
-                    choices=["exact", "none", "mean", "bspline", "bspline-none", "lowpass"])
+                    choices=["exact", "none", "mean", "bspline", "bspline-none", "lowpass", "kernel"])
     ap.add_argument("--c0", type=float, default=1.0 / 6.0, help="lowpass: static compliance in l/T")
     ap.add_argument("--corner", type=float, nargs="+", default=[50.0], help="lowpass: corner frequencies [Hz]")
     a = ap.parse_args(argv)
@@ -45,8 +50,10 @@ def main(argv=None):
     from scenarios.scenario import load_scenario, scenario_path
     from simulation.run import run_monolithic
     from simulation.summary import summarize
-    sc = load_scenario(scenario_path("en50318_300"))
+    sc = load_scenario(scenario_path(a.scenario))
     sc = replace(sc, catenary=replace(sc.catenary, element_length=a.element))
+    if a.speed is not None:
+        sc = replace(sc, run=replace(sc.run, speed=a.speed / 3.6))
     base = discretise(sc.catenary)
     T = base.contact_tension
     exact = CatenarySystem.local_compliance
@@ -101,19 +108,53 @@ def main(argv=None):
             return q, info, parts
         return step
 
-    print(f"en50318_300, {a.element:g} m, h = {1e3 * a.h:g} ms, Fox-Goodwin, Python monolithic\n")
+    def convolved_contact(taps):
+        """monolithic.contact_step with the local deflection z_n = Σ_k g_k F_{n-k} (one pantograph;
+        at the static equilibrium the kernel's sum, and the force history starts there)."""
+        past = np.zeros(len(taps))                       # F_{n}, F_{n-1}, … once a step is done
+        state = {"static": True}
+
+        def step(system, cat, pan, runs, on, x_on, c, rhs, opts):
+            if state["static"]:
+                total = float(taps.sum())
+                CatenarySystem.local_compliance = lambda self, x: total
+                q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts)
+                past[:] = float(info.forces[0])
+                state["static"] = False
+                return q, info, parts
+            r = float(taps[1:] @ past[:-1])
+            CatenarySystem.local_compliance = lambda self, x: float(taps[0])
+            q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts,
+                                          wire_offset=np.array([r]))
+            past[1:] = past[:-1].copy()
+            past[0] = float(info.forces[0])
+            return q, info, parts
+        return step
+
+    print(f"{a.scenario}, {a.element:g} m, h = {1e3 * a.h:g} ms, Fox-Goodwin, Python monolithic\n")
     print("| contact compliance under the load | σ [N] | max [N] | min [N] | uplift [mm] |")
     print("|---|---|---|---|---|")
     runs = [(v, None) for v in a.variants if v != "lowpass"]
     runs += [("lowpass", f) for f in a.corner] if "lowpass" in a.variants else []
     for v, corner in runs:
         system = base if v not in ("none", "bspline-none") else replace(base, contact_tension=0.0)
-        CatenarySystem.local_compliance = {"exact": exact, "none": exact, "mean": mean, "lowpass": exact,
+        CatenarySystem.local_compliance = {"exact": exact, "none": exact, "mean": mean, "lowpass": exact, "kernel": exact,
                                            "bspline": bspline_shortfall, "bspline-none": exact}[v]
         if v.startswith("bspline"):
             CatenarySystem.wire_interpolation = bspline
         if v == "lowpass":
             monolithic.contact_step = lowpass_contact(a.c0, corner)
+        if v == "kernel":
+            import importlib.util
+            spec = importlib.util.spec_from_file_location("moving_load_lattice", ROOT / "scripts/moving_load_lattice.py")
+            lattice = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(lattice)
+            speed = sc.run.speed
+            c_wave = float(np.sqrt(T / sc.catenary.contact_wire.linear_mass))
+            taps, acausal = lattice.correction_kernel(speed / c_wave, a.element, a.h)
+            print(f"(kernel: {len(taps)} taps, sum {taps.sum() * T / a.element:.4f} l/T, "
+                  f"rms at negative times {100 * acausal:.1f} %, dropped)", flush=True)
+            monolithic.contact_step = convolved_contact(taps)
         try:
             r = run_monolithic(sc, system=system, h=a.h, beta=1.0 / 12.0)
         finally:

@@ -44,8 +44,9 @@ def rayleigh(ratio=RATIO, band=BAND):
     return 2 * ratio * w1 * w2 / (w1 + w2), 2 * ratio / (w1 + w2)
 
 
-def wavenumbers(q_fine=5.0, q_max=4e4, n=2_000_001):
-    """A grid fine near q = 0 (the radiating poles of the continuum at Ω > 0) and geometric beyond."""
+def wavenumbers(q_fine=5.0, q_max=4e4, n=500_001):
+    """A grid fine near q = 0 (the radiating poles of the continuum at Ω > 0) and geometric beyond
+    (4× the points changes the missing compliance by < 1e-10 l/T at 0–900 Hz)."""
     qa = np.linspace(0.0, q_fine, n)
     qb = np.geomspace(q_fine, q_max, n)[1:]
     qp = np.concatenate([qa, qb])
@@ -89,6 +90,25 @@ def low_pass_fit(alpha, element, f_max=100.0, df=5.0):
         return np.concatenate([(m - need).real, (m - need).imag])
     sol = least_squares(res, [0.2, 1 / (2 * np.pi * 40)])
     return sol.x[0], 1 / (2 * np.pi * sol.x[1]), float(np.sqrt(np.mean(sol.fun ** 2))), fs, need
+
+
+def correction_kernel(alpha, element, h, f_split=100.0, df=0.5, df_high=5.0):
+    """The missing compliance as a causal FIR at step h: taps g_k [m/N] with
+    z_n = Σ_k g_k F_{n-k} and Σ_k g_k e^{-iΩkh} = H_c(Ω) − H_l(Ω) up to the step's Nyquist
+    frequency (computed every df Hz below f_split, every df_high Hz above, interpolated onto the
+    df grid; the kernel's length is 1/df).  Returns (taps, the rms fraction of g at negative times,
+    which a causal difference of two causal responses does not have: a check of the grid)."""
+    f_nyq = 0.5 / h
+    fs = np.unique(np.concatenate([np.arange(0.0, min(f_split, f_nyq), df),
+                                   np.arange(min(f_split, f_nyq), f_nyq, df_high), [f_nyq]]))
+    need = np.array([receptance(alpha, 2 * np.pi * f, 0.0) - receptance(alpha, 2 * np.pi * f, element) for f in fs])
+    n_half = int(round(f_nyq / df))
+    grid = np.arange(n_half + 1) * df
+    X = np.interp(grid, fs, need.real) + 1j * np.interp(grid, fs, need.imag)
+    X[-1] = X[-1].real                       # the Nyquist bin of a real sequence
+    g = np.fft.irfft(X, n=2 * n_half)
+    acausal = float(np.sqrt((g[n_half:] ** 2).sum() / (g ** 2).sum()))
+    return g[:n_half], acausal
 
 
 def time_domain(element, alpha, h, force=100.0, length=300.0, x0=40.0, t_end=2.5, t_avg=1.0):
