@@ -41,6 +41,9 @@ def main(argv=None):
     ap.add_argument("--h", type=float, default=5e-4)
     ap.add_argument("--variants", nargs="+", default=["exact", "none", "mean"],
                     choices=["exact", "none", "mean", "bspline", "bspline-none", "lowpass", "kernel"])
+    ap.add_argument("--reference-from", metavar="RESULT.json",
+                    help="a bench_speeds.py result: print each variant's errors against its converged "
+                         "reference at this speed, ✗ where an issue-11 bound is exceeded")
     ap.add_argument("--c0", type=float, default=1.0 / 6.0, help="lowpass: static compliance in l/T")
     ap.add_argument("--corner", type=float, nargs="+", default=[50.0], help="lowpass: corner frequencies [Hz]")
     a = ap.parse_args(argv)
@@ -56,6 +59,18 @@ def main(argv=None):
         sc = replace(sc, run=replace(sc.run, speed=a.speed / 3.6))
     base = discretise(sc.catenary)
     T = base.contact_tension
+    ref = None
+    if a.reference_from:
+        import json
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from bench_speeds import errors
+        kmh = round(sc.run.speed * 3.6, 6)
+        speeds = json.loads(Path(a.reference_from).read_text())["speeds"]
+        key = next((k for k in speeds if abs(float(k) - kmh) < 1e-6), None)
+        if key is None:
+            raise SystemExit(f"--reference-from {a.reference_from}: no reference at {kmh:g} km/h "
+                             f"(it has {', '.join(speeds)})")
+        ref = speeds[key]["reference"]
     exact = CatenarySystem.local_compliance
 
     linear = CatenarySystem.wire_interpolation
@@ -132,8 +147,12 @@ def main(argv=None):
         return step
 
     print(f"{a.scenario}, {a.element:g} m, h = {1e3 * a.h:g} ms, Fox-Goodwin, Python monolithic\n")
-    print("| contact compliance under the load | σ [N] | max [N] | min [N] | uplift [mm] |")
-    print("|---|---|---|---|---|")
+    print(f"at {3.6 * sc.run.speed:g} km/h" + (f"; reference σ {ref['std_force_N']:.3f}, max "
+          f"{ref['max_force_N']:.2f}, min {ref['min_force_N']:.2f} N, uplift {ref['max_uplift_at_support_mm']:.3f} mm "
+          f"({a.reference_from})" if ref else "") + "\n")
+    print("| contact compliance under the load | σ [N] | max [N] | min [N] | uplift [mm] |"
+          + (" error σ / max / min / uplift |" if ref else ""))
+    print("|---|---|---|---|---|" + ("---|" if ref else ""))
     runs = [(v, None) for v in a.variants if v != "lowpass"]
     runs += [("lowpass", f) for f in a.corner] if "lowpass" in a.variants else []
     for v, corner in runs:
@@ -164,8 +183,14 @@ def main(argv=None):
         s = summarize(sc, r)
         p = s["pantographs"][0]
         name = v if corner is None else f"lowpass C0 = {a.c0:.4f} l/T, corner {corner:g} Hz"
+        cell = ""
+        if ref:
+            e = errors({**p, "max_uplift_at_support_mm": s["max_uplift_at_support_mm"]}, ref)
+            ok = all(e[q + "_ok"] for q in ("std_force_N", "max_force_N", "min_force_N", "max_uplift_at_support_mm"))
+            cell = (f" {e['std_force_N']:+.2f} % / {e['max_force_N']:+.2f} / {e['min_force_N']:+.2f} / "
+                    f"{e['max_uplift_at_support_mm']:+.3f}{'' if ok else ' ✗'} |")
         print(f"| {name} | {p['std_force_N']:.3f} | {p['max_force_N']:.2f} | {p['min_force_N']:.2f} | "
-              f"{s['max_uplift_at_support_mm']:.3f} |", flush=True)
+              f"{s['max_uplift_at_support_mm']:.3f} |{cell}", flush=True)
 
 
 if __name__ == "__main__":
