@@ -20,6 +20,9 @@ no parameter chosen.
 
     python scripts/local_deflection_diagnostic.py --variants lowpass --corner 20 30 50 100
     python scripts/local_deflection_diagnostic.py --element 0.25 --variants lowpass --c0 0.1840 --corner 57.4
+    python scripts/local_deflection_diagnostic.py --element 0.35 --h 2e-3 --variants kernel none --speed 250 \
+        --reference-from benchmarks/results/discretisation/speeds.json
+
 Fox–Goodwin (β = 1/12) so the time error is negligible at h = 0.5 ms.
 """
 from __future__ import annotations
@@ -146,6 +149,18 @@ def main(argv=None):
             return q, info, parts
         return step
 
+    if "kernel" in a.variants:              # the lattice model's wire must be this scenario's: checked first
+        import importlib.util
+        spec = importlib.util.spec_from_file_location("moving_load_lattice", ROOT / "scripts/moving_load_lattice.py")
+        lattice = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(lattice)
+        cw, dm = sc.catenary.contact_wire, sc.catenary.damping
+        if (cw.tension, cw.linear_mass, dm.contact_ratio, tuple(dm.band_hz)) != (
+                lattice.T, lattice.RHO, lattice.RATIO, lattice.BAND):
+            raise SystemExit(f"--variants kernel: {a.scenario}'s contact wire (T = {cw.tension:g} N, "
+                             f"{cw.linear_mass:g} kg/m, damping {dm.contact_ratio:g} over {dm.band_hz}) is not "
+                             f"the one scripts/moving_load_lattice.py models (T = {lattice.T:g} N, "
+                             f"{lattice.RHO:g} kg/m, {lattice.RATIO:g} over {lattice.BAND})")
     print(f"{a.scenario}, {a.element:g} m, h = {1e3 * a.h:g} ms, Fox-Goodwin, Python monolithic\n")
     print(f"at {3.6 * sc.run.speed:g} km/h" + (f"; reference σ {ref['std_force_N']:.3f}, max "
           f"{ref['max_force_N']:.2f}, min {ref['min_force_N']:.2f} N, uplift {ref['max_uplift_at_support_mm']:.3f} mm "
@@ -164,10 +179,6 @@ def main(argv=None):
         if v == "lowpass":
             monolithic.contact_step = lowpass_contact(a.c0, corner)
         if v == "kernel":
-            import importlib.util
-            spec = importlib.util.spec_from_file_location("moving_load_lattice", ROOT / "scripts/moving_load_lattice.py")
-            lattice = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(lattice)
             speed = sc.run.speed
             c_wave = float(np.sqrt(T / sc.catenary.contact_wire.linear_mass))
             taps, acausal = lattice.correction_kernel(speed / c_wave, a.element, a.h)

@@ -44,9 +44,9 @@ def rayleigh(ratio=RATIO, band=BAND):
     return 2 * ratio * w1 * w2 / (w1 + w2), 2 * ratio / (w1 + w2)
 
 
-def wavenumbers(q_fine=5.0, q_max=4e4, n=500_001):
+def wavenumbers(q_fine=5.0, q_max=4e4, n=50_001):
     """A grid fine near q = 0 (the radiating poles of the continuum at Ω > 0) and geometric beyond
-    (4× the points changes the missing compliance by < 1e-10 l/T at 0–900 Hz)."""
+    (10× the points changes the missing compliance by < 4e-9 l/T at 0–200 Hz, 0.5 and 0.35 m)."""
     qa = np.linspace(0.0, q_fine, n)
     qb = np.geomspace(q_fine, q_max, n)[1:]
     qp = np.concatenate([qa, qb])

@@ -43,3 +43,20 @@ def test_formula_matches_a_time_domain_run_of_the_lattice(lattice):
     # and both approach the continuum from below (the lattice is too stiff under the load)
     hc = lattice.receptance(alpha, 0.0, 0.0).real
     assert fo[0.5] < fo[0.25] < hc
+
+
+def test_correction_kernel_reproduces_the_missing_compliance(lattice):
+    # the causal FIR the 'kernel' diagnostic convolves with (0.5 m, 2 ms, 300 km/h) against the
+    # missing compliance evaluated directly at a few frequencies: the taps dropped at negative
+    # times (≈ 13 % of the rms) move its response by ≤ 0.007 l/T (3 % of the static value) up to
+    # 120 Hz; 0.01 l/T is the bound
+    import numpy as np
+    alpha, el, h = (300 / 3.6) / lattice.C_WAVE, 0.5, 2e-3
+    taps, negative = lattice.correction_kernel(alpha, el, h)
+    assert 0.0 < negative < 0.2
+    k = np.arange(len(taps))
+    for f in (0.0, 30.0, 120.0):
+        om = 2 * np.pi * f
+        fir = (taps * np.exp(-1j * om * k * h)).sum() / (el / lattice.T)
+        need = lattice.missing_compliance(alpha, om, el)
+        assert abs(fir - need) < 0.01, (f, fir, need)
