@@ -92,23 +92,38 @@ def low_pass_fit(alpha, element, f_max=100.0, df=5.0):
     return sol.x[0], 1 / (2 * np.pi * sol.x[1]), float(np.sqrt(np.mean(sol.fun ** 2))), fs, need
 
 
-def correction_kernel(alpha, element, h, f_split=100.0, df=0.5, df_high=5.0):
-    """The missing compliance as a causal FIR at step h: taps g_k [m/N] with
-    z_n = Σ_k g_k F_{n-k} and Σ_k g_k e^{-iΩkh} = H_c(Ω) − H_l(Ω) up to the step's Nyquist
-    frequency (computed every df Hz below f_split, every df_high Hz above, interpolated onto the
-    df grid; the kernel's length is 1/df).  Returns (taps, the rms fraction of g at negative times,
-    which a causal difference of two causal responses does not have: a check of the grid)."""
-    f_nyq = 0.5 / h
-    fs = np.unique(np.concatenate([np.arange(0.0, min(f_split, f_nyq), df),
-                                   np.arange(min(f_split, f_nyq), f_nyq, df_high), [f_nyq]]))
+def correction_kernel(alpha, element, h, f_max=8000.0, df=0.5):
+    """The missing compliance as a causal FIR at step h: taps g_k [m/N] with z_n = Σ_k g_k F_{n-k}.
+
+    The impulse response n(τ) of H_c − H_l comes from an inverse real FFT of the missing
+    compliance up to f_max (every 0.5 Hz below 100 Hz, 5 Hz to 1 kHz, 25 Hz beyond, interpolated
+    onto the df grid; the FFT's period is 1/df = 2 s, the kernel is its first half, 1 s).  With the contact force linear between
+    steps (as Newmark takes it) z(t_n) = Σ_k F_{n-k} ∫ n(τ) Λ(τ/h − k) dτ, Λ the hat of width 2h,
+    so each tap is the hat-weighted integral of n over [(k-1)h, (k+1)h] (n = 0 before τ = 0).
+    Returns (taps, the rms fraction of the computed n at negative times — a causal difference of
+    two causal responses has none: what is there is the ringing of the spectrum's cut at f_max,
+    within 1/f_max of τ = 0)."""
+    fs = np.unique(np.concatenate([np.arange(0.0, 100.0, 0.5), np.arange(100.0, 1000.0, 5.0),
+                                   np.arange(1000.0, f_max, 25.0), [f_max]]))
     need = np.array([receptance(alpha, 2 * np.pi * f, 0.0) - receptance(alpha, 2 * np.pi * f, element) for f in fs])
-    n_half = int(round(f_nyq / df))
+    n_half = int(round(f_max / df))
     grid = np.arange(n_half + 1) * df
     X = np.interp(grid, fs, need.real) + 1j * np.interp(grid, fs, need.imag)
     X[-1] = X[-1].real                       # the Nyquist bin of a real sequence
-    g = np.fft.irfft(X, n=2 * n_half)
-    acausal = float(np.sqrt((g[n_half:] ** 2).sum() / (g ** 2).sum()))
-    return g[:n_half], acausal
+    fine = np.fft.irfft(X, n=2 * n_half)     # fine[i] ≈ dt n(i dt), dt = 1/(2 f_max)
+    negative = float(np.sqrt((fine[n_half:] ** 2).sum() / (fine ** 2).sum()))
+    dt = 0.5 / f_max
+    tau = np.arange(n_half) * dt             # τ ≥ 0 only
+    n_taps = int(np.floor(tau[-1] / h))
+    u = tau / h
+    taps = np.zeros(n_taps)
+    k = np.floor(u).astype(int)              # τ in [k h, (k+1) h): weight 1 − frac to tap k, frac to k + 1
+    frac = u - k
+    ok = k < n_taps
+    np.add.at(taps, k[ok], fine[:n_half][ok] * (1.0 - frac[ok]))
+    ok1 = (k + 1) < n_taps
+    np.add.at(taps, k[ok1] + 1, fine[:n_half][ok1] * frac[ok1])
+    return taps, negative
 
 
 def time_domain(element, alpha, h, force=100.0, length=300.0, x0=40.0, t_end=2.5, t_avg=1.0):

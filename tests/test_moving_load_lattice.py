@@ -47,16 +47,18 @@ def test_formula_matches_a_time_domain_run_of_the_lattice(lattice):
 
 def test_correction_kernel_reproduces_the_missing_compliance(lattice):
     # the causal FIR the 'kernel' diagnostic convolves with (0.5 m, 2 ms, 300 km/h) against the
-    # missing compliance evaluated directly at a few frequencies: the taps dropped at negative
-    # times (≈ 13 % of the rms) move its response by ≤ 0.007 l/T (3 % of the static value) up to
-    # 120 Hz; 0.01 l/T is the bound
+    # missing compliance evaluated directly: with the force linear between steps the FIR's
+    # response is N(Ω) sinc²(f h) (the hat's transfer), measured within 3e-4 l/T from 10 to 60 Hz,
+    # 1.6e-3 at 120 Hz and 4e-3 at 0 Hz (where the regularising foundation moves N by ±2 %);
+    # 0.006 l/T (≈ 2.5 % of the static value) is the bound.  The impulse response at negative
+    # times (the ringing of the spectrum's cut at 8 kHz) stays below 5 % of its rms.
     import numpy as np
     alpha, el, h = (300 / 3.6) / lattice.C_WAVE, 0.5, 2e-3
     taps, negative = lattice.correction_kernel(alpha, el, h)
-    assert 0.0 < negative < 0.2
+    assert 0.0 <= negative < 0.05
     k = np.arange(len(taps))
-    for f in (0.0, 30.0, 120.0):
+    for f in (0.0, 10.0, 30.0, 60.0, 120.0):
         om = 2 * np.pi * f
         fir = (taps * np.exp(-1j * om * k * h)).sum() / (el / lattice.T)
-        need = lattice.missing_compliance(alpha, om, el)
-        assert abs(fir - need) < 0.01, (f, fir, need)
+        need = lattice.missing_compliance(alpha, om, el) * np.sinc(f * h) ** 2
+        assert abs(fir - need) < 0.006, (f, fir, need)
