@@ -21,11 +21,11 @@ from scenarios.scenario import load_scenario
 from simulation.case import pantograph_runs, end_time, solver_options
 from simulation.summary import summarize
 from catenary_model.discretise import discretise
-from catenary_model.monolithic import simulate, _Pantographs, contact_step
+from catenary_model.monolithic import _Pantographs, contact_step
 from catenary_model.solver import CatenaryIntegrator
 from catenary_model.droppers import DropperSet
 from catenary_model import banded
-from numerics.newmark import coefficients, static_coefficients, update
+from numerics.newmark import coefficients, static_coefficients
 from numerics.run_result import RunResult
 from numerics.kinematics import on_line
 
