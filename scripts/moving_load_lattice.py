@@ -13,7 +13,7 @@ displacement under the load per unit force — the receptance the pantograph's c
 series with — is a Fourier integral:
 
 * continuum: H_c(Ω) = (1/2π) ∫ dq / D_c(q), D_c = −ρ w² + T q² + k_f + i w (α_M ρ + β_K T q²),
-  w = Ω − v q the frequency a material point sees;
+  w = Ω − v q the frequency a material point sees (a cubic in q: in closed form by residues);
 * linear elements of length l (averaged mass, fraction μ of the consistent one), the load and the
   read-out through the hat functions N: the nodal response is u_j = U(j l − v t) e^{iΩt}, and the
   mean over an element of Σ_j N_j(vt) u_j is H_l(Ω) = (1/2π l) ∫ N̂(q)² / D_l(q) dq with
@@ -61,17 +61,43 @@ def receptance(alpha: float, omega: float, element: float, spread_power: int = 4
     ``spread_power`` 4 is the hat (N̂² ∝ sinc⁴), 6 the quadratic B-spline (sinc⁶)."""
     aM, bK = rayleigh()
     v = alpha * C_WAVE
-    w = omega - v * Q
     if element == 0.0:
-        D = -RHO * w ** 2 + T * Q ** 2 + K_FOUNDATION + 1j * w * (aM * RHO + bK * T * Q ** 2)
-        tail = 2.0 / (T * (1.0 - alpha ** 2) * Q_MAX)          # ∫ beyond the grid, 1/(T(1-α²)q²)
-        return complex(np.trapezoid(1.0 / D, Q) / (2 * np.pi) + tail / (2 * np.pi))
+        return continuum_receptance(alpha, omega)
+    w = omega - v * Q
     th = Q * element
     m = (1.0 - MU) + MU * (2.0 + np.cos(th)) / 3.0
     K = (2.0 * T / element) * (1.0 - np.cos(th))
     D = -RHO * element * m * w ** 2 + K + K_FOUNDATION * element + 1j * w * (aM * RHO * element * m + bK * K)
     N2 = element ** 2 * np.sinc(th / (2 * np.pi)) ** spread_power
     return complex(np.trapezoid(N2 / D, Q) / (2 * np.pi * element))
+
+
+def continuum_coefficients(alpha, omega):
+    """D_c(q) as a polynomial in q (highest power first): with w = Ω − v q,
+    −ρ w² + T q² + k_f + i w (α_M ρ + β_K T q²) is cubic in q (quadratic at rest)."""
+    aM, bK = rayleigh()
+    v = alpha * C_WAVE
+    c = [-1j * v * bK * T, -RHO * v * v + T + 1j * omega * bK * T, 2 * RHO * omega * v - 1j * v * aM * RHO,
+         -RHO * omega * omega + K_FOUNDATION + 1j * omega * aM * RHO]
+    return c[1:] if v == 0.0 else c
+
+
+def continuum_receptance(alpha, omega) -> complex:
+    """H_c in closed form: (1/2π) ∫ dq / D_c(q) by residues, the roots of D_c above the real axis
+    (D_c decays at least as q², so the arc vanishes): i Σ 1 / D_c'(r)."""
+    c = continuum_coefficients(alpha, omega)
+    d = np.polyder(np.poly1d(c))
+    return complex(1j * sum(1.0 / d(r) for r in np.roots(c) if r.imag > 0))
+
+
+def continuum_quadrature(alpha, omega) -> complex:
+    """The same integral on the wavenumber grid — the check of the closed form.  Moving, D_c grows
+    as q³ beyond q ≈ (1 − α²)/(β_K v) and the part beyond the grid is negligible; at rest it grows
+    as c₂ q², and the part beyond is 2/(c₂ Q_max)."""
+    c = continuum_coefficients(alpha, omega)
+    D = np.polyval(c, Q)
+    tail = 2.0 / (c[0] * Q_MAX) if len(c) == 3 else 0.0
+    return complex((np.trapezoid(1.0 / D, Q) + tail) / (2 * np.pi))
 
 
 def missing_compliance(alpha, omega, element, spread_power=4):

@@ -62,3 +62,14 @@ def test_correction_kernel_reproduces_the_missing_compliance(lattice):
         fir = (taps * np.exp(-1j * om * k * h)).sum() / (el / lattice.T)
         need = lattice.missing_compliance(alpha, om, el) * np.sinc(f * h) ** 2
         assert abs(fir - need) < 0.006, (f, fir, need)
+
+
+def test_continuum_closed_form_equals_the_quadrature(lattice):
+    # the continuum receptance by residues against the same integral on the wavenumber grid,
+    # at rest and moving, from 0 to 200 Hz: measured ≤ 1e-8 relative (the grid's error); 1e-6
+    import numpy as np
+    for alpha in (0.0, 0.68):
+        for f in (0.0, 5.0, 30.0, 200.0):
+            exact = lattice.continuum_receptance(alpha, 2 * np.pi * f)
+            quad = lattice.continuum_quadrature(alpha, 2 * np.pi * f)
+            assert abs(quad - exact) <= 1e-6 * abs(exact), (alpha, f, quad, exact)
