@@ -62,7 +62,12 @@ def main(argv=None):
         sc = replace(sc, run=replace(sc.run, speed=a.speed / 3.6))
     base = discretise(sc.catenary)
     T = base.contact_tension
+    if "lowpass" in a.variants and len(sc.pantographs) != 1:
+        raise SystemExit(f"--variants lowpass: one pantograph only ({a.scenario} has {len(sc.pantographs)})")
     ref = None
+    if a.reference_from and len(sc.pantographs) != 1:
+        raise SystemExit(f"--reference-from: {a.scenario} has {len(sc.pantographs)} pantographs; the speed "
+                         f"study's references are for one")
     if a.reference_from:
         import json
         sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -127,25 +132,26 @@ def main(argv=None):
         return step
 
     def convolved_contact(taps):
-        """monolithic.contact_step with the local deflection z_n = Σ_k g_k F_{n-k} (one pantograph;
-        at the static equilibrium the kernel's sum, and the force history starts there)."""
-        past = np.zeros(len(taps))                       # F_{n}, F_{n-1}, … once a step is done
-        state = {"static": True}
+        """monolithic.contact_step with the local deflection z_n = Σ_k g_k F_{n-k} under each
+        pantograph (at the static equilibrium the kernel's sum, and the force history starts
+        there; a pantograph off the line has no force in its history)."""
+        state = {"past": None}                           # per pantograph: F_{n}, F_{n-1}, …
 
         def step(system, cat, pan, runs, on, x_on, c, rhs, opts):
-            if state["static"]:
+            if state["past"] is None:
                 total = float(taps.sum())
                 CatenarySystem.local_compliance = lambda self, x: total
                 q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts)
-                past[:] = float(info.forces[0])
-                state["static"] = False
+                state["past"] = np.zeros((len(runs), len(taps)))
+                state["past"][on, :] = np.asarray(info.forces, float)[:, None]
                 return q, info, parts
-            r = float(taps[1:] @ past[:-1])
+            past = state["past"]
+            r = past[on, :-1] @ taps[1:]
             CatenarySystem.local_compliance = lambda self, x: float(taps[0])
-            q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts,
-                                          wire_offset=np.array([r]))
-            past[1:] = past[:-1].copy()
-            past[0] = float(info.forces[0])
+            q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts, wire_offset=r)
+            past[:, 1:] = past[:, :-1].copy()
+            past[:, 0] = 0.0
+            past[on, 0] = np.asarray(info.forces, float)
             return q, info, parts
         return step
 
@@ -192,17 +198,18 @@ def main(argv=None):
             CatenarySystem.wire_interpolation = linear
             monolithic.contact_step = contact_step
         s = summarize(sc, r)
-        p = s["pantographs"][0]
-        name = v if corner is None else f"lowpass C0 = {a.c0:.4f} l/T, corner {corner:g} Hz"
-        cell = ""
-        if ref:
-            e = errors({**p, "max_uplift_at_support_mm": s["max_uplift_at_support_mm"]}, ref)
-            ok = all(e[q + "_ok"] for q in ("std_force_N", "max_force_N", "min_force_N", "max_uplift_at_support_mm"))
-            cell = (f" {e['std_force_N']:+.2f} % / {e['max_force_N']:+.2f} / {e['min_force_N']:+.2f} / "
-                    f"{e['max_uplift_at_support_mm']:+.3f}{'' if ok else ' ✗'} |")
-        print(f"| {name} | {p['std_force_N']:.3f} | {p['max_force_N']:.2f} | {p['min_force_N']:.2f} | "
-              f"{s['max_uplift_at_support_mm']:.3f} |{cell}", flush=True)
-
+        for J, p in enumerate(s["pantographs"]):
+            name = v if corner is None else f"lowpass C0 = {a.c0:.4f} l/T, corner {corner:g} Hz"
+            if len(s["pantographs"]) > 1:
+                name += f" ({p.get('name', J)})"
+            cell = ""
+            if ref:
+                e = errors({**p, "max_uplift_at_support_mm": s["max_uplift_at_support_mm"]}, ref)
+                ok = all(e[q + "_ok"] for q in ("std_force_N", "max_force_N", "min_force_N", "max_uplift_at_support_mm"))
+                cell = (f" {e['std_force_N']:+.2f} % / {e['max_force_N']:+.2f} / {e['min_force_N']:+.2f} / "
+                        f"{e['max_uplift_at_support_mm']:+.3f}{'' if ok else ' ✗'} |")
+            print(f"| {name} | {p['std_force_N']:.3f} | {p['max_force_N']:.2f} | {p['min_force_N']:.2f} | "
+                  f"{s['max_uplift_at_support_mm']:.3f} |{cell}", flush=True)
 
 if __name__ == "__main__":
     main()
