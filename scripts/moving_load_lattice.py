@@ -56,20 +56,34 @@ def wavenumbers(q_fine=5.0, q_max=4e4, n=50_001):
 Q, Q_MAX = wavenumbers()
 
 
+_LATTICE = {}     # (element, spread_power, grid) → the Ω-independent parts of the integrand
+
+
+def _lattice_terms(element, spread_power):
+    """The wavenumber grid cut at 80π/l (beyond it the hat's sinc⁴ has fallen below 1e-9 of its
+    peak) and the parts of the lattice integrand that do not depend on the frequency."""
+    key = (element, spread_power, id(Q))
+    if key not in _LATTICE:
+        q = Q[np.abs(Q) <= 80 * np.pi / element]
+        th = q * element
+        m = (1.0 - MU) + MU * (2.0 + np.cos(th)) / 3.0
+        K = (2.0 * T / element) * (1.0 - np.cos(th))
+        N2 = element ** 2 * np.sinc(th / (2 * np.pi)) ** spread_power
+        _LATTICE.clear()
+        _LATTICE[key] = (q, RHO * element * m, K + K_FOUNDATION * element, K, N2)
+    return _LATTICE[key]
+
+
 def receptance(alpha: float, omega: float, element: float, spread_power: int = 4) -> complex:
     """Mean receptance [m/N] under the moving load: the continuum (element = 0) or the lattice;
     ``spread_power`` 4 is the hat (N̂² ∝ sinc⁴), 6 the quadratic B-spline (sinc⁶)."""
-    aM, bK = rayleigh()
-    v = alpha * C_WAVE
     if element == 0.0:
         return continuum_receptance(alpha, omega)
-    w = omega - v * Q
-    th = Q * element
-    m = (1.0 - MU) + MU * (2.0 + np.cos(th)) / 3.0
-    K = (2.0 * T / element) * (1.0 - np.cos(th))
-    D = -RHO * element * m * w ** 2 + K + K_FOUNDATION * element + 1j * w * (aM * RHO * element * m + bK * K)
-    N2 = element ** 2 * np.sinc(th / (2 * np.pi)) ** spread_power
-    return complex(np.trapezoid(N2 / D, Q) / (2 * np.pi * element))
+    aM, bK = rayleigh()
+    q, mass, stiff, K, N2 = _lattice_terms(element, spread_power)
+    w = omega - alpha * C_WAVE * q
+    D = -mass * w ** 2 + stiff + 1j * w * (aM * mass + bK * K)
+    return complex(np.trapezoid(N2 / D, q) / (2 * np.pi * element))
 
 
 def continuum_coefficients(alpha, omega):
