@@ -115,7 +115,8 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
     ``x_on`` (the system's abscissae): each head's prediction and compliance, the contact
     spring-damper with its history term, the unilateral contact solved exactly inside every
     dropper iteration.  ``wire_offset`` (per pantograph on the line, m) is added to the wire
-    displacement the contact spring sees (a diagnostic's hook: scripts/local_deflection_diagnostic.py).
+    displacement the contact spring sees (a diagnostic's hook: scripts/local_deflection_diagnostic.py;
+    exact for an undamped contact, c_s = 0 — with contact damping its rate would be missing).
     Returns (q, StepInfo, {J: ((z0, zF), F_J)})."""
     Nmat = np.column_stack([system.wire_vector(x) for x in x_on])
     preds = {J: pan.prediction(J, c) for J in on}
