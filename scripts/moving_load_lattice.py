@@ -132,7 +132,7 @@ def low_pass_fit(alpha, element, f_max=100.0, df=5.0):
     return sol.x[0], 1 / (2 * np.pi * sol.x[1]), float(np.sqrt(np.mean(sol.fun ** 2))), fs, need
 
 
-def correction_kernel(alpha, element, h, f_max=8000.0, df=0.5):
+def correction_kernel(alpha, element, h, f_max=8000.0, df=0.5, spread_power=4):
     """The missing compliance as a causal FIR at step h: taps g_k [m/N] with z_n = Σ_k g_k F_{n-k}.
 
     The impulse response n(τ) of H_c − H_l comes from an inverse real FFT of the missing
@@ -140,12 +140,14 @@ def correction_kernel(alpha, element, h, f_max=8000.0, df=0.5):
     onto the df grid; the FFT's period is 1/df = 2 s, the kernel is its first half, 1 s).  With the contact force linear between
     steps (as Newmark takes it) z(t_n) = Σ_k F_{n-k} ∫ n(τ) Λ(τ/h − k) dτ, Λ the hat of width 2h,
     so each tap is the hat-weighted integral of n over [(k-1)h, (k+1)h] (n = 0 before τ = 0).
+    ``spread_power`` as in ``receptance`` (6: the quadratic B-spline contact).
     Returns (taps, the rms fraction of the computed n at negative times — a causal difference of
     two causal responses has none: what is there is the ringing of the spectrum's cut at f_max,
     within 1/f_max of τ = 0)."""
     fs = np.unique(np.concatenate([np.arange(0.0, 100.0, 0.5), np.arange(100.0, 1000.0, 5.0),
                                    np.arange(1000.0, f_max, 25.0), [f_max]]))
-    need = np.array([receptance(alpha, 2 * np.pi * f, 0.0) - receptance(alpha, 2 * np.pi * f, element) for f in fs])
+    need = np.array([receptance(alpha, 2 * np.pi * f, 0.0) - receptance(alpha, 2 * np.pi * f, element, spread_power)
+                     for f in fs])
     n_half = int(round(f_max / df))
     grid = np.arange(n_half + 1) * df
     X = np.interp(grid, fs, need.real) + 1j * np.interp(grid, fs, need.imag)
