@@ -16,7 +16,9 @@ low-pass fitted to the lattice's missing compliance comes from
 ``scripts/moving_load_lattice.py --fit``); 'kernel' the missing compliance of the lattice under
 the moving contact (``moving_load_lattice.correction_kernel``: H_c − H_l of the uniform wire at this
 speed, element and step) as a causal convolution of the contact force, z_{n} = Σ_k g_k F_{n-k} —
-no parameter chosen; 'bspline-kernel' the same with the B-spline contact (its own lattice).
+no parameter chosen; 'bspline-kernel' the same with the B-spline contact (its own lattice);
+'kernel-ripple' the kernel plus the zero-mean part of the static correction, a b/(T l) − l/(6T),
+so that the static contact stiffness does not vary along an element.
 
     python scripts/local_deflection_diagnostic.py --variants lowpass --corner 20 30 50 100
     python scripts/local_deflection_diagnostic.py --element 0.25 --variants lowpass --c0 0.1840 --corner 57.4
@@ -43,7 +45,8 @@ def main(argv=None):
     ap.add_argument("--element", type=float, default=0.5)
     ap.add_argument("--h", type=float, default=5e-4)
     ap.add_argument("--variants", nargs="+", default=["exact", "none", "mean"],
-                    choices=["exact", "none", "mean", "bspline", "bspline-none", "lowpass", "kernel", "bspline-kernel"])
+                    choices=["exact", "none", "mean", "bspline", "bspline-none", "lowpass", "kernel", "bspline-kernel",
+                             "kernel-ripple"])
     ap.add_argument("--reference-from", metavar="RESULT.json",
                     help="a bench_speeds.py result: print each variant's errors against its converged "
                          "reference at this speed, ✗ where an issue-11 bound is exceeded")
@@ -131,7 +134,7 @@ def main(argv=None):
             return q, info, parts
         return step
 
-    def convolved_contact(taps):
+    def convolved_contact(taps, ripple=False):
         """monolithic.contact_step with the local deflection z_n = Σ_k g_k F_{n-k} under each
         pantograph (at the static equilibrium the kernel's sum, and the force history starts
         there; a pantograph off the line has no force in its history)."""
@@ -147,7 +150,11 @@ def main(argv=None):
                 return q, info, parts
             past = state["past"]
             r = past[on, :-1] @ taps[1:]
-            CatenarySystem.local_compliance = lambda self, x: float(taps[0])
+            if ripple:      # + the static correction's zero-mean part a b/(T l) − l/(6T): no stiffness ripple
+                CatenarySystem.local_compliance = lambda self, x: (float(taps[0]) + exact(self, x)
+                                                                   - mean(self, x))
+            else:
+                CatenarySystem.local_compliance = lambda self, x: float(taps[0])
             q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts, wire_offset=r)
             past[:, 1:] = past[:, :-1].copy()
             past[:, 0] = 0.0
@@ -155,7 +162,7 @@ def main(argv=None):
             return q, info, parts
         return step
 
-    if "kernel" in a.variants or "bspline-kernel" in a.variants:   # the lattice's wire must be this one: checked first
+    if any(v.endswith("kernel") or v.startswith("kernel") for v in a.variants):   # the lattice's wire: checked first
         import importlib.util
         spec = importlib.util.spec_from_file_location("moving_load_lattice", ROOT / "scripts/moving_load_lattice.py")
         lattice = importlib.util.module_from_spec(spec)
@@ -178,20 +185,20 @@ def main(argv=None):
     runs += [("lowpass", f) for f in a.corner] if "lowpass" in a.variants else []
     for v, corner in runs:
         system = base if v not in ("none", "bspline-none") else replace(base, contact_tension=0.0)
-        CatenarySystem.local_compliance = {"exact": exact, "none": exact, "mean": mean, "lowpass": exact, "kernel": exact, "bspline-kernel": exact,
+        CatenarySystem.local_compliance = {"exact": exact, "none": exact, "mean": mean, "lowpass": exact, "kernel": exact, "bspline-kernel": exact, "kernel-ripple": exact,
                                            "bspline": bspline_shortfall, "bspline-none": exact}[v]
         if v.startswith("bspline"):
             CatenarySystem.wire_interpolation = bspline
         if v == "lowpass":
             monolithic.contact_step = lowpass_contact(a.c0, corner)
-        if v in ("kernel", "bspline-kernel"):
+        if v in ("kernel", "bspline-kernel", "kernel-ripple"):
             speed = sc.run.speed
             c_wave = float(np.sqrt(T / sc.catenary.contact_wire.linear_mass))
             taps, acausal = lattice.correction_kernel(speed / c_wave, a.element, a.h,
                                                       spread_power=6 if v == "bspline-kernel" else 4)
             print(f"(kernel: {len(taps)} taps, sum {taps.sum() * T / a.element:.4f} l/T, "
                   f"rms at negative times {100 * acausal:.1f} %, dropped)", flush=True)
-            monolithic.contact_step = convolved_contact(taps)
+            monolithic.contact_step = convolved_contact(taps, ripple=v == "kernel-ripple")
         try:
             r = run_monolithic(sc, system=system, h=a.h, beta=1.0 / 12.0)
         finally:
