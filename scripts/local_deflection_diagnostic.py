@@ -162,7 +162,7 @@ def main(argv=None):
             return q, info, parts
         return step
 
-    if any(v.endswith("kernel") or v.startswith("kernel") for v in a.variants):   # the lattice's wire: checked first
+    if any("kernel" in v for v in a.variants):   # the lattice's wire must be this scenario's: checked first
         import importlib.util
         spec = importlib.util.spec_from_file_location("moving_load_lattice", ROOT / "scripts/moving_load_lattice.py")
         lattice = importlib.util.module_from_spec(spec)
@@ -181,6 +181,7 @@ def main(argv=None):
     print("| contact compliance under the load | σ [N] | max [N] | min [N] | uplift [mm] |"
           + (" error σ / max / min / uplift |" if ref else ""))
     print("|---|---|---|---|---|" + ("---|" if ref else ""))
+    kernels = {}
     runs = [(v, None) for v in a.variants if v != "lowpass"]
     runs += [("lowpass", f) for f in a.corner] if "lowpass" in a.variants else []
     for v, corner in runs:
@@ -192,10 +193,11 @@ def main(argv=None):
         if v == "lowpass":
             monolithic.contact_step = lowpass_contact(a.c0, corner)
         if v in ("kernel", "bspline-kernel", "kernel-ripple"):
-            speed = sc.run.speed
-            c_wave = float(np.sqrt(T / sc.catenary.contact_wire.linear_mass))
-            taps, acausal = lattice.correction_kernel(speed / c_wave, a.element, a.h,
-                                                      spread_power=6 if v == "bspline-kernel" else 4)
+            power = 6 if v == "bspline-kernel" else 4
+            if power not in kernels:                 # 'kernel' and 'kernel-ripple' share theirs
+                kernels[power] = lattice.correction_kernel(sc.run.speed / lattice.C_WAVE, a.element, a.h,
+                                                           spread_power=power)
+            taps, acausal = kernels[power]
             print(f"(kernel: {len(taps)} taps, sum {taps.sum() * T / a.element:.4f} l/T, "
                   f"rms at negative times {100 * acausal:.1f} %, dropped)", flush=True)
             monolithic.contact_step = convolved_contact(taps, ripple=v == "kernel-ripple")

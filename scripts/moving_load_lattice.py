@@ -29,19 +29,25 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
-T, RHO = 20000.0, 1.35              # contact wire of scenarios/en50318_300.toml
-RATIO, BAND = 0.02, (1.0, 20.0)     # its [catenary.damping] contact_ratio and band_hz
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from catenary_model.discretise import _rayleigh  # noqa: E402  (the scenario's Rayleigh fit, as the solvers make it)
+from scenarios.scenario import load_scenario, scenario_path  # noqa: E402
+
+_DESIGN = load_scenario(scenario_path("en50318_300")).catenary   # the wire modelled: its contact wire
+T, RHO = _DESIGN.contact_wire.tension, _DESIGN.contact_wire.linear_mass
+RATIO, BAND = _DESIGN.damping.contact_ratio, tuple(_DESIGN.damping.band_hz)
+MU = _DESIGN.consistent_mass_fraction
 K_FOUNDATION = 1000.0               # N/m², a regulariser: decay length sqrt(T/k_f) = 4.5 m
-MU = 0.5                            # consistent-mass fraction (catenary_model/wires.py default)
 C_WAVE = float(np.sqrt(T / RHO))
 
 
-def rayleigh(ratio=RATIO, band=BAND):
-    w1, w2 = 2 * np.pi * band[0], 2 * np.pi * band[1]
-    return 2 * ratio * w1 * w2 / (w1 + w2), 2 * ratio / (w1 + w2)
+def rayleigh():
+    """(α_M, β_K) of the contact wire."""
+    return _rayleigh(RATIO, BAND)
 
 
 def wavenumbers(q_fine=5.0, q_max=4e4, n=50_001):
@@ -183,11 +189,11 @@ def time_domain(element, alpha, h, force=100.0, length=300.0, x0=40.0, t_end=2.5
     Ks[[0, -1]] = T / element                    # free ends, far from the load and damped
     Kd = Ks + K_FOUNDATION * element
     Cd, Co = aM * Md + bK * Ks, aM * Mo + bK * Ko
-    beta, gamma = 0.25, 0.5
-    a0, a1 = 1 / (beta * h * h), gamma / (beta * h)
+    from numerics.newmark import coefficients, update
+    c = coefficients(h)                          # trapezoidal (β = 1/4, γ = 1/2)
     S = np.zeros((2, n))
-    S[0, 1:] = Ko + a0 * Mo + a1 * Co
-    S[1] = Kd + a0 * Md + a1 * Cd
+    S[0, 1:] = Ko + c.a0 * Mo + c.a1 * Co
+    S[1] = Kd + c.a0 * Md + c.a1 * Cd
 
     def band_product(d, o, x):
         y = d * x
@@ -214,12 +220,11 @@ def time_domain(element, alpha, h, force=100.0, length=300.0, x0=40.0, t_end=2.5
     for k in range(1, steps + 1):
         t = k * h
         f, j, s = load(t)
-        rhs = (f + band_product(Md, Mo, a0 * u + ud / (beta * h) + (1 / (2 * beta) - 1) * udd)
-               + band_product(Cd, Co, a1 * u + (gamma / beta - 1) * ud + h * (gamma / (2 * beta) - 1) * udd))
+        rhs = (f + band_product(Md, Mo, c.a0 * u + c.a2 * ud + c.a3 * udd)
+               + band_product(Cd, Co, c.a1 * u + c.a4 * ud + c.a5 * udd))
         un = solveh_banded(S, rhs)
-        uddn = a0 * (un - u) - ud / (beta * h) - (1 / (2 * beta) - 1) * udd
-        ud = ud + h * ((1 - gamma) * udd + gamma * uddn)
-        u, udd = un, uddn
+        ud, udd = update(c, un, u, ud, udd)
+        u = un
         if t > t_end - t_avg:
             seen.append(u[j] * (1 - s) + u[j + 1] * s)
     return float(np.mean(seen)) / force
