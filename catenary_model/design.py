@@ -91,7 +91,10 @@ class CatenaryDesign:
     element_length: float = 0.25
     gravity: float = 9.81
     messenger_ea_coupling: bool = True
-    local_deflection: bool = True      # exact string deflection under the contact point
+    # the compliance under the contact point that linear elements miss (docs/physics.md §8):
+    # True the static string deflection a b/(T l), False none, "moving-load" the causal kernel of
+    # the missing moving-load compliance (catenary_model.moving_contact; needs the run's speed and step)
+    local_deflection: bool | str = True
     # wire mass matrix: μ·consistent + (1 − μ)·lumped; 1/2 = their mean (catenary_model.wires)
     consistent_mass_fraction: float = 0.5
 

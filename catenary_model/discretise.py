@@ -42,6 +42,11 @@ class CatenarySystem:
     support_dof_m: np.ndarray   # messenger DOF, -1 where the support is rigid
     messenger_dof: np.ndarray   # per node, -1 where fixed
     contact_tension: float      # for the local deflection under a point load (0: none)
+    # local_deflection = "moving-load": per pantograph the taps g_k [m/N] of the local deflection
+    # z_n = Σ_k g_k F_{n−k} (catenary_model.moving_contact.with_contact_kernel), for steps of
+    # contact_kernel_step; None otherwise
+    contact_kernel: np.ndarray | None = None
+    contact_kernel_step: float = 0.0
 
     @property
     def n_dof(self) -> int:
@@ -90,6 +95,8 @@ def _rayleigh(ratio: float, band_hz: tuple[float, float]) -> tuple[float, float]
 
 
 def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> CatenarySystem:
+    if not (isinstance(design.local_deflection, bool) or design.local_deflection == "moving-load"):
+        raise ValueError(f"local_deflection = {design.local_deflection!r}: must be true, false or 'moving-load'")
     st = statics or form_find(design)
     mesh = st.mesh
     n = mesh.n_nodes
@@ -186,7 +193,7 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
         dropper_x=st.dropper_x.copy(), wire_x=x.copy(), wire_dof=dof_c.copy(),
         support_x=x[interior].copy(), support_dof_c=dof_c[interior].copy(),
         support_dof_m=dof_m[interior].copy(), messenger_dof=dof_m.copy(),
-        contact_tension=cw.tension if design.local_deflection else 0.0)
+        contact_tension=cw.tension if design.local_deflection is True else 0.0)
 
 
 def with_droppers(system: CatenarySystem, kappa: float | None = None, law: str | None = None) -> CatenarySystem:

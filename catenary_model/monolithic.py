@@ -110,14 +110,15 @@ class _Pantographs:
 
 def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantographs", runs, on: list[int],
                  x_on: list[float], c: NewmarkCoefficients, rhs: np.ndarray, opts: SolverOptions,
-                 wire_offset: np.ndarray | None = None):
+                 wire_offset: np.ndarray | None = None, local_compliance: np.ndarray | None = None):
     """One Newmark step of the catenary with the pantographs ``on`` the line in contact at
     ``x_on`` (the system's abscissae): each head's prediction and compliance, the contact
     spring-damper with its history term, the unilateral contact solved exactly inside every
     dropper iteration.  ``wire_offset`` (per pantograph on the line, m) is added to the wire
-    displacement the contact spring sees (a diagnostic's hook: scripts/local_deflection_diagnostic.py;
-    exact for an undamped contact, c_s = 0 — with contact damping its rate would be missing).
-    Returns (q, StepInfo, {J: ((z0, zF), F_J)})."""
+    displacement the contact spring sees and ``local_compliance`` (per pantograph on the line, m/N)
+    replaces the system's static local compliance: the moving-load kernel's history part and its
+    first tap (``_LocalDeflection``), taken like the static local deflection — its rate enters the
+    contact damping only through the step's own compliance.  Returns (q, StepInfo, {J: ((z0, zF), F_J)})."""
     Nmat = np.column_stack([system.wire_vector(x) for x in x_on])
     preds = {J: pan.prediction(J, c) for J in on}
     ks = np.array([runs[J].design.contact_stiffness for J in on])
@@ -126,7 +127,8 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
     Fs = np.array([runs[J].design.static_force for J in on])
     p = np.array([preds[J][0][0] for J in on])
     wp = np.array([-preds[J][1][0] for J in on])       # head compliance (> 0)
-    cb = np.array([system.local_compliance(x) for x in x_on])
+    cb = (np.array([system.local_compliance(x) for x in x_on]) if local_compliance is None
+          else np.asarray(local_compliance, float))
     # history part of the relative velocity for contact damping
     w_n = Nmat.T @ cat.q; wv_n = Nmat.T @ cat.v; wa_n = Nmat.T @ cat.a
     zh_n = np.array([pan.z[J][0] for J in on]); vh_n = np.array([pan.v[J][0] for J in on])
@@ -144,6 +146,44 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
 
     q, info = solve_step(cat.factors(c), opts, rhs, Nmat, interface)
     return q, info, {J: (preds[J], info.forces[i]) for i, J in enumerate(on)}
+
+
+class _LocalDeflection:
+    """The moving-load local deflection under each pantograph (``system.contact_kernel``):
+    z_J,n = Σ_k g_J,k F_J,n−k.  ``past[J, m]`` is F_J at the step m before the last one (0 where
+    the pantograph was off the line); the C kernel keeps the same history (fmu_src/catenary/
+    contact_kernel.c); the two agree to round-off (the order of the sums differs)."""
+
+    def __init__(self, system: CatenarySystem, P: int, h: float):
+        g = system.contact_kernel
+        if g is None:
+            raise ValueError("local_deflection = 'moving-load' but the system has no kernel: make it with "
+                             "catenary_model.moving_contact.with_contact_kernel(system, speeds, h)")
+        if g.shape[0] != P:
+            raise ValueError(f"the system's moving-load kernel is for {g.shape[0]} pantographs, the run has {P}")
+        if system.contact_kernel_step != h:
+            raise ValueError(f"the system's moving-load kernel is sampled at h = {system.contact_kernel_step!r} s; "
+                             f"the run steps with h = {h!r} s (make the kernel for this step)")
+        self.g = np.asarray(g, float)
+        self.past = np.zeros_like(self.g)
+
+    def coming(self, on):
+        """(the first taps, the history part) for the coming step of the pantographs ``on``."""
+        return self.g[on, 0], np.einsum("jk,jk->j", self.g[on, 1:], self.past[on, :-1])
+
+    def after(self, J, force):
+        """The local deflection of pantograph J after the step just recorded with ``force``."""
+        return float(self.g[J, 0] * force + self.g[J, 1:] @ self.past[J, 1:])
+
+    def fill(self, on, forces):
+        """The static state: the same force for ever before."""
+        self.past[:] = 0.0
+        self.past[on, :] = np.asarray(forces, float)[:, None]
+
+    def push(self, on, forces):
+        self.past[:, 1:] = self.past[:, :-1].copy()
+        self.past[:, 0] = 0.0
+        self.past[on, 0] = np.asarray(forces, float)
 
 
 def simulate(system: CatenarySystem, pantographs, options: SolverOptions = SolverOptions(),
@@ -169,7 +209,9 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
     iters = np.zeros(nt, int)
     slack_n = np.zeros(nt, int)
 
-    def coupled(c: NewmarkCoefficients, t: float, rhs: np.ndarray, opts: SolverOptions):
+    local = _LocalDeflection(system, P, h) if system.design.local_deflection == "moving-load" else None
+
+    def coupled(c: NewmarkCoefficients, t: float, rhs: np.ndarray, opts: SolverOptions, static: bool = False):
         xs = np.array([m.position(t) for m in motions])
         pan.speeds = [m.speed_at(t) for m in motions]
         on = [int(j) for j in np.flatnonzero(on_line(xs, x_lo, x_hi))]
@@ -179,7 +221,11 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         if not on:
             q, info = solve_step(cat.factors(c), opts, rhs)
             return q, info, xs, on, {}
-        q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] for J in on], c, rhs, opts)
+        extra = {}
+        if local is not None:            # the static state: the kernel's sum, no history part
+            cb, r = (local.g[on].sum(axis=1), np.zeros(len(on))) if static else local.coming(on)
+            extra = {"wire_offset": r, "local_compliance": cb}
+        q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] for J in on], c, rhs, opts, **extra)
         return q, info, xs, on, parts
 
     def record(n, xs, on, forces):
@@ -187,16 +233,19 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         for i, J in enumerate(on):
             out_F[J, n] = forces[i]
             out_zh[J, n] = pan.z[J][0]
-            out_zw[J, n] = float(system.wire_vector(xs[J]) @ cat.q) + system.local_compliance(xs[J]) * forces[i]
+            out_zw[J, n] = float(system.wire_vector(xs[J]) @ cat.q) + (
+                local.after(J, forces[i]) if local is not None else system.local_compliance(xs[J]) * forces[i])
         uplift[:, n] = cat.support_uplift()
         slack_n[n] = int(cat.slack.sum())
 
     wall0 = time.perf_counter()
     # static equilibrium at t = 0 with the pantographs on the section pressing
     sc = static_coefficients()
-    q, info, xs, on, parts = coupled(sc, 0.0, np.zeros(system.n_dof), replace(options, algorithm="MK"))
+    q, info, xs, on, parts = coupled(sc, 0.0, np.zeros(system.n_dof), replace(options, algorithm="MK"), static=True)
     cat.q = q; cat.slack = info.slack
     pan.advance(sc, on, parts, static=True)
+    if local is not None:
+        local.fill(on, info.forces)
     record(0, xs, on, info.forces)
 
     c = coefficients(h, options.beta, options.gamma)
@@ -209,6 +258,8 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         cat.advance(c, q)
         cat.slack = info.slack
         pan.advance(c, on, parts)
+        if local is not None:
+            local.push(on, info.forces)
         iters[n] = info.iterations
         record(n, xs, on, info.forces)
         if progress is not None and n % 100 == 0:

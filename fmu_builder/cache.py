@@ -99,17 +99,26 @@ def _indexed_fmus(root: Path, index: Path, build) -> tuple[Path, Path, dict]:
 
 
 def cached_fmus_for_design(design, options: "SolverOptions", fmi_version: int = 2,
-                           cache_root=None) -> tuple[Path, Path, dict]:
+                           cache_root=None, kernel_speeds=None) -> tuple[Path, Path, dict]:
     """The FMUs of a catenary design, and what a master needs to know of its system (the
     contact wire's extent, the supports), without form-finding or discretising it when they
     are cached: a small index keyed by the design, the solver options and the sources points
-    at the build.  On a miss the design is discretised and built as ``cached_fmus`` does."""
+    at the build.  On a miss the design is discretised and built as ``cached_fmus`` does.
+    ``kernel_speeds``: the pantographs' speeds [m/s] for a design with the moving-load local
+    deflection (its kernel is made for them and options.h; part of the key)."""
     root = cache_folder(cache_root)
-    key = hashlib.sha256(f"{_source_digest()}\0{design!r}\0{options!r}\0fmi{fmi_version}".encode()).hexdigest()[:24]
+    extra = ""
+    if kernel_speeds is not None:
+        from catenary_model.moving_contact import KERNEL_FORMAT
+        extra = f"\0kernel{KERNEL_FORMAT}{[float(v) for v in kernel_speeds]!r}"
+    key = hashlib.sha256(f"{_source_digest()}\0{design!r}\0{options!r}\0fmi{fmi_version}{extra}".encode()).hexdigest()[:24]
 
     def build() -> dict:
         from catenary_model.discretise import discretise
+        from catenary_model.moving_contact import with_contact_kernel
         system = discretise(design)
+        if kernel_speeds is not None:
+            system = with_contact_kernel(system, kernel_speeds, options.h, root)
         cat, _ = cached_fmus(system, options, fmi_version, root)
         return {"folder": cat.parent.name, "section": [float(system.wire_x[0]), float(system.wire_x[-1])],
                 "support_x": [float(x) for x in system.support_x]}

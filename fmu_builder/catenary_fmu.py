@@ -40,6 +40,8 @@ def _resource_info(resources: Mapping[str, bytes]) -> dict:
             x = float(line.split()[1])
             first_x = x if first_x is None else first_x
             info["x_last"] = x
+        elif line.startswith("contact_kernel "):
+            info["kernel_loads"] = int(line.split()[1])
         elif line.startswith("defaults "):
             t = line.split()
             info.update(kappa=float(t[1]), law=t[2], algorithm=t[3], h=float(t[4]), beta=float(t[5]),
@@ -65,9 +67,12 @@ def _windows_info(text: bytes, info: dict) -> dict:
 
 def variables(resources: Mapping[str, bytes]) -> list[Variable]:
     r = _resource_info(resources)
+    kernel = r.get("kernel_loads")          # a moving-load kernel: made for this many pantographs and h
     out = [
         Variable("n_pantographs", "Integer", "parameter", "fixed",
-                 f"Number of pantographs coupled (1..{MAX_PANTOGRAPHS})", start=1, min=1, max=MAX_PANTOGRAPHS),
+                 f"Number of pantographs coupled (1..{MAX_PANTOGRAPHS})" + (
+                     f"; the moving-load local deflection of this FMU is made for {kernel}" if kernel else ""),
+                 start=kernel or 1, min=1, max=MAX_PANTOGRAPHS),
         Variable("kappa", "Real", "parameter", "fixed",
                  "Residual compressive stiffness of a slack dropper as a fraction of its tensile stiffness",
                  start=r["kappa"], min=0.0, max=1.0),
@@ -80,7 +85,10 @@ def variables(resources: Mapping[str, bytes]) -> list[Variable]:
                  start=ALGORITHMS.index(r["algorithm"]), min=0, max=1),
         Variable("internal_step", "Real", "parameter", "fixed",
                  "Newmark step h; communication steps are cut into steps of h (a shorter last one "
-                 "if the step is not a multiple)", start=r["h"], unit="s", min=1e-7),
+                 "if the step is not a multiple)" + (
+                     "; the moving-load local deflection of this FMU is sampled at the start value, which "
+                     "h and every communication step must then equal or be a multiple of" if kernel else ""),
+                 start=r["h"], unit="s", min=1e-7),
         Variable("beta", "Real", "parameter", "fixed", "Newmark beta, in (0, 0.5]", start=r["beta"]),
         Variable("gamma", "Real", "parameter", "fixed", "Newmark gamma, in [0, 1]", start=r["gamma"]),
         Variable("tolerance", "Real", "parameter", "fixed",

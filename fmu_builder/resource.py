@@ -80,6 +80,12 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
     for x, d in zip(system.wire_x, system.wire_dof):
         rec("wire_node", x, int(d))
     rec("contact_tension", system.contact_tension)
+    g = getattr(system, "contact_kernel", None)
+    if g is not None:                  # the moving-load local deflection (catenary_model.moving_contact)
+        g = np.atleast_2d(np.asarray(g, float))
+        rec("contact_kernel", int(g.shape[0]), int(g.shape[1]), system.contact_kernel_step)
+        for row in g:
+            rec("kernel_taps", *row)
     rec("n_supports", len(system.support_x))
     for x, dc, dm in zip(system.support_x, system.support_dof_c, system.support_dof_m):
         rec("support", x, int(dc), int(dm))

@@ -34,95 +34,41 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from catenary_model.discretise import _rayleigh  # noqa: E402  (the scenario's Rayleigh fit, as the solvers make it)
+from catenary_model import moving_contact as mc  # noqa: E402  (the analysis; this script is its front)
 from scenarios.scenario import load_scenario, scenario_path  # noqa: E402
 
 _DESIGN = load_scenario(scenario_path("en50318_300")).catenary   # the wire modelled: its contact wire
-T, RHO = _DESIGN.contact_wire.tension, _DESIGN.contact_wire.linear_mass
+WIRE = mc.UniformWire.of_design(_DESIGN)
+T, RHO = WIRE.tension, WIRE.linear_mass
 RATIO, BAND = _DESIGN.damping.contact_ratio, tuple(_DESIGN.damping.band_hz)
-MU = _DESIGN.consistent_mass_fraction
-K_FOUNDATION = 1000.0               # N/m², a regulariser: decay length sqrt(T/k_f) = 4.5 m
-C_WAVE = float(np.sqrt(T / RHO))
+MU = WIRE.mass_fraction
+K_FOUNDATION = WIRE.foundation
+C_WAVE = WIRE.wave_speed
 
 
 def rayleigh():
     """(α_M, β_K) of the contact wire."""
-    return _rayleigh(RATIO, BAND)
-
-
-def wavenumbers(q_fine=5.0, q_max=4e4, n=50_001):
-    """A grid fine near q = 0 (the radiating poles of the continuum at Ω > 0) and geometric beyond
-    (10× the points changes the missing compliance by < 4e-9 l/T at 0–200 Hz, 0.5 and 0.35 m)."""
-    qa = np.linspace(0.0, q_fine, n)
-    qb = np.geomspace(q_fine, q_max, n)[1:]
-    qp = np.concatenate([qa, qb])
-    return np.concatenate([-qp[::-1], qp[1:]]), q_max
-
-
-Q, Q_MAX = wavenumbers()
-
-
-_LATTICE = {}     # (element, spread_power, grid) → the Ω-independent parts of the integrand
-
-
-def _lattice_terms(element, spread_power):
-    """The wavenumber grid cut at 80π/l (beyond it the hat's sinc⁴ has fallen below 1e-9 of its
-    peak) and the parts of the lattice integrand that do not depend on the frequency."""
-    key = (element, spread_power, id(Q))
-    if key not in _LATTICE:
-        q = Q[np.abs(Q) <= 80 * np.pi / element]
-        th = q * element
-        m = (1.0 - MU) + MU * (2.0 + np.cos(th)) / 3.0
-        K = (2.0 * T / element) * (1.0 - np.cos(th))
-        N2 = element ** 2 * np.sinc(th / (2 * np.pi)) ** spread_power
-        _LATTICE.clear()
-        _LATTICE[key] = (q, RHO * element * m, K + K_FOUNDATION * element, K, N2)
-    return _LATTICE[key]
+    return WIRE.alpha_m, WIRE.beta_k
 
 
 def receptance(alpha: float, omega: float, element: float, spread_power: int = 4) -> complex:
-    """Mean receptance [m/N] under the moving load: the continuum (element = 0) or the lattice;
-    ``spread_power`` 4 is the hat (N̂² ∝ sinc⁴), 6 the quadratic B-spline (sinc⁶)."""
+    """Mean receptance [m/N] under the load moving at α c: the continuum (element = 0) or the lattice."""
     if element == 0.0:
-        return continuum_receptance(alpha, omega)
-    aM, bK = rayleigh()
-    q, mass, stiff, K, N2 = _lattice_terms(element, spread_power)
-    w = omega - alpha * C_WAVE * q
-    D = -mass * w ** 2 + stiff + 1j * w * (aM * mass + bK * K)
-    return complex(np.trapezoid(N2 / D, q) / (2 * np.pi * element))
-
-
-def continuum_coefficients(alpha, omega):
-    """D_c(q) as a polynomial in q (highest power first): with w = Ω − v q,
-    −ρ w² + T q² + k_f + i w (α_M ρ + β_K T q²) is cubic in q (quadratic at rest)."""
-    aM, bK = rayleigh()
-    v = alpha * C_WAVE
-    c = [-1j * v * bK * T, -RHO * v * v + T + 1j * omega * bK * T, 2 * RHO * omega * v - 1j * v * aM * RHO,
-         -RHO * omega * omega + K_FOUNDATION + 1j * omega * aM * RHO]
-    return c[1:] if v == 0.0 else c
+        return mc.continuum_receptance(WIRE, alpha * C_WAVE, omega)
+    return mc.lattice_receptance(WIRE, alpha * C_WAVE, omega, element, spread_power)
 
 
 def continuum_receptance(alpha, omega) -> complex:
-    """H_c in closed form: (1/2π) ∫ dq / D_c(q) by residues, the roots of D_c above the real axis
-    (D_c decays at least as q², so the arc vanishes): i Σ 1 / D_c'(r)."""
-    c = continuum_coefficients(alpha, omega)
-    d = np.polyder(np.poly1d(c))
-    return complex(1j * sum(1.0 / d(r) for r in np.roots(c) if r.imag > 0))
+    return mc.continuum_receptance(WIRE, alpha * C_WAVE, omega)
 
 
 def continuum_quadrature(alpha, omega) -> complex:
-    """The same integral on the wavenumber grid — the check of the closed form.  Moving, D_c grows
-    as q³ beyond q ≈ (1 − α²)/(β_K v) and the part beyond the grid is negligible; at rest it grows
-    as c₂ q², and the part beyond is 2/(c₂ Q_max)."""
-    c = continuum_coefficients(alpha, omega)
-    D = np.polyval(c, Q)
-    tail = 2.0 / (c[0] * Q_MAX) if len(c) == 3 else 0.0
-    return complex((np.trapezoid(1.0 / D, Q) + tail) / (2 * np.pi))
+    return mc.continuum_quadrature(WIRE, alpha * C_WAVE, omega)
 
 
 def missing_compliance(alpha, omega, element, spread_power=4):
     """H_c − H_l in units of l/T."""
-    return (receptance(alpha, omega, 0.0) - receptance(alpha, omega, element, spread_power)) / (element / T)
+    return mc.missing_compliance(WIRE, alpha * C_WAVE, omega, element, spread_power) / (element / T)
 
 
 def low_pass_fit(alpha, element, f_max=100.0, df=5.0):
@@ -139,39 +85,8 @@ def low_pass_fit(alpha, element, f_max=100.0, df=5.0):
 
 
 def correction_kernel(alpha, element, h, f_max=8000.0, df=0.5, spread_power=4):
-    """The missing compliance as a causal FIR at step h: taps g_k [m/N] with z_n = Σ_k g_k F_{n-k}.
-
-    The impulse response n(τ) of H_c − H_l comes from an inverse real FFT of the missing
-    compliance up to f_max (every 0.5 Hz below 100 Hz, 5 Hz to 1 kHz, 25 Hz beyond, interpolated
-    onto the df grid; the FFT's period is 1/df = 2 s, the kernel is its first half, 1 s).  With the contact force linear between
-    steps (as Newmark takes it) z(t_n) = Σ_k F_{n-k} ∫ n(τ) Λ(τ/h − k) dτ, Λ the hat of width 2h,
-    so each tap is the hat-weighted integral of n over [(k-1)h, (k+1)h] (n = 0 before τ = 0).
-    ``spread_power`` as in ``receptance`` (6: the quadratic B-spline contact).
-    Returns (taps, the rms fraction of the computed n at negative times — a causal difference of
-    two causal responses has none: what is there is the ringing of the spectrum's cut at f_max,
-    within 1/f_max of τ = 0)."""
-    fs = np.unique(np.concatenate([np.arange(0.0, 100.0, 0.5), np.arange(100.0, 1000.0, 5.0),
-                                   np.arange(1000.0, f_max, 25.0), [f_max]]))
-    need = np.array([receptance(alpha, 2 * np.pi * f, 0.0) - receptance(alpha, 2 * np.pi * f, element, spread_power)
-                     for f in fs])
-    n_half = int(round(f_max / df))
-    grid = np.arange(n_half + 1) * df
-    X = np.interp(grid, fs, need.real) + 1j * np.interp(grid, fs, need.imag)
-    X[-1] = X[-1].real                       # the Nyquist bin of a real sequence
-    fine = np.fft.irfft(X, n=2 * n_half)     # fine[i] ≈ dt n(i dt), dt = 1/(2 f_max)
-    negative = float(np.sqrt((fine[n_half:] ** 2).sum() / (fine ** 2).sum()))
-    dt = 0.5 / f_max
-    tau = np.arange(n_half) * dt             # τ ≥ 0 only
-    n_taps = int(np.floor(tau[-1] / h))
-    u = tau / h
-    taps = np.zeros(n_taps)
-    k = np.floor(u).astype(int)              # τ in [k h, (k+1) h): weight 1 − frac to tap k, frac to k + 1
-    frac = u - k
-    ok = k < n_taps
-    np.add.at(taps, k[ok], fine[:n_half][ok] * (1.0 - frac[ok]))
-    ok1 = (k + 1) < n_taps
-    np.add.at(taps, k[ok1] + 1, fine[:n_half][ok1] * frac[ok1])
-    return taps, negative
+    """catenary_model.moving_contact.contact_kernel at v = α c: (taps [m/N], acausal rms fraction)."""
+    return mc.contact_kernel(WIRE, alpha * C_WAVE, element, h, f_max, df, spread_power)
 
 
 def time_domain(element, alpha, h, force=100.0, length=300.0, x0=40.0, t_end=2.5, t_avg=1.0):

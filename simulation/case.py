@@ -95,6 +95,24 @@ def pantograph_runs(sc: Scenario) -> "list[PantographRun]":
             for p in sc.pantographs]
 
 
+def kernel_speeds(sc: Scenario) -> list[float] | None:
+    """The speed [m/s] of each pantograph, for a design whose local deflection is the moving-load
+    kernel (the gate, schema.check_combinations, has refused a speed profile); None otherwise."""
+    if sc.catenary.local_deflection != "moving-load":
+        return None
+    return [sc.run.speed] * len(sc.pantographs)
+
+
+def with_kernel(sc: Scenario, system, options) -> "object":
+    """The discretised system with the moving-load kernel the scenario's design asks for (at the
+    pantographs' speed and the options' step); other systems as they are."""
+    speeds = kernel_speeds(sc)
+    if speeds is None or system.contact_kernel is not None:
+        return system
+    from catenary_model.moving_contact import with_contact_kernel
+    return with_contact_kernel(system, speeds, options.h)
+
+
 def end_time(sc: Scenario) -> float:
     """The run's end: the last pantograph leaves the line, plus the scenario's extra time."""
     return _end_time(motions(sc), line_length(sc), sc.run.extra_time)

@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING
 from numerics.defaults import MODES
 from numerics.run_result import RunResult
 
-from .case import Scenario, end_time, is_line, line_design, line_window, pantograph_runs, solver_options
+from .case import (Scenario, end_time, is_line, kernel_speeds, line_design, line_window, pantograph_runs,
+                   solver_options, with_kernel)
 from .parameters import catenary_parameters, pantograph_parameters
 from .schema import check_scenario
 
@@ -32,9 +33,9 @@ def run_monolithic(sc: Scenario, progress=None, system: "CatenarySystem | None" 
         return run_line_monolithic(sc, progress, **solver_overrides)
     from catenary_model.discretise import discretise
     from catenary_model.monolithic import simulate
-    system = system or discretise(sc.catenary)
-    return simulate(system, pantograph_runs(sc), solver_options(sc, **solver_overrides),
-                    t_end=end_time(sc), progress=progress)
+    options = solver_options(sc, **solver_overrides)
+    system = with_kernel(sc, system or discretise(sc.catenary), options)
+    return simulate(system, pantograph_runs(sc), options, t_end=end_time(sc), progress=progress)
 
 
 def run_line_monolithic(sc: Scenario, progress=None, **solver_overrides) -> RunResult:
@@ -56,12 +57,14 @@ def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None
     H = communication_step or sc.cosim.communication_step
     _checked_step(sc, system)
     if system is None and fmus is None:     # warm cache: no form-finding, no discretisation
-        cat_fmu, pan_fmu, meta = cached_fmus_for_design(sc.catenary, solver_options(sc), fmi_version)
+        cat_fmu, pan_fmu, meta = cached_fmus_for_design(sc.catenary, solver_options(sc), fmi_version,
+                                                        kernel_speeds=kernel_speeds(sc))
         section, support_x = tuple(meta["section"]), meta["support_x"]
     else:
         if system is None:
             from catenary_model.discretise import discretise
             system = discretise(sc.catenary)
+        system = with_kernel(sc, system, solver_options(sc))
         cat_fmu, pan_fmu = fmus or cached_fmus(system, solver_options(sc), fmi_version)
         section, support_x = (float(system.wire_x[0]), float(system.wire_x[-1])), system.support_x
     pans = [PantographSpec(p.design.name, p.start_position, sc.run.speed, pantograph_parameters(sc, p),

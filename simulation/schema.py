@@ -28,7 +28,8 @@ class ScenarioError(ValueError):
             super().__init__(f"{path}: field '{field_name}' = {value!r} is not allowed: {allowed}")
 
 
-# (name, kind, allowed, default); kind: "float", "int", "bool", "str", "floats", "floatss"
+# (name, kind, allowed, default); kind: "float", "int", "bool", "str", "bool|str" (true, false or
+# one of the words), "floats", "floatss"
 # allowed: (lo, hi, lo_open, hi_open) for numbers, a tuple of words for str; MISSING = required
 MISSING = object()
 POS = (0.0, math.inf, True, True)
@@ -47,7 +48,7 @@ SCHEMA: dict[str, list[tuple]] = {
         ("element_length", "float", (0.01, 10.0, False, False), 0.25),
         ("gravity", "float", POS, 9.81),
         ("messenger_ea_coupling", "bool", None, True),
-        ("local_deflection", "bool", None, True),
+        ("local_deflection", "bool|str", ("moving-load",), True),
         ("consistent_mass_fraction", "float", UNIT, 0.5),
     ],
     "catenary.messenger": [("linear_mass", "float", POS, MISSING), ("tension", "float", POS, MISSING),
@@ -122,6 +123,10 @@ def _check(path, name, kind, allowed, value):
     if kind == "bool":
         if not isinstance(value, bool):
             raise ScenarioError(path, name, value, "true or false")
+        return value
+    if kind == "bool|str":
+        if not (isinstance(value, bool) or value in allowed):
+            raise ScenarioError(path, name, value, "true, false or " + " or ".join(repr(w) for w in allowed))
         return value
     if kind == "str":
         if not isinstance(value, str) or (allowed and value not in allowed):
@@ -410,7 +415,21 @@ def check_combinations(sc: Scenario, path) -> None:
     """The values that are each allowed but must also fit together: pantograph positions on
     the line, the evaluation window inside the part of the line every pantograph runs over
     and holding a support."""
-    from .case import line_length, line_support_positions
+    from .case import is_line, line_length, line_support_positions
+    if sc.catenary.local_deflection == "moving-load":
+        # the kernel is made for one speed and sampled at the Newmark step (catenary_model.moving_contact)
+        where = "catenary.local_deflection"
+        if sc.run.speed_profile is not None:
+            raise ScenarioError(path, where, "moving-load", "true or false with [run] speed_profile_kmh: the "
+                                "moving-load kernel is made for one constant speed")
+        if is_line(sc):
+            raise ScenarioError(path, where, "moving-load", "true or false on a [line] or with a [moving_window]: "
+                                "the moving-load kernel is available on a single section")
+        ratio = sc.cosim.communication_step / sc.run.time_step
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ScenarioError(path, "cosim.communication_step", sc.cosim.communication_step,
+                                f"a whole multiple of run.time_step = {sc.run.time_step:g} s with local_deflection = "
+                                f"'moving-load' (its kernel is sampled at the time step)")
     L = line_length(sc)
     for i, p in enumerate(sc.pantographs):
         if not p.start_position < L:

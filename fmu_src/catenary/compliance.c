@@ -371,7 +371,7 @@ static int load_responses(cat_integrator *I, lookahead *L, const double *x)
                                                     + t * (d1 >= 0 ? y[I->pos[d1]] : 0.0);
             }
         }
-        L->loc[J] = 0.0;
+        L->loc[J] = cat_kernel_first(I, J);     /* the moving-load kernel's g_J0, or the static one: */
         if (S->contact_tension > 0.0) {
             const double a = x[J] - S->wire_x[e], bb = S->wire_x[e + 1] - x[J];
             L->loc[J] = a * bb / (S->contact_tension * (a + bb));
@@ -458,7 +458,7 @@ static int trial_outputs(cat_integrator *I, lookahead *L)
         if (I->n_multi && any_tau_m(I, L)) zz -= multi_form(I, L->yN + (size_t)K * L->n_terms, L->tau_m);
         for (a = 0; a < r; a++) zz += L->phi[L->phi_set[a]] * resp_elong(I, L, K, L->phi_set[a]);
         L->v[K] = a1 * zz - ww;
-        L->z[K] = zz + L->loc[K] * L->F[K];
+        L->z[K] = zz + L->loc[K] * L->F[K] + cat_kernel_coming(I, K);
     }
     /* compliance: linear part, then the slack set's dropper correction */
     for (K = 0; K < P; K++)
@@ -646,7 +646,7 @@ int cat_step_lookahead(cat_integrator *I, double dt, const double *F, const doub
                 for (a = 0; a < L->n_phi; a++) L->phi[L->phi_set[a]] = 0.0;
                 L->n_phi = 0;
                 if (L->ns) memcpy(I->slack_cur, L->set, (size_t)L->ns * sizeof *L->set);
-                cat_commit_regular(I, L->ns);
+                cat_commit_regular(I, L->ns, L->F);
                 I->last_iterations = L->it;
                 I->total_iterations += L->it;
                 I->total_substeps += 1;

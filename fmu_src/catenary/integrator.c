@@ -96,6 +96,7 @@ void cat_integrator_free(cat_integrator *I)
     cat_mem_free(a, I->scratch_natural);
     cat_mem_free(a, I->slack); cat_mem_free(a, I->saved.slack); cat_mem_free(a, I->slack_cur); cat_mem_free(a, I->slack_new);
     cat_mem_free(a, I->load_pos); cat_mem_free(a, I->load_weight); cat_mem_free(a, I->patches);
+    cat_kernel_free(I);
     for (i = 0; i < CAT_FACTOR_SLOTS; i++) {
         cat_mem_free(a, I->cache.slot[i].slack);
         cat_vec_free(I, I->cache.slot[i].ea_y);
@@ -206,6 +207,10 @@ int cat_integrator_new_with(const cat_system *S, const cat_params *p, const cat_
     I->cache.slot[0].lru_stamp = ~0ull;
     if (cat_sweep_records(I)) goto nomem;
     if (cat_ds_setup(I)) goto nomem;
+    if ((rc = cat_kernel_setup(I, err, errlen)) != CAT_OK) {
+        cat_integrator_free(I);
+        return rc;
+    }
     cat_reset(I, 0.0);
     *out = I;
     return CAT_OK;
@@ -228,6 +233,7 @@ void cat_reset(cat_integrator *I, double t0)
     I->n_slack = 0;
     I->last_iterations = 0;
     I->total_iterations = I->total_substeps = 0;
+    cat_kernel_reset(I);
     I->err[0] = '\0';
 }
 

@@ -48,6 +48,9 @@ struct cat_system {
     double *wire_x;              /* strictly ascending */
     int *wire_dof;               /* -1: fixed */
     double contact_tension;      /* for the local deflection F a b/(T l) under a load; 0 = off */
+    int kernel_loads, kernel_taps;   /* the moving-load local deflection z_J = sum_k g_Jk F_J,n-k */
+    double kernel_h;             /* (contact_kernel.c): taps per load, sampled at steps of kernel_h; */
+    double *kernel_g;            /* kernel_loads rows of kernel_taps; NULL / 0 = none */
     int n_supports;
     double *support_x;
     int *support_dof_c, *support_dof_m;   /* -1: fixed */
@@ -213,6 +216,8 @@ typedef struct {
     double *q, *u_prev, *w_prev, *u_cur, *w_cur;
     int q_static, *slack;
     newmark_coef q_coef;
+    double *khist;                 /* the moving-load kernel's force history (contact_kernel.c) */
+    int khead;
 } saved_state;
 
 struct cat_integrator {
@@ -255,6 +260,9 @@ struct cat_integrator {
     int last_iterations;
     long long total_iterations, total_substeps, n_factorisations, n_fallbacks;
     saved_state saved;
+    double *khist;                 /* contact_kernel.c: per load the forces of the last kernel_taps
+                                    * steps (a ring from khead); NULL without a kernel */
+    int khead;
 
     /* workspaces */
     double *rhs;                   /* explicit right-hand side (factorising path) */
@@ -318,7 +326,7 @@ double cat_ds_coupling(const cat_integrator *I, int j, int k);
  * q_next, u_next, w_next with slack set slack_cur[0 .. ns) */
 int cat_set_loads(cat_integrator *I, const double *F, const double *x);
 void cat_loads_into_sweep(cat_integrator *I, const double *F);
-void cat_commit_regular(cat_integrator *I, int ns);
+void cat_commit_regular(cat_integrator *I, int ns, const double *F);
 
 /* compliance.c: while a look-ahead iterates, the dropper-space iterations hand their final
  * correction (f on sup) to it instead of applying it (returns 1 if it took it) */
@@ -331,6 +339,17 @@ double cat_lookahead_tau(const cat_integrator *I);
  * NULL when there is none pending */
 const double *cat_lookahead_tau_multi(const cat_integrator *I);
 void cat_lookahead_free(cat_integrator *I);
+
+/* contact_kernel.c: the moving-load local deflection (no-ops without a kernel) */
+int cat_kernel_setup(cat_integrator *I, char *err, size_t errlen);
+void cat_kernel_free(cat_integrator *I);
+void cat_kernel_reset(cat_integrator *I);
+void cat_kernel_fill(cat_integrator *I, const double *F);     /* the static state */
+void cat_kernel_push(cat_integrator *I, const double *F);     /* after a committed sub-step */
+double cat_kernel_first(const cat_integrator *I, int J);      /* g_J0 */
+double cat_kernel_coming(const cat_integrator *I, int J);     /* the history part of the coming step */
+double cat_kernel_after(const cat_integrator *I, int J, double F);   /* the local deflection after the last step */
+void cat_kernel_keep(cat_integrator *I, int save);            /* 1: history -> saved, 0: back */
 
 /* history vectors: n doubles after I->pad zeros */
 double *cat_vec_new(const cat_integrator *I);

@@ -102,7 +102,8 @@ int cat_static(cat_integrator *integ, const double *F, const double *x);
 
 /* Advance by dt with the loads held constant: floor(dt/h + 1e-9) sub-steps of h, plus one
  * shorter sub-step of the rest if rest > 1e-9 h (that one needs its own factorisations,
- * cached by their Newmark coefficients).  On failure the state is exactly as before the
+ * cached by their Newmark coefficients; refused with CAT_ERR_ARG when the resource has a
+ * moving-load kernel, which is sampled at h).  On failure the state is exactly as before the
  * call (retry / roll back is safe). */
 int cat_step(cat_integrator *integ, double dt, const double *F, const double *x);
 
@@ -112,6 +113,10 @@ int cat_step(cat_integrator *integ, double dt, const double *F, const double *x)
  * T = contact_tension; pass F = 0 where no load acts).  x outside [x_first, x_last] or
  * NaN: CAT_ERR_ARG. */
 int cat_wire_displacement(cat_integrator *integ, double x, double F, double *z, double *v);
+/* The same under load J (0 <= J < n_loads) with force F in the last step, plus, if the resource
+ * has a moving-load kernel (`contact_kernel`), its local deflection g_J0 F + sum_{k>=1} g_Jk F_J,n-k
+ * over the load's force history (contact_kernel.c).  Without a kernel: cat_wire_displacement. */
+int cat_load_displacement(cat_integrator *integ, int J, double x, double F, double *z, double *v);
 
 int cat_n_supports(const cat_integrator *integ);
 /* out[i] = displacement of the contact-wire DOF at interior support i (0 if fixed). */

@@ -22,6 +22,7 @@
  *   Included: n_dof, bandwidth, every matrix value of M, C, K, ea_coefficient, every
  *   ea_vector value, n_droppers, the 5 numbers of each dropper line (dofs as integers),
  *   n_wire_nodes, both numbers of each wire_node line (dof -1 counts 1), contact_tension,
+ *   if present the 3 numbers of the contact_kernel line and every kernel_taps value,
  *   n_supports, the 3
  *   numbers of each support line, and the 6 numbers of the defaults line (kappa, h, beta,
  *   gamma, tol, max_iter).  Excluded: the version, all words (keywords, the matrix names,
@@ -182,6 +183,21 @@ static int expect_line(parser *P, const char *word)
     return CAT_OK;
 }
 
+/* Whether the next line holding a token starts with word (nothing is consumed). */
+static int peek_line(parser *P, const char *word)
+{
+    parser save = *P;
+    const char *t;
+    size_t n;
+    int yes = 0;
+    if (next_line(P)) {
+        n = next_token(P, &t);
+        yes = token_eq(t, n, word);
+    }
+    *P = save;
+    return yes;
+}
+
 static int expect_eol(parser *P, const char *what)
 {
     const char *t;
@@ -304,6 +320,7 @@ void cat_system_free(cat_system *s)
     cat_mem_free(&a, s->wire_x); cat_mem_free(&a, s->wire_dof);
     cat_mem_free(&a, s->support_x); cat_mem_free(&a, s->support_dof_c); cat_mem_free(&a, s->support_dof_m);
     cat_mem_free(&a, s->ea_multi_c); cat_mem_free(&a, s->ea_multi_g);
+    cat_mem_free(&a, s->kernel_g);
     cat_mem_free(&a, s);
 }
 
@@ -498,6 +515,29 @@ int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat
     TRY(read_real(&P, "contact_tension", &s->contact_tension, 0));
     if (s->contact_tension < 0.0) TRY(fail(&P, "contact_tension must be >= 0 (0 disables the local deflection)"));
     TRY(expect_eol(&P, "contact_tension"));
+
+    /* optional: the moving-load local deflection, `contact_kernel loads taps h` and one
+     * `kernel_taps g_0 .. g_{taps-1}` line per load (catenary_model.moving_contact) */
+    if (peek_line(&P, "contact_kernel")) {
+        int J, k;
+        TRY(expect_line(&P, "contact_kernel"));
+        TRY(read_int(&P, "contact_kernel loads", 1, 1000, &s->kernel_loads));
+        TRY(read_int(&P, "contact_kernel taps", 1, 10000000L, &s->kernel_taps));
+        TRY(read_real(&P, "contact_kernel h", &s->kernel_h, 0));
+        TRY(expect_eol(&P, "the contact_kernel record"));
+        if (!(s->kernel_h > 0.0)) TRY(fail(&P, "contact_kernel h must be > 0"));
+        if (s->contact_tension != 0.0)
+            TRY(fail(&P, "contact_kernel with contact_tension > 0: the static and the moving-load local deflection "
+                         "exclude each other"));
+        TRY(fits(&P, (double)s->kernel_loads * s->kernel_taps, 1.0, "contact_kernel loads x taps"));
+        NEW(s->kernel_g, (size_t)s->kernel_loads * (size_t)s->kernel_taps);
+        for (J = 0; J < s->kernel_loads; J++) {
+            TRY(expect_line(&P, "kernel_taps"));
+            for (k = 0; k < s->kernel_taps; k++)
+                TRY(read_real(&P, "kernel tap", &s->kernel_g[(size_t)J * s->kernel_taps + k], 0));
+            TRY(expect_eol(&P, "the kernel_taps record"));
+        }
+    }
 
     TRY(expect_line(&P, "n_supports"));
     TRY(read_int(&P, "n_supports", 0, 100000000L, &s->n_supports));

@@ -448,7 +448,7 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
             /* After a discarded step (or an input set off the wire since the last step) the
              * outputs at the last successful time are the ones to give: never an Error,
              * which would cost the importer the instance. */
-            if (cat_wire_displacement(d->integ, kernel_positions(d, d->good_x)[j], d->good_F[j], &z, &v) == CAT_OK) {
+            if (cat_load_displacement(d->integ, j, kernel_positions(d, d->good_x)[j], d->good_F[j], &z, &v) == CAT_OK) {
                 fmu_log(comp, StatusWarning, FMU_LOG_BY_STATUS,
                         "%s: %s = %.17g m is outside the contact wire; the value at the last valid position "
                         "%.17g m (last successful time) is returned", fmu_variable_name(vr),
@@ -458,13 +458,13 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
             }
         }
         if (d->line && comp->mode != ModeInitialization && on_wire(d, d->v.x[j])
-            && cat_wire_displacement(d->integ, kernel_positions(d, d->v.x)[j], d->v.F[j], &z, &v) != CAT_OK) {
+            && cat_load_displacement(d->integ, j, kernel_positions(d, d->v.x)[j], d->v.F[j], &z, &v) != CAT_OK) {
             /* the position has left the current window since the last step: the window the
              * next step will be in (re-based as doStep would) */
             Status st = place_window(comp, &d->v, 0, NULL, StatusError);
             if (st > StatusWarning) return st;
         }
-        if (cat_wire_displacement(d->integ, kernel_positions(d, d->v.x)[j], d->v.F[j], &z, &v) != CAT_OK) {
+        if (cat_load_displacement(d->integ, j, kernel_positions(d, d->v.x)[j], d->v.F[j], &z, &v) != CAT_OK) {
             fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s: %s (input %s)", fmu_variable_name(vr),
                     cat_error(d->integ), fmu_variable_name(FMU_GROUP_x_FIRST + (ValueReference)j));
             return StatusError;

@@ -2,7 +2,7 @@
  * The state buffer: cat_state_save / cat_state_restore.
  *
  * Layout (native byte order; a state is only meaningful for the same build and system):
- *   u32 magic 'CATS', u32 layout version 3, i32 n, i32 n_droppers, i32 bandwidth,
+ *   u32 magic 'CATS', u32 layout version 4, i32 n, i32 n_droppers, i32 bandwidth,
  *   i32 law, i32 algorithm, i32 n_slack, i32 q_static, i32 0,
  *   f64 h, kappa, beta, gamma (identity of the trajectory: restore refuses a mismatch),
  *   f64 t, f64 h of the step that produced q (0 if q is static),
@@ -10,7 +10,9 @@
  *   i32 slack[n_droppers] (first n_slack used, ascending, rest 0),
  *   f64 q[n], u_prev[n], w_prev[n], u_cur[n], w_cur[n]   (natural order; the kernel's own
  *   state representation, see history.c: v and a follow from q and the "prev" history,
- *   the next step uses the "cur" one).
+ *   the next step uses the "cur" one),
+ *   with a moving-load kernel f64 F[kernel_loads][kernel_taps], each load's force history from
+ *   the last step back (contact_kernel.c).
  * The factor cache is not saved: its contents never change results.
  *
  * A buffer may come from an importer (a deserialized FMU state), so restore checks all of
@@ -24,20 +26,31 @@
 #include <string.h>
 
 #define STATE_MAGIC 0x53544143u   /* "CATS" little-endian */
-#define STATE_VERSION 3u
+#define STATE_VERSION 4u
 #define STATE_VECS 5
 
 static const char *const vec_name[STATE_VECS] = { "q", "u_prev", "w_prev", "u_cur", "w_cur" };
 
 size_t cat_system_state_size(const cat_system *S)
 {
-    return 2 * 4 + 8 * 4 + 6 * 8 + 3 * 8 + (size_t)S->n_droppers * 4 + STATE_VECS * (size_t)S->n_dof * 8;
+    return 2 * 4 + 8 * 4 + 6 * 8 + 3 * 8 + (size_t)S->n_droppers * 4 + STATE_VECS * (size_t)S->n_dof * 8
+           + (size_t)S->kernel_loads * (size_t)S->kernel_taps * 8;
 }
 
 size_t cat_state_size(const cat_integrator *I) { return cat_system_state_size(I->sys); }
 
 static unsigned char *put(unsigned char *p, const void *src, size_t n) { memcpy(p, src, n); return p + n; }
 static const unsigned char *get(const unsigned char *p, void *dst, size_t n) { memcpy(dst, p, n); return p + n; }
+
+/* The kernel's force history into the buffer, each load's from the last step back. */
+static void save_history(const cat_integrator *I, unsigned char *p)
+{
+    const int L = I->sys->kernel_loads, n = I->sys->kernel_taps;
+    int J, m;
+    if (!I->khist) return;
+    for (J = 0; J < L; J++)
+        for (m = 0; m < n; m++) p = put(p, &I->khist[(size_t)J * n + (I->khead + m) % n], 8);
+}
 
 int cat_state_save(const cat_integrator *I, void *buf, size_t len)
 {
@@ -66,6 +79,7 @@ int cat_state_save(const cat_integrator *I, void *buf, size_t len)
     vecs[0] = I->q; vecs[1] = I->u_prev; vecs[2] = I->w_prev; vecs[3] = I->u_cur; vecs[4] = I->w_cur;
     for (k = 0; k < STATE_VECS; k++)
         for (i = 0; i < I->n_dof; i++) p = put(p, &vecs[k][I->pos[i]], 8);
+    save_history(I, p);
     return CAT_OK;
 }
 
@@ -123,6 +137,12 @@ int cat_state_restore(cat_integrator *I, const void *buf, size_t len)
                 return cat_seterr(I, CAT_ERR_STATE, "corrupt state buffer: %s[%d] = %g is not finite",
                                   vec_name[k], i, v);
         }
+    for (i = 0; I->khist && i < I->sys->kernel_loads * I->sys->kernel_taps; i++) {
+        ps = get(ps, &v, 8);
+        if (!isfinite(v))
+            return cat_seterr(I, CAT_ERR_STATE, "corrupt state buffer: force %d of the moving-load kernel's "
+                              "history = %g is not finite", i, v);
+    }
 
     I->n_slack = hd[5];
     I->q_static = hd[6];
@@ -138,5 +158,9 @@ int cat_state_restore(cat_integrator *I, const void *buf, size_t len)
     vecs[0] = I->q; vecs[1] = I->u_prev; vecs[2] = I->w_prev; vecs[3] = I->u_cur; vecs[4] = I->w_cur;
     for (k = 0; k < STATE_VECS; k++)
         for (i = 0; i < I->n_dof; i++) p = get(p, &vecs[k][I->pos[i]], 8);
+    if (I->khist) {           /* in order from the last step: the ring starts at 0 */
+        memcpy(I->khist, p, (size_t)I->sys->kernel_loads * I->sys->kernel_taps * 8);
+        I->khead = 0;
+    }
     return CAT_OK;
 }

@@ -201,8 +201,9 @@ static void rotate_history(double **prev, double **cur, double **next, double **
     else { *prev = *shrt; *cur = *next; *shrt = old_prev; *next = old_cur; }
 }
 
-static void commit_substep(cat_integrator *I, const newmark_coef *c, int irregular, int ns)
+static void commit_substep(cat_integrator *I, const newmark_coef *c, int irregular, int ns, const double *F)
 {
+    cat_kernel_push(I, F);
     double *tmp = I->q;
     I->q = I->q_next; I->q_next = tmp;
     rotate_history(&I->u_prev, &I->u_cur, &I->u_next, &I->u_short, irregular);
@@ -267,7 +268,7 @@ static int substep(cat_integrator *I, const newmark_coef *c, factor_slot *lin, i
     }
     if (rc == CAT_FALLBACK) rc = substep_factorising(I, c, lin, irregular, F, &it, &ns);
     if (rc) return rc;
-    commit_substep(I, c, irregular, ns);
+    commit_substep(I, c, irregular, ns, F);
     *iters = it;
     return CAT_OK;
 }
@@ -299,6 +300,7 @@ int cat_static(cat_integrator *I, const double *F, const double *x)
     I->q_static = 1;
     I->n_slack = ns;
     if (ns) memcpy(I->slack, I->slack_cur, (size_t)ns * sizeof *I->slack);
+    cat_kernel_fill(I, F);
     I->last_iterations = it;
     I->total_iterations += it;
     return CAT_OK;
@@ -313,12 +315,14 @@ static void rollback_copy(cat_integrator *I, int save)
         I->saved.q_static = I->q_static;
         I->saved.q_coef = I->q_coef;
         if (I->n_slack) memcpy(I->saved.slack, I->slack, (size_t)I->n_slack * sizeof *I->slack);
+        cat_kernel_keep(I, 1);
     } else {
         vec_copy(I, I->q, I->saved.q); vec_copy(I, I->u_prev, I->saved.u_prev); vec_copy(I, I->w_prev, I->saved.w_prev);
         vec_copy(I, I->u_cur, I->saved.u_cur); vec_copy(I, I->w_cur, I->saved.w_cur);
         I->q_static = I->saved.q_static;
         I->q_coef = I->saved.q_coef;
         if (I->n_slack) memcpy(I->slack, I->saved.slack, (size_t)I->n_slack * sizeof *I->slack);
+        cat_kernel_keep(I, 0);
     }
 }
 
@@ -340,6 +344,9 @@ int cat_step(cat_integrator *I, double dt, const double *F, const double *x)
     rest = dt - (double)n_full * h;
     extra = rest > 1e-9 * h;
     nsub = n_full + extra;
+    if (extra && I->khist)
+        return cat_seterr(I, CAT_ERR_ARG, "dt = %.17g s is not a whole number of steps of h = %.17g s, at which "
+                          "the resource's moving-load kernel is sampled", dt, h);
     if (nsub == 0) { I->last_iterations = 0; return CAT_OK; }
     if (extra) short_coef = cat_newmark_coef(rest, I->par.beta, I->par.gamma);
     else memset(&short_coef, 0, sizeof short_coef);
@@ -391,7 +398,7 @@ void cat_loads_into_sweep(cat_integrator *I, const double *F)
     loads_into_sweep(I, F);
 }
 
-void cat_commit_regular(cat_integrator *I, int ns)
+void cat_commit_regular(cat_integrator *I, int ns, const double *F)
 {
-    commit_substep(I, &I->step_coef, 0, ns);
+    commit_substep(I, &I->step_coef, 0, ns, F);
 }
