@@ -107,10 +107,10 @@ def fmu_cost(sc, repeat: int, driver: Path | None = None) -> dict:
     """The catenary FMU alone under the prescribed moving load, raw fmpy calls, best of repeat."""
     from catenary_model.discretise import discretise
     from fmu_builder.cache import cached_fmus
-    from simulation.case import solver_options
+    from simulation.case import solver_options, with_kernel
     from simulation.parameters import catenary_parameters
     from catenary_model.solver import check_stability
-    system = discretise(sc.catenary)
+    system = with_kernel(sc, discretise(sc.catenary), solver_options(sc))   # a moving-load kernel is in the cost
     check_stability(system, solver_options(sc))     # the gate of a run: an unstable step is refused, not timed
     fmu, _ = cached_fmus(system, solver_options(sc))
     h = sc.run.time_step

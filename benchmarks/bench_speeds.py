@@ -94,7 +94,8 @@ def reference(rows: list[dict]) -> tuple[dict, dict, dict]:
 
 FAMILIES = {"trapezoidal-local": ("trapezoidal, local deflection", {}, {}),
             "fg-local": ("FG, local deflection", {}, FG),
-            "fg-nolocal": ("FG, no local deflection", NO_LOCAL, FG)}
+            "fg-nolocal": ("FG, no local deflection", NO_LOCAL, FG),
+            "fg-moving": ("FG, moving-load local deflection", {"local_deflection": "moving-load"}, FG)}
 
 
 def parse_candidate(text: str):

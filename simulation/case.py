@@ -113,6 +113,13 @@ def with_kernel(sc: Scenario, system, options) -> "object":
     return with_contact_kernel(system, speeds, options.h)
 
 
+def scenario_system(sc: Scenario, options=None):
+    """The scenario's single section discretised, with the moving-load kernel its design may ask
+    for (at ``options``' step, default the scenario's): what its FMUs are built from."""
+    from catenary_model.discretise import discretise
+    return with_kernel(sc, discretise(sc.catenary), options or solver_options(sc))
+
+
 def end_time(sc: Scenario) -> float:
     """The run's end: the last pantograph leaves the line, plus the scenario's extra time."""
     return _end_time(motions(sc), line_length(sc), sc.run.extra_time)

@@ -103,12 +103,15 @@ def _system(sc):
 def fmus_for(sc, system=None):
     """This worker's FMUs for the scenario's catenary design (built or loaded on first use)."""
     from fmu_builder.cache import cached_fmus
-    from simulation.case import solver_options
-    key = (sc.cosim.fmi_version, _design_key(sc))
+    from simulation.case import kernel_speeds, solver_options, with_kernel
+    options = solver_options(sc)
+    speeds = kernel_speeds(sc)        # a moving-load kernel: the FMU is also the speed's and the step's
+    key = (sc.cosim.fmi_version, _design_key(sc)) + (() if speeds is None else (tuple(speeds), options.h))
     hit = _FMUS.get(key)
     if hit and all(Path(p).exists() for p in hit):
         return hit
-    return _remember(_FMUS, key, cached_fmus(system or _system(sc), solver_options(sc), sc.cosim.fmi_version))
+    system = with_kernel(sc, system or _system(sc), options)
+    return _remember(_FMUS, key, cached_fmus(system, options, sc.cosim.fmi_version))
 
 
 def cache_info() -> dict:
@@ -150,8 +153,7 @@ def write_timeseries(path: Path, columns: dict):
 def prebuild_fmus(data: dict, source: str) -> tuple[Path, Path]:
     """Put the FMUs that ``catenary-cosim run`` of this case would build into the on-disk cache
     (keyed by the design *and* its solver defaults, unlike this module's per-worker cache)."""
-    from catenary_model.discretise import discretise
     from fmu_builder.cache import cached_fmus
-    from simulation.case import solver_options
+    from simulation.case import scenario_system, solver_options
     sc = check_case(data, source)
-    return cached_fmus(discretise(sc.catenary), solver_options(sc), sc.cosim.fmi_version)
+    return cached_fmus(scenario_system(sc), solver_options(sc), sc.cosim.fmi_version)

@@ -546,3 +546,48 @@ def test_fox_goodwin_without_local_deflection_matches_python(build, tmp_path):
         py = run_python(s, rows, kappa=0.01, algorithm=alg, beta=beta)
         assert np.max(np.abs(c[:, 1:3] - py[:, 1:3])) <= 1e-9, alg
         assert np.max(py[:, -1]) > 0, "history should slacken droppers"
+
+
+def _with_kernel_record(text: str, record: list[str]) -> str:
+    """The tiny system with lines inserted after contact_tension and the checksum made again."""
+    lines = text.splitlines()
+    at = next(i for i, ln in enumerate(lines) if ln.startswith("contact_tension")) + 1
+    lines = lines[:at] + record + lines[at:]
+    total = 0.0
+    for ln in lines[2:]:
+        if ln.startswith("checksum"):
+            lines[lines.index(ln)] = "checksum %.17g" % total
+            break
+        for tok in ln.split():
+            try:
+                total += abs(float(tok))
+            except ValueError:
+                pass
+    return "\n".join(lines) + "\n"
+
+
+KERNEL_RECORDS = [   # (contact_tension, record, None if it loads, else the message)
+    ("0", ["contact_kernel 1 3 0.001", "kernel_taps 1e-6 5e-7 1e-7"], None),
+    ("1000", ["contact_kernel 1 3 0.001", "kernel_taps 1e-6 5e-7 1e-7"], "exclude each other"),
+    ("0", ["contact_kernel 1 3 0.001", "kernel_taps 1e-6 5e-7"], "kernel tap"),
+    ("0", ["contact_kernel 1 3 0", "kernel_taps 1e-6 5e-7 1e-7"], "contact_kernel h must be > 0"),
+    ("0", ["contact_kernel 1 3 0.001"], "expected 'kernel_taps'"),
+    ("0", ["contact_kernel 1 3 0.002", "kernel_taps 1e-6 5e-7 1e-7"], "sampled at h"),
+    ("0", ["contact_kernel 2 3 0.001", "kernel_taps 1e-6 5e-7 1e-7", "kernel_taps 1e-6 5e-7 1e-7"],
+     "is for 2 loads, n_loads = 1"),
+]
+
+
+@pytest.mark.parametrize("tension,record,what", KERNEL_RECORDS)
+def test_loader_contact_kernel_record(build, tmp_path, tension, record, what):
+    """The optional moving-load kernel of the resource (fmu_src/catenary/contact_kernel.c): a good
+    record loads and runs; a bad one, or one that does not fit the integrator (another h, another
+    number of loads), is refused with the reason."""
+    driver = build[1]
+    rc, err = load(driver, tmp_path, _with_kernel_record(tiny_system_text(contact_tension=tension), record))
+    if what is None:
+        assert rc == 0, err
+        out = np.loadtxt(tmp_path / "o.txt", ndmin=2)
+        assert np.all(np.isfinite(out))
+    else:
+        assert rc != 0 and what in err, err
