@@ -230,11 +230,13 @@ def combined_limit(families: list[list[dict]]) -> dict:
     return out
 
 
-def print_errors(families: list[tuple[str, list[dict]]], lim: dict, costs: dict | None = None) -> None:
+def print_errors(families: list[tuple[str, list[dict]]], lim: dict, costs: dict | None = None,
+                 not_in_limit=()) -> None:
     """Errors of every discretisation against the common limit, split into the mesh part
     (its family's value at h → 0 on that mesh, minus the limit) and the time part."""
     print("\nCommon limit (l, h → 0) from the families "
-          + ", ".join(f"'{n}'" for n, rows in families if len({r['element_m'] for r in rows}) >= 2)
+          + ", ".join(f"'{n}'" for n, rows in families
+                      if len({r['element_m'] for r in rows}) >= 2 and n not in not_in_limit)
           + " (those with two meshes or more):\n")
     print("| quantity | limit | ± | order-1 estimates per family | all estimates (orders 1, 2) |")
     print("|---|---|---|---|---|")
@@ -440,6 +442,9 @@ def main(argv=None) -> int:
                          "(several files may share a NAME: their rows are one family)")
     ap.add_argument("--cost-only", action="store_true",
                     help="no accuracy runs: only the cost of every (element, step), for a cost table")
+    ap.add_argument("--not-in-limit", nargs="+", default=[], metavar="NAME",
+                    help="with --combine: families whose errors are shown but which do not enter the "
+                         "common limit (their meshes are too coarse to extrapolate from)")
     ap.add_argument("--cost", nargs="+", metavar="NAME=RESULT.json",
                     help="with --combine: take a family's cost columns from these result files")
     ap.add_argument("--stability", action="store_true",
@@ -475,14 +480,17 @@ def main(argv=None) -> int:
         families = list(fams.items())
         for name, rows in families:
             rows.sort(key=lambda r: (-r["element_m"], -r["h_s"]))
-        lim = combined_limit([rows for _, rows in families])
+        unknown = set(a.not_in_limit) - set(fams)
+        if unknown:
+            raise SystemExit(f"--not-in-limit {sorted(unknown)}: not a family of --combine ({sorted(fams)})")
+        lim = combined_limit([rows for name, rows in families if name not in a.not_in_limit])
         costs: dict[str, dict] = {}
         for spec in a.cost or []:
             name, path = spec.split("=", 1)
             for r in json.loads(Path(path).read_text())["rows"]:
                 if "kernel_us_per_ms" in r:
                     costs.setdefault(name, {})[(r["element_m"], r["h_s"])] = r
-        print_errors(families, lim, costs)
+        print_errors(families, lim, costs, a.not_in_limit)
         if a.json:
             Path(a.json).write_text(json.dumps({"command": " ".join(["python benchmarks/bench_discretisation.py",
                                                                       *(argv or sys.argv[1:])]),

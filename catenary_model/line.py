@@ -34,6 +34,9 @@ class LineDesign:
     def __post_init__(self):
         if self.sections < 1:
             raise ValueError(f"a line has at least one section, got {self.sections}")
+        if self.section.local_deflection == "moving-load":
+            raise ValueError("local_deflection = 'moving-load' is available on a single section, not on a line "
+                             "or in a moving window: use true or false for the line's section")
 
     @property
     def spans_per_section(self) -> int:

@@ -132,9 +132,10 @@ def largest_frequency(system: CatenarySystem) -> float:
         return (L + sp.triu(L.T, 1)).tocsc()
 
     K, M = full(system.K), full(system.M)
-    g, c = system.ea_vector, system.ea_coefficient
     n = system.n_dof
-    A = spl.LinearOperator((n, n), matvec=lambda x: K @ x + c * g * (g @ x), dtype=float)
+    c = np.atleast_1d(np.asarray(system.ea_coefficient, float))     # k terms on a window over k sections
+    G = np.asarray(system.ea_vector, float).reshape(n, len(c))
+    A = spl.LinearOperator((n, n), matvec=lambda x: K @ x + G @ (c * (G.T @ x)), dtype=float)
     Minv = spl.LinearOperator((n, n), matvec=spl.factorized(M), dtype=float)
     lam = spl.eigsh(A, k=1, M=M, Minv=Minv, which="LA", return_eigenvectors=False, tol=1e-6)[0]
     return float(np.sqrt(lam))

@@ -59,8 +59,8 @@ REPORT_PATTERNS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime e
 # ----------------------------------------------------------------------------- builds
 
 def fuzz_resource() -> bytes:
-    """A small catenary (2 spans of scenarios/en50318_300.toml, 2 m elements: 149 DOFs), so
-    that a doStep costs little and many sequences fit in a run."""
+    """A small catenary (2 spans of scenarios/en50318_300.toml, 2 m elements: 149 DOFs, the static
+    local deflection), so that a doStep costs little and many sequences fit in a run."""
     from catenary_model.discretise import discretise
     from fmu_builder.resource import system_text
     from simulation.case import solver_options
@@ -68,7 +68,7 @@ def fuzz_resource() -> bytes:
     sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
     c = sc.catenary
     system = discretise(replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
-                                contact_presag=c.contact_presag[:2], element_length=2.0))
+                                contact_presag=c.contact_presag[:2], element_length=2.0, local_deflection=True))
     return system_text(system, solver_options(sc)).encode("ascii")
 
 
@@ -84,7 +84,7 @@ def fuzz_line_resource() -> bytes:
     sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
     c = sc.catenary
     sec = replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
-                  contact_presag=c.contact_presag[:2], element_length=2.0)
+                  contact_presag=c.contact_presag[:2], element_length=2.0, local_deflection=True)
     win = MovingWindow(LineDesign(sec, 3), resolve_settings(WindowSettings(1, 1, 1), sec, sc.run.speed), 0.0)
     return windows_text(win, solver_options(sc)).encode("ascii")
 

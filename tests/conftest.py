@@ -12,7 +12,7 @@ SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 def small(tmp_path_factory):
     """en50318_300 shortened to 3 spans on 1 m elements: a 2.2 s passage in about a second."""
     text = (SCEN / "en50318_300.toml").read_text()
-    for old, new in (("n_spans = 10 ", "n_spans = 3 "), ("element_length = 0.25 ", "element_length = 1.0 "),
+    for old, new in (("n_spans = 10 ", "n_spans = 3 "), ("element_length = 0.35 ", "element_length = 1.0 "),
                      ('name = "en50318_300"', 'name = "small3"')):
         assert old in text
         text = text.replace(old, new)

@@ -56,7 +56,7 @@ def test_run_writes_timeseries(run_json):
     for col in ("pantograph_x_m", "pantograph_contact_force_N", "pantograph_z_head_m",
                 "pantograph_z_wire_m", "uplift_support_1_m", "uplift_support_2_m"):
         assert col in head
-    assert len(rows) - 1 == round(180 / (300 / 3.6) / 1e-3) + 1       # every step incl. t = 0
+    assert len(rows) - 1 == round(180 / (300 / 3.6) / 2e-3) + 1       # every step (2 ms) incl. t = 0
     first = dict(zip(head, map(float, rows[1])))
     assert first["time_s"] == 0.0 and first["pantograph_contact_force_N"] == pytest.approx(120.0)
     last = dict(zip(head, map(float, rows[-1])))

@@ -22,7 +22,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def base():
-    return load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    # the EN 50318 case on the former default discretisation (static local deflection, trapezoidal
+    # 1 ms: what these tests' steps are written for); a line or a moving window refuses the
+    # moving-load local deflection of the bundled file
+    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    return replace(sc, catenary=replace(sc.catenary, local_deflection=True),
+                   run=replace(sc.run, time_step=1e-3, beta=0.25), cosim=replace(sc.cosim, communication_step=1e-3))
 
 
 def _section(sc, n_spans, element_length=1.0):
@@ -162,6 +167,9 @@ def test_default_extents_follow_the_physics(base):
 def _raw(**tables):
     import tomllib
     raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
+    raw["catenary"]["local_deflection"] = True     # a line refuses the moving-load local deflection;
+    raw["run"].update(time_step=1e-3, beta=0.25)   # the former default step these tests are written for
+    raw["cosim"]["communication_step"] = 1e-3
     raw.update(tables)
     return raw
 

@@ -67,7 +67,7 @@ BAD = [
      "a value is required"),
     ("missing table", _edit("[catenary.steady_arm]\nmass = 1.0", "[catenary.arm_old]\nmass = 1.0"),
      "catenary.arm_old", None, "a known field of [catenary]"),
-    ("time step too large", _edit("time_step = 1.0e-3", "time_step = 0.5"), "run.time_step", 0.5,
+    ("time step too large", _edit("time_step = 2.0e-3", "time_step = 0.5"), "run.time_step", 0.5,
      "a number in [1e-06, 0.1]"),
     ("bool as number", _edit("holds_design_height = true", "holds_design_height = 1"),
      "catenary.steady_arm.holds_design_height", 1, "true or false"),

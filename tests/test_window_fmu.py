@@ -50,7 +50,12 @@ SEPARATION = 60.0          # the dual case: 60 m apart (200 m would make the win
 
 @pytest.fixture(scope="module")
 def base():
-    return load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    # the EN 50318 case on the former default discretisation (static local deflection, trapezoidal
+    # 1 ms: what these tests' steps are written for); a line or a moving window refuses the
+    # moving-load local deflection of the bundled file
+    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    return replace(sc, catenary=replace(sc.catenary, local_deflection=True),
+                   run=replace(sc.run, time_step=1e-3, beta=0.25), cosim=replace(sc.cosim, communication_step=1e-3))
 
 
 @pytest.fixture(scope="module")
@@ -168,6 +173,9 @@ def test_window_covering_the_line_is_the_full_model(base, tmp_path):
     from simulation.schema import scenario_from_data
     import tomllib
     raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
+    raw["catenary"]["local_deflection"] = True     # a line refuses the moving-load local deflection;
+    raw["run"].update(time_step=1e-3, beta=0.25)   # the former default step these tests are written for
+    raw["cosim"]["communication_step"] = 1e-3
     raw["catenary"].update(n_spans=2, element_length=2.0)
     raw["evaluation"]["window"] = [120.0, 240.0]
     raw["line"] = {"sections": 3}
@@ -188,6 +196,9 @@ def test_single_section_with_covering_window_is_todays_fmu(base):
     from simulation.schema import scenario_from_data
     import tomllib
     raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
+    raw["catenary"]["local_deflection"] = True     # a line refuses the moving-load local deflection;
+    raw["run"].update(time_step=1e-3, beta=0.25)   # the former default step these tests are written for
+    raw["cosim"]["communication_step"] = 1e-3
     raw["catenary"].update(n_spans=3, element_length=2.0)
     plain = scenario_from_data(raw, "s.toml")
     cover = scenario_from_data(dict(raw, moving_window={"spans_ahead": 4, "spans_behind": 4}), "s.toml")
@@ -202,6 +213,9 @@ def test_line_through_run_cosim_has_the_monolithic_summary(base):
     from simulation.summary import summarize
     import tomllib
     raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
+    raw["catenary"]["local_deflection"] = True     # a line refuses the moving-load local deflection;
+    raw["run"].update(time_step=1e-3, beta=0.25)   # the former default step these tests are written for
+    raw["cosim"]["communication_step"] = 1e-3
     raw["catenary"].update(n_spans=2, element_length=2.0)
     raw["evaluation"]["window"] = [120.0, 240.0]
     raw["line"] = {"sections": 3}
