@@ -22,6 +22,7 @@ from fmu_builder.cache import cached_fmus
 from pantograph_model import PantographDesign, PantographIntegrator, en50318_pantograph, static_equilibrium
 from pantograph_model.model import GRAVITY, base_force
 from scenarios.scenario import load_scenario
+from scenario_variants import former_default
 from simulation.case import solver_options
 from simulation.parameters import catenary_parameters, pantograph_parameters
 
@@ -119,7 +120,7 @@ def test_momentum_balance_over_a_passage():
     sample Σ m_i a_i = F_aero − F_contact + F_base − g·Σm_i (the Newmark step's equilibrium
     at its end); over the passage mean F_base − mean F_contact = mean Σ m_i a_i + g·Σm_i
     (F_aero = 0), and the mean acceleration is the momentum change over the time."""
-    sc = load_scenario(SCEN / "en50318_300.toml")
+    sc = former_default(load_scenario(SCEN / "en50318_300.toml"))   # the twin below steps with β = 1/4
     system = discretise(sc.catenary)
     cat_fmu, pan_fmu = cached_fmus(system, solver_options(sc), 2)
     d, entry = sc.pantographs[0].design, sc.pantographs[0]

@@ -26,6 +26,7 @@ from pantograph_model.design import en50318_pantograph
 from simulation.run import run_monolithic
 from simulation.summary import summarize
 from scenarios.scenario import load_scenario
+from scenario_variants import former_default
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 L, T, m = 60.0, 20000.0, 1.35          # contact wire of the EN 50318 catenary, one span
@@ -193,7 +194,10 @@ def test_pulse_wave_speed():
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_scenario(SCEN / "en50318_300.toml")
+    # en50318_300 on the discretisation these studies are of: the static local deflection with
+    # the trapezoidal rule at 1 ms (the bundled file now runs the moving-load one at 0.35 m / 2 ms
+    # Fox-Goodwin; tests/test_moving_contact.py and docs/verification.md §7.1)
+    return former_default(load_scenario(SCEN / "en50318_300.toml"), element_length=0.25)
 
 
 def _section(sc, n_spans, **kw):

@@ -29,6 +29,7 @@ from catenary_model.discretise import discretise
 from cosim.schemes.compliance import Compliance
 from fmu_builder.resource import system_text
 from scenarios.scenario import load_scenario
+from scenario_variants import former_default
 from simulation.run import run_cosim, run_monolithic
 from simulation.summary import summarize
 
@@ -68,10 +69,12 @@ def test_compliance_reproduces_monolithic(name):
 
 
 def _short(sc, n_spans=3):
+    """A short section on the former default discretisation (static local deflection, trapezoidal
+    1 ms: the steps these tests are written for); the moving-load one: tests/test_moving_contact.py."""
     cat = replace(sc.catenary, span_lengths=sc.catenary.span_lengths[:n_spans],
                   dropper_positions=sc.catenary.dropper_positions[:n_spans],
                   contact_presag=sc.catenary.contact_presag[:n_spans], element_length=0.5)
-    return replace(sc, catenary=cat, evaluation=replace(sc.evaluation, window=(60.0, 120.0)))
+    return former_default(replace(sc, catenary=cat, evaluation=replace(sc.evaluation, window=(60.0, 120.0))))
 
 
 @pytest.fixture(scope="module", params=["en50318_300", "en50318_300_dual"])

@@ -144,7 +144,7 @@ def test_inputs_it_refuses():
         check_scenario(replace(sc, catenary=replace(sc.catenary, local_deflection="dynamic")))
     with pytest.raises(ValueError, match="must be true, false or 'moving-load'"):
         discretise(replace(sc.catenary, local_deflection="dynamic"))
-    system = discretise(_short(sc).catenary)
+    system = discretise(_moving(_short(sc)).catenary)
     with pytest.raises(ValueError, match="speed"):
         mc.with_contact_kernel(system, [0.0], 2e-3)
     # a system whose kernel is for another step or pantograph count is refused by the solver

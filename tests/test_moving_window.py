@@ -14,6 +14,7 @@ from catenary_model.monolithic import simulate
 from catenary_model.window import (MovingWindow, WindowSettings, default_spans, full_line_system,
                                    resolve_settings, simulate_line, window_system)
 from scenarios.scenario import load_scenario
+from scenario_variants import former_default
 from simulation.case import pantograph_runs, solver_options
 from simulation.schema import ScenarioError, scenario_from_data
 
@@ -25,9 +26,7 @@ def base():
     # the EN 50318 case on the former default discretisation (static local deflection, trapezoidal
     # 1 ms: what these tests' steps are written for); a line or a moving window refuses the
     # moving-load local deflection of the bundled file
-    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
-    return replace(sc, catenary=replace(sc.catenary, local_deflection=True),
-                   run=replace(sc.run, time_step=1e-3, beta=0.25), cosim=replace(sc.cosim, communication_step=1e-3))
+    return former_default(load_scenario(ROOT / "scenarios" / "en50318_300.toml"))
 
 
 def _section(sc, n_spans, element_length=1.0):

@@ -98,7 +98,8 @@ def three_span():
     sc = load_scenario(SCEN / "en50318_300.toml")
     d = sc.catenary
     return discretise(replace(d, span_lengths=d.span_lengths[:3], dropper_positions=d.dropper_positions[:3],
-                              contact_presag=d.contact_presag[:3], element_length=1.0))
+                              contact_presag=d.contact_presag[:3], element_length=1.0,
+                              local_deflection=True))    # the static one: these runs make no kernel
 
 
 def _residual(s, ds, c, q, rhs_total, bilinear=True):

@@ -37,6 +37,7 @@ from cosim.master import PantographSpec, run_cosim_fmus
 from fmu_builder.cache import build_line_fmus
 from fmu_builder.resource import window_placements, windows_text
 from scenarios.scenario import load_scenario
+from scenario_variants import former_default
 from simulation.case import pantograph_runs, solver_options
 from simulation.parameters import catenary_parameters, pantograph_parameters
 
@@ -53,9 +54,7 @@ def base():
     # the EN 50318 case on the former default discretisation (static local deflection, trapezoidal
     # 1 ms: what these tests' steps are written for); a line or a moving window refuses the
     # moving-load local deflection of the bundled file
-    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
-    return replace(sc, catenary=replace(sc.catenary, local_deflection=True),
-                   run=replace(sc.run, time_step=1e-3, beta=0.25), cosim=replace(sc.cosim, communication_step=1e-3))
+    return former_default(load_scenario(ROOT / "scenarios" / "en50318_300.toml"))
 
 
 @pytest.fixture(scope="module")
