@@ -99,7 +99,7 @@ def _schedule(args) -> int:
 
 def _build(args) -> int:
     from fmu_builder.cache import build_fmus, build_line_fmus
-    from simulation.case import is_line, line_design, line_window, scenario_system, solver_options
+    from simulation.case import is_line, line_design, line_window, section_system, solver_options
 
     from fmu_builder.build import BuildError
     from fmu_builder.platforms import resolve_platforms
@@ -119,7 +119,7 @@ def _build(args) -> int:
         if sc.moving_window is None or window.covers_line:
             system, window = full_line_system(line_design(sc)), None
     else:
-        system = scenario_system(sc)
+        system = section_system(sc)
     try:
         for v in versions:
             out = Path(args.out) if args.fmi else Path(args.out) / f"fmi{v}"

@@ -113,7 +113,7 @@ def with_kernel(sc: Scenario, system, options) -> "object":
     return with_contact_kernel(system, speeds, options.h)
 
 
-def scenario_system(sc: Scenario, options=None):
+def section_system(sc: Scenario, options=None):
     """The scenario's single section discretised, with the moving-load kernel its design may ask
     for (at ``options``' step, default the scenario's): what its FMUs are built from."""
     from catenary_model.discretise import discretise

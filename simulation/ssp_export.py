@@ -6,11 +6,10 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from catenary_model.discretise import discretise
 from cosim.ssp import SspComponent, SspSystem, write_ssp
 from fmu_builder.cache import cached_fmus
 
-from .case import end_time, motions, solver_options
+from .case import end_time, motions, section_system, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
 
 __all__ = ["component_names", "scenario_system", "off_wire_warnings", "export_ssp"]
@@ -79,7 +78,7 @@ def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = 
     warn(message) is called for every pantograph that leaves the wire during the default
     experiment (default: warnings.warn)."""
     import warnings
-    system = discretise(sc.catenary)
+    system = section_system(sc)          # with the moving-load kernel its design may ask for
     if fmus is None:
         fmus = cached_fmus(system, solver_options(sc), fmi_version)
     cat, pan = fmus

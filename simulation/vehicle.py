@@ -21,7 +21,7 @@ from fmu_builder.carbody_fmu import MAX_PROFILE, MAX_SINES, STATIC_LOAD
 from numerics.run_result import RunResult
 from pantograph_model.model import base_force
 
-from .case import Scenario, end_time, scenario_system, solver_options
+from .case import Scenario, end_time, section_system, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
 from .ssp_export import component_names, off_wire_warnings
 
@@ -81,7 +81,7 @@ def run_with_vehicle(sc: Scenario, body: CarBody, coupling: str | None = None, f
     """The scenario in our master with a car body under every pantograph.  ``master_options``
     go to ``cosim.master.run_cosim_fmus`` (initial_equilibrium, positions, time_grid)."""
     _check(sc)
-    system = system or scenario_system(sc)
+    system = system or section_system(sc)
     fmi_version = fmi_version or sc.cosim.fmi_version
     cat, pan = fmus or cached_fmus(system, solver_options(sc), fmi_version)
     carbody_fmu = carbody_fmu or cached_model_fmu("carbody", fmi_version)
@@ -134,7 +134,7 @@ def export_vehicle_ssp(sc: Scenario, body: CarBody, out: str | Path, fmus=None, 
     """The three-FMU system as an SSP package (FMI 2.0: libcosim runs FMI 2 only).  warn(message)
     for a pantograph that leaves the wire during the experiment (default: warnings.warn)."""
     import warnings
-    system = scenario_system(sc)
+    system = section_system(sc)
     if fmus is None:
         fmus = cached_fmus(system, solver_options(sc), 2)
     carbody_fmu = carbody_fmu or cached_model_fmu("carbody", 2)

@@ -154,6 +154,6 @@ def prebuild_fmus(data: dict, source: str) -> tuple[Path, Path]:
     """Put the FMUs that ``catenary-cosim run`` of this case would build into the on-disk cache
     (keyed by the design *and* its solver defaults, unlike this module's per-worker cache)."""
     from fmu_builder.cache import cached_fmus
-    from simulation.case import scenario_system, solver_options
+    from simulation.case import section_system, solver_options
     sc = check_case(data, source)
-    return cached_fmus(scenario_system(sc), solver_options(sc), sc.cosim.fmi_version)
+    return cached_fmus(section_system(sc), solver_options(sc), sc.cosim.fmi_version)

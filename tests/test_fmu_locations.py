@@ -25,6 +25,7 @@ from simulation.parameters import catenary_parameters, pantograph_parameters
 from cosim.master import PantographSpec, run_cosim_fmus
 from simulation.case import solver_options
 from scenarios.scenario import load_scenario
+from scenario_variants import former_default
 from cosim.container import build_container_fmu
 from simulation.ssp_export import export_ssp
 
@@ -35,7 +36,7 @@ ODD_DIR = "dir with spaces/ünï cødé & 50%"      # spaces, non-ASCII, a liter
 
 @pytest.fixture(scope="module")
 def sc():
-    return load_scenario(SCEN / "en50318_300.toml")
+    return former_default(load_scenario(SCEN / "en50318_300.toml"))   # steps of H = 1 ms below
 
 
 @pytest.fixture(scope="module")

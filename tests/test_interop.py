@@ -40,7 +40,7 @@ from simulation.case import end_time
 from simulation.ssp_export import export_ssp
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
-H = 1e-3                       # the scenario's communication step
+H = 2e-3                       # the scenario's communication step (= its time step)
 NS = round(H * 1e9)            # libcosim's step in nanoseconds
 
 
@@ -188,7 +188,7 @@ def test_ssp_says_what_the_scenario_says(ssp2, sc, fmus, t_end):
         assert ssd.default_experiment.stop_time == pytest.approx(t_end, rel=1e-15)
     with zipfile.ZipFile(ssp2) as zf:
         ssd_text = zf.read("SystemStructure.ssd").decode()
-        assert f'xmlns:osp="{OSP_NAMESPACE}"' in ssd_text and 'baseStepSize="0.001"' in ssd_text
+        assert f'xmlns:osp="{OSP_NAMESPACE}"' in ssd_text and 'baseStepSize="0.002"' in ssd_text
         assert zf.read("resources/catenary.fmu") == fmus[2][0].read_bytes()
     params = read_parameter_sets(ssp2)
     expect_pan = {**pantograph_parameters(sc, sc.pantographs[0]), "speed": sc.run.speed}
@@ -369,7 +369,7 @@ def test_libcosim_roof_motion_on_a_rigid_wire(pantograph_fmu2, tmp_path):
     f, T = 1.5, 4.0
     w = 2 * math.pi * f
     speed = 300 / 3.6
-    ssp = write_ssp(SspSystem("roof", [SspComponent("pantograph", pantograph_fmu2, {"speed": speed})], [],
+    ssp = write_ssp(SspSystem("roof", [SspComponent("pantograph", pantograph_fmu2, {"speed": speed, "internal_step": H})], [],
                               0.0, T, H), tmp_path / "roof.ssp")
 
     def drive(k, manipulator, index, refs):

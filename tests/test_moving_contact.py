@@ -17,7 +17,7 @@ import pytest
 from catenary_model import moving_contact as mc
 from catenary_model.discretise import discretise
 from scenarios.scenario import load_scenario
-from simulation.case import scenario_system, solver_options
+from simulation.case import section_system, solver_options
 from simulation.run import run_cosim, run_monolithic
 from simulation.schema import ScenarioError, check_scenario
 
@@ -36,7 +36,7 @@ def _moving(sc, h=2e-3, element=0.5):
 @pytest.fixture(scope="module", params=["en50318_300", "en50318_300_dual"])
 def moving_case(request):
     sc = _moving(_short(load_scenario(SCEN / f"{request.param}.toml"), 4 if request.param.endswith("dual") else 3))
-    system = scenario_system(sc)
+    system = section_system(sc)
     return sc, system, run_monolithic(sc, system=system)
 
 
