@@ -80,6 +80,20 @@ class CatenarySystem:
         a, b = x - xs[e], xs[e + 1] - x
         return a * b / (self.contact_tension * (a + b))
 
+    def kernel_weight(self, x: float) -> float:
+        """The share of the moving-load local deflection (``contact_kernel``) at x: 1, except on an
+        element next to an anchored node, where it falls linearly to 0 at the anchor — the
+        kernel is the missing compliance of a free wire, and the anchor holds the wire (fmu_src/
+        catenary/contact_kernel.c: the same rule)."""
+        xs = self.wire_x
+        e = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
+        t = (x - xs[e]) / (xs[e + 1] - xs[e])
+        if self.wire_dof[e] < 0:
+            return float(t)
+        if self.wire_dof[e + 1] < 0:
+            return float(1.0 - t)
+        return 1.0
+
     def wire_vector(self, x: float) -> np.ndarray:
         """N(x): nodal load vector of a unit upward force at x on the contact wire."""
         v = np.zeros(self.n_dof)

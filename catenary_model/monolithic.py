@@ -167,13 +167,15 @@ class _LocalDeflection:
         self.g = np.asarray(g, float)
         self.past = np.zeros_like(self.g)
 
-    def coming(self, on):
-        """(the first taps, the history part) for the coming step of the pantographs ``on``."""
-        return self.g[on, 0], np.einsum("jk,jk->j", self.g[on, 1:], self.past[on, :-1])
+    def coming(self, on, weights):
+        """(the first taps, the history part) for the coming step of the pantographs ``on``, each
+        times its ``CatenarySystem.kernel_weight`` at the step's position."""
+        w = np.asarray(weights, float)
+        return w * self.g[on, 0], w * np.einsum("jk,jk->j", self.g[on, 1:], self.past[on, :-1])
 
-    def after(self, J, force):
+    def after(self, J, force, weight):
         """The local deflection of pantograph J after the step just recorded with ``force``."""
-        return float(self.g[J, 0] * force + self.g[J, 1:] @ self.past[J, 1:])
+        return weight * float(self.g[J, 0] * force + self.g[J, 1:] @ self.past[J, 1:])
 
     def fill(self, on, forces):
         """The static state: the same force for ever before."""
@@ -223,7 +225,8 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
             return q, info, xs, on, {}
         extra = {}
         if local is not None:            # the static state: the kernel's sum, no history part
-            cb, r = (local.g[on].sum(axis=1), np.zeros(len(on))) if static else local.coming(on)
+            w = [system.kernel_weight(xs[J]) for J in on]
+            cb, r = (np.asarray(w) * local.g[on].sum(axis=1), np.zeros(len(on))) if static else local.coming(on, w)
             extra = {"wire_offset": r, "local_compliance": cb}
         q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] for J in on], c, rhs, opts, **extra)
         return q, info, xs, on, parts
@@ -234,7 +237,8 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
             out_F[J, n] = forces[i]
             out_zh[J, n] = pan.z[J][0]
             out_zw[J, n] = float(system.wire_vector(xs[J]) @ cat.q) + (
-                local.after(J, forces[i]) if local is not None else system.local_compliance(xs[J]) * forces[i])
+                local.after(J, forces[i], system.kernel_weight(xs[J])) if local is not None
+                else system.local_compliance(xs[J]) * forces[i])
         uplift[:, n] = cat.support_uplift()
         slack_n[n] = int(cat.slack.sum())
 

@@ -112,7 +112,7 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                    initial_equilibrium: bool = True, progress=None,
                    positions: str = "scenario", time_grid: str = "float",
                    vehicles: list[VehicleSpec | None] | None = None, line: bool = False,
-                   uplift_series_masts: int = 50) -> RunResult:
+                   uplift_series_masts: int = 50, init_rounds: int = 0) -> RunResult:
     """Run the coupled FMUs from t = 0 to t_end with communication step H.
 
     initial_equilibrium: True: iterate the coupled static equilibrium in initialization mode
@@ -121,6 +121,13 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         coupling input is set in initialization mode, every input keeps its start value
         (F_contact_J = 0, z_wire = v_wire = 0, ...); each FMU leaves initialization from its own
         static state, and the first step gets the outputs after initialization (as every step).
+    init_rounds: with initial_equilibrium=False, that many Jacobi transfers of every connection
+        in initialization mode before exitInitializationMode (all outputs read, then all inputs
+        set): libcosim's propagation of initial values, which makes as many rounds as the system
+        has simulators (its fixed_step_algorithm); 0 (an FMU container, fmu-manipulation-toolbox)
+        none.  It matters where an FMU's initial state depends on its inputs beyond the static
+        contact at the anchor: the catenary's moving-load kernel fills its force history with
+        the contact force it is initialized with.
     positions: "scenario": x_J = x0 + speed·t (the scenario's kinematics); "pantograph": x_J is
         the pantograph FMU's ``x`` output, as an SSP/libcosim system wires it (the FMU
         accumulates x += speed·H, which differs from x0 + speed·t by rounding).
@@ -152,6 +159,8 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         raise ValueError(f"coupling must be one of {list(COUPLINGS)}, got {coupling!r}")
     if positions not in ("scenario", "pantograph"):
         raise ValueError(f"positions must be scenario or pantograph, got {positions!r}")
+    if init_rounds < 0:
+        raise ValueError(f"init_rounds must be >= 0, got {init_rounds!r}")
     if time_grid not in ("float", "ns"):
         raise ValueError(f"time_grid must be float or ns, got {time_grid!r}")
     H = float(communication_step)
@@ -197,10 +206,18 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
             fmus.set_catenary_inputs(F, xs0, 0.0)
             if has_vehicles:
                 fmus.couple_vehicles(0.0)   # one pass: the vehicles get the equilibrium's F_base
-        elif has_vehicles:
+        elif has_vehicles and not init_rounds:
             # libcosim propagates initial values through the connections in initialization;
             # the pantograph's static state then has the roof where the vehicle starts
             fmus.couple_vehicles(0.0)
+        for _ in range(0 if initial_equilibrium else init_rounds):
+            z, v = fmus.wire(0.0)                       # every output first, then every input
+            F = np.array(fmus.pantograph_forces(0.0), float)
+            xp = fmus.pantograph_positions(0.0) if positions == "pantograph" else xs0
+            if has_vehicles:
+                fmus.couple_vehicles(0.0)
+            fmus.set_pantograph_inputs(z, v, xs0, 0.0)
+            fmus.set_catenary_inputs(F, xp, 0.0)
         fmus.exit_initialization()
         if positions == "pantograph":
             xs0 = fmus.pantograph_positions(0.0)

@@ -58,9 +58,8 @@ def test_run_writes_timeseries(run_json):
         assert col in head
     assert len(rows) - 1 == round(180 / (300 / 3.6) / 2e-3) + 1       # every step (2 ms) incl. t = 0
     first = dict(zip(head, map(float, rows[1])))
-    # at the anchor the nodes cannot move; the moving-load kernel's static compliance (its sum,
-    # ≈ 1.5 µm/N on 1 m elements) still softens the contact there: F(0) a little below 120 N
-    assert first["time_s"] == 0.0 and 119.8 < first["pantograph_contact_force_N"] < 120.0
+    # at the anchor the wire cannot move (the moving-load kernel falls to 0 there): F(0) = F_s
+    assert first["time_s"] == 0.0 and first["pantograph_contact_force_N"] == pytest.approx(120.0)
     last = dict(zip(head, map(float, rows[-1])))
     assert last["time_s"] == pytest.approx(2.16, abs=1e-9)
 

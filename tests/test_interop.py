@@ -32,7 +32,7 @@ from scenarios import cli
 from simulation.parameters import catenary_parameters, pantograph_parameters
 from cosim.host import restore_fmi2_logger
 from cosim.master import PantographSpec, run_cosim_fmus
-from simulation.case import solver_options
+from simulation.case import section_system, solver_options
 from scenarios.scenario import load_scenario
 from cosim.container import build_container_fmu
 from cosim.ssp import OSP_NAMESPACE, SspComponent, SspSystem, read_parameter_sets, validate_ssp, write_ssp
@@ -97,7 +97,7 @@ def sc():
 
 @pytest.fixture(scope="module")
 def system(sc):
-    return discretise(sc.catenary)
+    return section_system(sc)            # with the moving-load kernel of the bundled file
 
 
 @pytest.fixture(scope="module")
@@ -137,10 +137,11 @@ def master(sc, system, fmu_pair, t_end, coupling="jacobi", **kwargs):
 
 @pytest.fixture(scope="module")
 def master_libcosim_like(sc, system, fmus, t_end):
-    """Our master as libcosim runs the SSP: Jacobi, inputs at their start values through
-    initialization, x_J from the pantograph FMU, integer-nanosecond clock."""
+    """Our master as libcosim runs the SSP: Jacobi, libcosim's propagation of initial values
+    (two rounds for two simulators), x_J from the pantograph FMU, integer-nanosecond clock."""
     t0 = time.perf_counter()
-    r = master(sc, system, fmus[2], t_end, initial_equilibrium=False, positions="pantograph", time_grid="ns")
+    r = master(sc, system, fmus[2], t_end, initial_equilibrium=False, positions="pantograph", time_grid="ns",
+               init_rounds=2)               # libcosim: as many propagation rounds as simulators
     r.details["wall"] = time.perf_counter() - t0
     return r
 

@@ -177,10 +177,6 @@ def test_libcosim_runs_the_vehicle_ssp_as_our_master(sc, tmp_path):
     against our master with libcosim's transfer order (Jacobi), initialisation and clock:
     the whole passage."""
     from test_interop import libcosim_run
-    # the static local deflection: with the moving-load kernel libcosim and our master differ here
-    # (max |dF_contact| 16 N on this three-FMU system, 2026-12-18; the two-FMU SSP agrees,
-    # test_interop) — an open discrepancy, not yet explained (docs/using-the-fmus.md, "Limits")
-    sc = replace(sc, catenary=replace(sc.catenary, local_deflection=True))
     body = CarBody(sines=((0.01, sc.run.speed / 0.25, 0.0), (0.002, 20.0, 1.0)))
     ssp = export_vehicle_ssp(sc, body, tmp_path / "vehicle.ssp")
     t_end = end_time(sc)
@@ -188,7 +184,7 @@ def test_libcosim_runs_the_vehicle_ssp_as_our_master(sc, tmp_path):
                                           "carbody": ["z_base"], "catenary": ["z_wire_1"]})
     try:
         r = run_with_vehicle(sc, body, coupling="jacobi", fmi_version=2, initial_equilibrium=False,
-                             positions="pantograph", time_grid="ns")
+                             positions="pantograph", time_grid="ns", init_rounds=3)
     finally:
         restore_fmi2_logger()
     on = np.isfinite(r.force[0, 1:])
@@ -304,7 +300,7 @@ def test_libcosim_runs_the_vehicle_ssp_with_a_speed_profile(profiled, tmp_path):
     out, _ = libcosim_run(ssp, t_end, {"pantograph": ["F_contact", "x", "speed"]})
     try:
         r = run_with_vehicle(profiled, body, coupling="jacobi", fmi_version=2, t_end=t_end,
-                             initial_equilibrium=False, positions="pantograph", time_grid="ns")
+                             initial_equilibrium=False, positions="pantograph", time_grid="ns", init_rounds=3)
     finally:
         restore_fmi2_logger()
     assert out[("pantograph", "speed")][-1] > 250 / 3.6 + 5.0          # it accelerated

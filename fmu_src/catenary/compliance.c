@@ -371,7 +371,8 @@ static int load_responses(cat_integrator *I, lookahead *L, const double *x)
                                                     + t * (d1 >= 0 ? y[I->pos[d1]] : 0.0);
             }
         }
-        L->loc[J] = cat_kernel_first(I, J);     /* the moving-load kernel's g_J0, or the static one: */
+        L->loc[J] = cat_kernel_first(I, J, cat_kernel_weight(S, e, t));   /* the moving-load kernel's w g_J0,
+                                                                            * or the static one: */
         if (S->contact_tension > 0.0) {
             const double a = x[J] - S->wire_x[e], bb = S->wire_x[e + 1] - x[J];
             L->loc[J] = a * bb / (S->contact_tension * (a + bb));
@@ -458,7 +459,7 @@ static int trial_outputs(cat_integrator *I, lookahead *L)
         if (I->n_multi && any_tau_m(I, L)) zz -= multi_form(I, L->yN + (size_t)K * L->n_terms, L->tau_m);
         for (a = 0; a < r; a++) zz += L->phi[L->phi_set[a]] * resp_elong(I, L, K, L->phi_set[a]);
         L->v[K] = a1 * zz - ww;
-        L->z[K] = zz + L->loc[K] * L->F[K] + cat_kernel_coming(I, K);
+        L->z[K] = zz + L->loc[K] * L->F[K] + cat_kernel_coming(I, K, cat_kernel_weight(S, e, 1.0 - L->w0[K]));
     }
     /* compliance: linear part, then the slack set's dropper correction */
     for (K = 0; K < P; K++)

@@ -4,7 +4,9 @@
  * (catenary_model.moving_contact: the compliance linear elements miss under a moving contact,
  * as a causal FIR at the step h), the wire displacement the contact spring of load J sees is
  *     z_J,n = N_J^T q_n + sum_k g_Jk F_J,n-k,
- * so each load keeps the forces of its last kernel_taps steps.  They are part of the state
+ * so each load keeps the forces of its last kernel_taps steps; on an element next to an anchored
+ * node the kernel's part falls linearly to 0 at the anchor, which holds the wire
+ * (CatenarySystem.kernel_weight, cat_kernel_weight).  They are part of the state
  * (state.c), roll back with a failed cat_step, and are filled with the static force by
  * cat_static (the same force for ever before).
  *
@@ -91,19 +93,26 @@ static double history_part(const cat_integrator *I, int J, int shift)
     return s;
 }
 
-double cat_kernel_first(const cat_integrator *I, int J)
+double cat_kernel_weight(const cat_system *S, int e, double t)
 {
-    return I->khist ? I->sys->kernel_g[(size_t)J * I->sys->kernel_taps] : 0.0;
+    if (S->wire_dof[e] < 0) return t;
+    if (S->wire_dof[e + 1] < 0) return 1.0 - t;
+    return 1.0;
 }
 
-double cat_kernel_coming(const cat_integrator *I, int J)
+double cat_kernel_first(const cat_integrator *I, int J, double w)
 {
-    return I->khist ? history_part(I, J, 1) : 0.0;
+    return I->khist ? w * I->sys->kernel_g[(size_t)J * I->sys->kernel_taps] : 0.0;
 }
 
-double cat_kernel_after(const cat_integrator *I, int J, double F)
+double cat_kernel_coming(const cat_integrator *I, int J, double w)
 {
-    return I->khist ? cat_kernel_first(I, J) * F + history_part(I, J, 0) : 0.0;
+    return I->khist ? w * history_part(I, J, 1) : 0.0;
+}
+
+double cat_kernel_after(const cat_integrator *I, int J, double w, double F)
+{
+    return I->khist ? cat_kernel_first(I, J, w) * F + w * history_part(I, J, 0) : 0.0;
 }
 
 void cat_kernel_keep(cat_integrator *I, int save)
@@ -120,6 +129,11 @@ int cat_load_displacement(cat_integrator *I, int J, double x, double F, double *
     if (J < 0 || J >= I->par.n_loads)
         return cat_seterr(I, CAT_ERR_ARG, "load %d does not exist (n_loads = %d)", J, I->par.n_loads);
     if ((rc = cat_wire_displacement(I, x, F, z, v)) != CAT_OK) return rc;
-    if (z) *z += cat_kernel_after(I, J, F);
+    if (z && I->khist) {
+        int e;
+        double t;
+        cat_locate(I->sys, x, &e, &t);      /* x is on the wire: checked by cat_wire_displacement */
+        *z += cat_kernel_after(I, J, cat_kernel_weight(I->sys, e, t), F);
+    }
     return CAT_OK;
 }

@@ -346,9 +346,12 @@ void cat_kernel_free(cat_integrator *I);
 void cat_kernel_reset(cat_integrator *I);
 void cat_kernel_fill(cat_integrator *I, const double *F);     /* the static state */
 void cat_kernel_push(cat_integrator *I, const double *F);     /* after a committed sub-step */
-double cat_kernel_first(const cat_integrator *I, int J);      /* g_J0 */
-double cat_kernel_coming(const cat_integrator *I, int J);     /* the history part of the coming step */
-double cat_kernel_after(const cat_integrator *I, int J, double F);   /* the local deflection after the last step */
+double cat_kernel_weight(const cat_system *S, int e, double t);  /* at local t of element e: 1, or t / 1 - t
+                                                                 * next to an anchored node */
+double cat_kernel_first(const cat_integrator *I, int J, double w);   /* w g_J0 */
+double cat_kernel_coming(const cat_integrator *I, int J, double w);  /* w times the coming step's history part */
+double cat_kernel_after(const cat_integrator *I, int J, double w, double F);   /* the local deflection after
+                                                                 * the last step */
 void cat_kernel_keep(cat_integrator *I, int save);            /* 1: history -> saved, 0: back */
 
 /* history vectors: n doubles after I->pad zeros */
