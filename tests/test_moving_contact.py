@@ -53,6 +53,21 @@ def test_the_system_carries_one_kernel_per_pantograph(moving_case):
     assert np.all((0.15 < total) & (total < 0.26)), total
 
 
+def test_kernel_share_falls_to_zero_at_the_anchors(moving_case):
+    # the anchor holds the wire: on the first and last element the kernel's share is linear from
+    # 0 at the anchored node to 1 at the next, 1 everywhere else (the same rule in C: the FMU
+    # tests below start at the anchor, where F(0) = F_static exactly)
+    sc, system, mono = moving_case
+    x = system.wire_x
+    assert system.kernel_weight(x[0]) == 0.0 and system.kernel_weight(x[-1]) == 0.0
+    assert system.kernel_weight(0.5 * (x[0] + x[1])) == pytest.approx(0.5)
+    assert system.kernel_weight(0.5 * (x[-2] + x[-1])) == pytest.approx(0.5)
+    assert system.kernel_weight(x[1]) == 1.0 and system.kernel_weight(0.5 * (x[5] + x[6])) == 1.0
+    for J, p in enumerate(sc.pantographs):
+        if p.start_position == 0.0:
+            assert mono.force[J, 0] == pytest.approx(p.design.static_force, abs=1e-9)
+
+
 @pytest.mark.parametrize("fmi", [2, 3])
 @pytest.mark.parametrize("coupling", ["compliance", "iterative"])
 def test_fmus_equal_the_monolithic_solution(moving_case, fmi, coupling):
