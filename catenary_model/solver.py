@@ -11,7 +11,6 @@ dropper iteration, for MI and MK alike.
 """
 from __future__ import annotations
 
-import math
 
 from dataclasses import dataclass, replace
 
@@ -21,7 +20,7 @@ from . import banded
 from .discretise import CatenarySystem
 from .droppers import DropperSet
 from .options import SolverOptions
-from numerics.newmark import NewmarkCoefficients, coefficients, static_coefficients, update
+from numerics.newmark import NewmarkCoefficients, coefficients, stable_step, static_coefficients, update
 
 
 class SolverError(RuntimeError):
@@ -139,16 +138,6 @@ def largest_frequency(system: CatenarySystem) -> float:
     Minv = spl.LinearOperator((n, n), matvec=spl.factorized(M), dtype=float)
     lam = spl.eigsh(A, k=1, M=M, Minv=Minv, which="LA", return_eigenvectors=False, tol=1e-6)[0]
     return float(np.sqrt(lam))
-
-
-def stable_step(options: SolverOptions, omega_max: float) -> float:
-    """The largest stable Newmark step on a mesh whose highest frequency is ``omega_max``:
-    with β < γ/2 (e.g. Fox–Goodwin, β = 1/12) the scheme is only conditionally stable —
-    undamped, ω h ≤ 1/√(γ/2 − β) (√6 for Fox–Goodwin; Rayleigh damping does not change the
-    bound at γ = 1/2); β ≥ γ/2 ≥ 1/4 (the default trapezoidal rule): inf."""
-    if options.beta >= 0.5 * options.gamma:
-        return math.inf
-    return 1.0 / math.sqrt(0.5 * options.gamma - options.beta) / omega_max
 
 
 def check_stability(system: CatenarySystem, options: SolverOptions) -> None:

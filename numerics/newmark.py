@@ -53,3 +53,16 @@ def static_coefficients() -> NewmarkCoefficients:
     """Coefficients that turn the effective system into the static one (a0 = a1 = 0)."""
     return NewmarkCoefficients(h=np.inf, beta=0.25, gamma=0.5,
                                a0=0.0, a1=0.0, a2=0.0, a3=0.0, a4=0.0, a5=0.0)
+
+
+def stable_step(options, omega_max: float) -> float:
+    """The largest stable Newmark step on a mesh whose highest frequency is ``omega_max`` (any
+    ``options`` with ``beta`` and ``gamma``, e.g. ``catenary_model.options.SolverOptions``): with
+    β < γ/2 (e.g. Fox–Goodwin, β = 1/12) the scheme is only conditionally stable — undamped,
+    ω h ≤ 1/√(γ/2 − β) (√6 for Fox–Goodwin; Rayleigh damping does not change the bound at
+    γ = 1/2); β ≥ γ/2 ≥ 1/4 (the trapezoidal rule): inf.  Here, not in the solver, so that the
+    scenario gate can check a step without importing the solver (scipy)."""
+    import math
+    if options.beta >= 0.5 * options.gamma:
+        return math.inf
+    return 1.0 / math.sqrt(0.5 * options.gamma - options.beta) / omega_max

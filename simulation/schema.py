@@ -379,7 +379,7 @@ def _design_marker(kind: str, design, code=("statics.py", "mesh.py", "wires.py",
 def check_stable_step(sc: Scenario, path) -> None:
     """A conditionally stable Newmark scheme (β < γ/2, e.g. Fox–Goodwin) at a step the mesh's
     highest frequency does not allow is refused here, before any work
-    (``catenary_model.solver.stable_step``).  ω_max of a design is remembered in the cache
+    (``numerics.newmark.stable_step``).  ω_max of a design is remembered in the cache
     folder, so a repeated run does not discretise again just to check.  On a line the section's
     mesh stands for the window's (its fine spans have the section's element length, the coarse
     ones lower frequencies)."""
@@ -387,7 +387,7 @@ def check_stable_step(sc: Scenario, path) -> None:
     opts = solver_options(sc)
     if opts.beta >= 0.5 * opts.gamma:
         return
-    from catenary_model.solver import stable_step
+    from numerics.newmark import stable_step
     marker = _design_marker("omega-max", sc.catenary, ("statics.py", "mesh.py", "wires.py", "design.py",
                                                        "discretise.py", "solver.py"))
     try:
