@@ -108,6 +108,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-error", action="store_true", help="skip the monolithic comparison")
     ap.add_argument("--scenarios", nargs="*", default=["en50318_300", "en50318_300_dual"])
     ap.add_argument("--calls", action="store_true", help="only the CPU cost per FMU call (FMU states, steps)")
+    ap.add_argument("--json", default=None, help="result file (default benchmarks/results/coupling_cost.json, "
+                                                 "coupling_cost_fmi3.json with --fmi 3)")
     args = ap.parse_args(argv)
     if args.calls:
         print(f"load average {os.getloadavg()[0]:.2f}; CPU time per call, en50318_300, FMI 2:")
@@ -167,7 +169,7 @@ def main(argv=None) -> int:
                   f"{r['coupling_iterations_per_step']:.2f} | {e} | {u} |")
     (HERE / "results").mkdir(exist_ok=True)
     name = "coupling_cost.json" if args.fmi == 2 else "coupling_cost_fmi3.json"
-    (HERE / "results" / name).write_text(json.dumps(out, indent=2))
+    Path(args.json or HERE / "results" / name).write_text(json.dumps(out, indent=2))
     return 0
 
 
