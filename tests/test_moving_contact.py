@@ -199,3 +199,33 @@ def test_fmu_refuses_another_step_or_pantograph_count(moving_case, fmi):
     assert status == "refused" and f"is for {P} loads" in log, log
     status, log = attempt(dt=1.5 * h)
     assert status == "refused" and "not a whole number of steps" in log, log
+
+
+@pytest.fixture(scope="module")
+def moving_convergence():
+    """4 spans of en50318_300 on the bundled moving-load discretisation (0.35 m, Fox–Goodwin 2 ms)
+    and each refinement on its own: h/2, then the mesh 0.35 → 0.25 m at 1 ms (Python monolithic)."""
+    from simulation.summary import summarize
+    sc = load_scenario(SCEN / "en50318_300.toml")
+    d = sc.catenary
+    cat = replace(d, span_lengths=d.span_lengths[:4], dropper_positions=d.dropper_positions[:4],
+                  contact_presag=d.contact_presag[:4])
+    out = {}
+    for el, h in [(0.35, 2e-3), (0.35, 1e-3), (0.25, 1e-3)]:
+        s2 = replace(sc, catenary=replace(cat, element_length=el), run=replace(sc.run, time_step=h),
+                     cosim=replace(sc.cosim, communication_step=h))
+        s = summarize(s2, run_monolithic(s2))
+        out[(el, h)] = s["pantographs"][0]["std_force_N"], s["max_uplift_at_support_mm"]
+    return out
+
+
+@pytest.mark.parametrize("coarse, finer", [((0.35, 2e-3), (0.35, 1e-3)), ((0.35, 1e-3), (0.25, 1e-3))],
+                         ids=["h/2", "mesh"])
+def test_convergence_moving_load(moving_convergence, coarse, finer):
+    """Each refinement on its own moves σ by < 0.3 % and the uplift by < 0.1 mm (issue 11's
+    bounds; measured on these 4 spans: σ +0.03 % (h/2), −0.06 % (mesh); uplift +0.085 / −0.027 mm)
+    — where the former default moves σ by ≈ 0.8 % each way (tests/test_dynamics_verification.py)."""
+    s0, u0 = moving_convergence[coarse]
+    s1, u1 = moving_convergence[finer]
+    assert abs(s1 / s0 - 1) < 0.003
+    assert abs(u1 - u0) < 0.1
