@@ -34,14 +34,15 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 DRIVER_SOURCE = ROOT / "fmu_src" / "tests" / "fmu_fuzz_driver.c"
-MODELS = ("catenary", "pantograph", "catenary_line")   # catenary_line: the catenary FMU of a line
+# catenary_line: the catenary FMU of a line; catenary_kernel: with the moving-load kernel
+MODELS = ("catenary", "pantograph", "catenary_line", "catenary_kernel")
 VERSIONS = (2, 3)
 RESOURCE = "catenary_system.txt"
 LINE_RESOURCE = "catenary_windows.txt"
 
 
 def _spec_name(model: str) -> str:
-    return "catenary" if model == "catenary_line" else model
+    return "catenary" if model in ("catenary_line", "catenary_kernel") else model
 SANITIZER_ENV = {
     # halt on the first report; an absurd allocation request (beyond ASan's maximum, e.g.
     # a size taken from a corrupt resource or ftell of a directory) is a report too
@@ -72,6 +73,23 @@ def fuzz_resource() -> bytes:
     return system_text(system, solver_options(sc)).encode("ascii")
 
 
+def fuzz_kernel_resource() -> bytes:
+    """The small catenary of fuzz_resource with the moving-load local deflection: its kernel
+    (300 km/h, the scenario's step) in the resource, a force history in every state."""
+    from catenary_model.discretise import discretise
+    from catenary_model.moving_contact import with_contact_kernel
+    from fmu_builder.resource import system_text
+    from simulation.case import solver_options
+    from scenarios.scenario import load_scenario
+    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    c = sc.catenary
+    system = discretise(replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
+                                contact_presag=c.contact_presag[:2], element_length=2.0,
+                                local_deflection="moving-load"))
+    system = with_contact_kernel(system, [sc.run.speed], solver_options(sc).h)
+    return system_text(system, solver_options(sc)).encode("ascii")
+
+
 def fuzz_line_resource() -> bytes:
     """A small line in a moving window: 3 sections of 2 spans of scenarios/en50318_300.toml,
     2 m elements, 1 active span either side, one-span layers (the windows hold one or two
@@ -89,9 +107,9 @@ def fuzz_line_resource() -> bytes:
     return windows_text(win, solver_options(sc)).encode("ascii")
 
 
-def _resources(model: str, resource: bytes, line_resource: bytes) -> dict[str, bytes]:
-    return {RESOURCE: resource} if model == "catenary" else \
-        {LINE_RESOURCE: line_resource} if model == "catenary_line" else {}
+def _resources(model: str, resource: bytes, line_resource: bytes, kernel_resource: bytes) -> dict[str, bytes]:
+    return {"catenary": {RESOURCE: resource}, "catenary_kernel": {RESOURCE: kernel_resource},
+            "catenary_line": {LINE_RESOURCE: line_resource}}.get(model, {})
 
 
 def _digest(resource: bytes) -> str:
@@ -174,8 +192,9 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
     from fmu_builder.build import build_fmu
     resource = fuzz_resource()
     line_resource = fuzz_line_resource()
+    kernel_resource = fuzz_kernel_resource()
     root = Path(cache_dir or os.environ.get("FMU_FUZZ_CACHE", Path(tempfile.gettempdir()) / "fmu-fuzz-cache"))
-    d = root / _digest(resource + line_resource)
+    d = root / _digest(resource + line_resource + kernel_resource)
     done = d / "complete"
     jobs = [(m, v) for m in models for v in versions]
     if not done.exists():
@@ -186,7 +205,7 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
 
         def one(job):
             model, fmi = job
-            return build_fmu(_spec_name(model), tmp / "fmus", fmi, resources=_resources(model, resource, line_resource),
+            return build_fmu(_spec_name(model), tmp / "fmus", fmi, resources=_resources(model, resource, line_resource, kernel_resource),
                              sanitize=True, file_name=f"{model}_fmi{fmi}_asan.fmu")
 
         try:
@@ -227,7 +246,7 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
         if True:                    # cheap, and follows changes of _plausible
             xml = (fmu_dir / "modelDescription.xml").read_text()
             token = re.search(r'(?:guid|instantiationToken)="([^"]+)"', xml).group(1)
-            write_table(table, model, fmi, _resources(model, resource, line_resource), token)
+            write_table(table, model, fmi, _resources(model, resource, line_resource, kernel_resource), token)
         targets.append(Target(model, fmi, so, fmu_dir, table, drivers / f"fmu_fuzz_driver_fmi{fmi}"))
     return targets
 

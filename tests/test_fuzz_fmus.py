@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 import fuzz_fmus  # noqa: E402
 from fmu_helpers import libasan_path  # noqa: E402
 
-SEQUENCES = 400          # ≈ 67 per (model, FMI version): catenary, pantograph, catenary_line × FMI 2, 3
+SEQUENCES = 480          # 60 per (model, FMI version): catenary, pantograph, catenary_line, catenary_kernel × FMI 2, 3
 
 
 @pytest.fixture(scope="module")

@@ -338,15 +338,15 @@ int cat_step(cat_integrator *I, double dt, const double *F, const double *x)
     if (!(dt > 0.0) || !isfinite(dt)) return cat_seterr(I, CAT_ERR_ARG, "step size dt = %g must be > 0", dt);
     ratio = dt / h;
     if (ratio > 1e12) return cat_seterr(I, CAT_ERR_ARG, "dt = %g is more than 1e12 sub-steps of h = %g", dt, h);
-    if ((rc = set_loads(I, F, x)) != 0) return rc;
     /* identical to CatenaryIntegrator.step: a shorter last sub-step for the rest */
     n_full = (long long)floor(ratio + 1e-9);
     rest = dt - (double)n_full * h;
     extra = rest > 1e-9 * h;
     nsub = n_full + extra;
-    if (extra && I->khist)
+    if (extra && I->khist)      /* refused before anything is touched (the look-ahead stays valid) */
         return cat_seterr(I, CAT_ERR_ARG, "dt = %.17g s is not a whole number of steps of h = %.17g s, at which "
                           "the resource's moving-load kernel is sampled", dt, h);
+    if ((rc = set_loads(I, F, x)) != 0) return rc;
     if (nsub == 0) { I->last_iterations = 0; return CAT_OK; }
     if (extra) short_coef = cat_newmark_coef(rest, I->par.beta, I->par.gamma);
     else memset(&short_coef, 0, sizeof short_coef);
