@@ -37,14 +37,17 @@ sys.path.insert(0, str(ROOT))
 from catenary_model.line import LineDesign                       # noqa: E402
 from catenary_model.window import WindowSettings, simulate_line   # noqa: E402
 from evaluation.statistics import filtered_force, max_uplift_at_supports  # noqa: E402
-from scenarios.scenario import load_scenario                     # noqa: E402
+from scenarios.scenario import load_scenario
+from simulation.case import former_default                     # noqa: E402
 from simulation.case import pantograph_runs, solver_options      # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 
 
 def section_design(n_spans: int, element_length: float | None = None, scenario="en50318_300"):
-    sc = load_scenario(ROOT / "scenarios" / f"{scenario}.toml")
+    # a line takes the static local deflection (the moving-load kernel is for one section), on
+    # the steps this benchmark's results were measured with
+    sc = former_default(load_scenario(ROOT / "scenarios" / f"{scenario}.toml"))
     cat = sc.catenary
     d = replace(cat, span_lengths=(cat.span_lengths[0],) * n_spans,
                 dropper_positions=(cat.dropper_positions[0],) * n_spans,

@@ -35,7 +35,8 @@ def _case(kind: str, spans: int, steps: int) -> dict:
     from scenarios.scenario import load_scenario
     from simulation.case import solver_options
     from benchmarks.bench_moving_window import section_design
-    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    from simulation.case import former_default
+    sc = former_default(load_scenario(ROOT / "scenarios" / "en50318_300.toml"))   # a line: the static deflection
     opts = solver_options(sc)
     speed = sc.run.speed
     t0 = time.perf_counter()

@@ -60,7 +60,9 @@ def main(argv=None):
     from simulation.run import run_monolithic
     from simulation.summary import summarize
     sc = load_scenario(scenario_path(a.scenario))
-    sc = replace(sc, catenary=replace(sc.catenary, element_length=a.element))
+    # the static correction's design: every variant replaces the compliance under the load itself
+    # (the product's moving-load option is the 'kernel' variant, tapered at the anchors)
+    sc = replace(sc, catenary=replace(sc.catenary, element_length=a.element, local_deflection=True))
     if a.speed is not None:
         sc = replace(sc, run=replace(sc.run, speed=a.speed / 3.6))
     base = discretise(sc.catenary)

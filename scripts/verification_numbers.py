@@ -31,7 +31,11 @@ from catenary_model.statics import form_find, total_weight  # noqa: E402
 from pantograph_model.design import en50318_pantograph  # noqa: E402
 from scenarios.scenario import load_scenario  # noqa: E402
 
-SC = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+from simulation.case import former_default  # noqa: E402
+
+# the discretisation the tests of verification §§1-7 are of (the static local deflection,
+# trapezoidal 1 ms: tests/test_dynamics_verification.py's scenario)
+SC = former_default(load_scenario(ROOT / "scenarios" / "en50318_300.toml"), element_length=0.25)
 
 
 def strings():

@@ -120,6 +120,17 @@ def section_system(sc: Scenario, options=None):
     return with_kernel(sc, discretise(sc.catenary), options or solver_options(sc))
 
 
+def former_default(sc: Scenario, element_length: float | None = None) -> Scenario:
+    """The scenario on the discretisation the EN 50318 files used before the moving-load local
+    deflection (docs/verification.md §7): the static local deflection a b/(T l), the trapezoidal
+    rule (β = 1/4) at 1 ms, communication step 1 ms — for the tests and benchmarks written
+    around those steps, and for a line or a moving window, which refuse the moving-load kernel."""
+    cat = replace(sc.catenary, local_deflection=True,
+                  **({} if element_length is None else {"element_length": element_length}))
+    return replace(sc, catenary=cat, run=replace(sc.run, time_step=1e-3, beta=0.25),
+                   cosim=replace(sc.cosim, communication_step=1e-3))
+
+
 def end_time(sc: Scenario) -> float:
     """The run's end: the last pantograph leaves the line, plus the scenario's extra time."""
     return _end_time(motions(sc), line_length(sc), sc.run.extra_time)
