@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
+from numerics import defaults as D
 from . import banded
 from .design import CatenaryDesign
 from .statics import StaticState, form_find
@@ -56,12 +57,16 @@ class CatenarySystem:
     def bandwidth(self) -> int:
         return self.M.shape[0] - 1
 
+    def _element(self, x: float) -> int:
+        """The contact-wire element holding x (the last one at the section's end)."""
+        return min(int(np.searchsorted(self.wire_x, x, side="right")) - 1, len(self.wire_x) - 2)
+
     def wire_interpolation(self, x: float):
         """(dofs, weights) of the contact-wire displacement at abscissa x (linear element)."""
         xs = self.wire_x
         if not (xs[0] <= x <= xs[-1]):
             raise ValueError(f"position {x!r} m is outside the section [{xs[0]}, {xs[-1]}] m")
-        e = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
+        e = self._element(x)
         t = (x - xs[e]) / (xs[e + 1] - xs[e])
         return (int(self.wire_dof[e]), int(self.wire_dof[e + 1])), (1.0 - t, t)
 
@@ -76,7 +81,7 @@ class CatenarySystem:
         if self.contact_tension <= 0.0:
             return 0.0
         xs = self.wire_x
-        e = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
+        e = self._element(x)
         a, b = x - xs[e], xs[e + 1] - x
         return a * b / (self.contact_tension * (a + b))
 
@@ -86,7 +91,7 @@ class CatenarySystem:
         kernel is the missing compliance of a free wire, and the anchor holds the wire (fmu_src/
         catenary/contact_kernel.c: the same rule)."""
         xs = self.wire_x
-        e = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
+        e = self._element(x)
         t = (x - xs[e]) / (xs[e + 1] - xs[e])
         if self.wire_dof[e] < 0:
             return float(t)
@@ -109,7 +114,7 @@ def _rayleigh(ratio: float, band_hz: tuple[float, float]) -> tuple[float, float]
 
 
 def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> CatenarySystem:
-    if not (isinstance(design.local_deflection, bool) or design.local_deflection == "moving-load"):
+    if not (isinstance(design.local_deflection, bool) or design.local_deflection == D.MOVING_LOAD):
         raise ValueError(f"local_deflection = {design.local_deflection!r}: must be true, false or 'moving-load'")
     st = statics or form_find(design)
     mesh = st.mesh

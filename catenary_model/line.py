@@ -21,6 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
+from numerics import defaults as D
 from .design import CatenaryDesign
 
 
@@ -34,7 +35,7 @@ class LineDesign:
     def __post_init__(self):
         if self.sections < 1:
             raise ValueError(f"a line has at least one section, got {self.sections}")
-        if self.section.local_deflection == "moving-load":
+        if self.section.local_deflection == D.MOVING_LOAD:
             raise ValueError("local_deflection = 'moving-load' is available on a single section, not on a line "
                              "or in a moving window: use true or false for the line's section")
 

@@ -23,6 +23,7 @@ import numpy as np
 from pantograph_model.design import PantographDesign
 from pantograph_model.model import matrices as pantograph_matrices
 
+from numerics import defaults as D
 from .discretise import CatenarySystem
 from numerics.kinematics import Motion, end_time, on_line
 from numerics.run_result import RunResult
@@ -211,7 +212,7 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
     iters = np.zeros(nt, int)
     slack_n = np.zeros(nt, int)
 
-    local = _LocalDeflection(system, P, h) if system.design.local_deflection == "moving-load" else None
+    local = _LocalDeflection(system, P, h) if system.design.local_deflection == D.MOVING_LOAD else None
 
     def coupled(c: NewmarkCoefficients, t: float, rhs: np.ndarray, opts: SolverOptions, static: bool = False):
         xs = np.array([m.position(t) for m in motions])

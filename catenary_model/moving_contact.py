@@ -27,6 +27,7 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numerics import defaults as D
 
 KERNEL_FORMAT = 1                  # bump when the computation changes: cached kernels are keyed by it
 FOUNDATION = 1000.0                # N/m², the regulariser: decay length sqrt(T/k_f) ≈ 4.5 m on 20 kN
@@ -195,7 +196,7 @@ def with_contact_kernel(system, speeds, h: float, cache_root=None):
     Newmark step h) when its design asks for one (``local_deflection = "moving-load"``); any other
     system is returned as it is.  A kernel is sampled at h, so the solver must step with h."""
     from dataclasses import replace
-    if system.design.local_deflection != "moving-load":
+    if system.design.local_deflection != D.MOVING_LOAD:
         return system
     speeds = [float(v) for v in speeds]
     if not speeds or not all(np.isfinite(v) and v > 0.0 for v in speeds):

@@ -80,9 +80,8 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
     for x, d in zip(system.wire_x, system.wire_dof):
         rec("wire_node", x, int(d))
     rec("contact_tension", system.contact_tension)
-    g = getattr(system, "contact_kernel", None)
-    if g is not None:                  # the moving-load local deflection (catenary_model.moving_contact)
-        g = np.atleast_2d(np.asarray(g, float))
+    if system.contact_kernel is not None:   # the moving-load local deflection (catenary_model.moving_contact)
+        g = np.atleast_2d(np.asarray(system.contact_kernel, float))
         rec("contact_kernel", int(g.shape[0]), int(g.shape[1]), system.contact_kernel_step)
         for row in g:
             rec("kernel_taps", *row)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 # --- enumerations -----------------------------------------------------------------------
 DROPPER_LAWS = ("continuous", "paper")     # FMU parameter dropper_law = index
+MOVING_LOAD = "moving-load"    # [catenary] local_deflection beside true / false (catenary_model.moving_contact)
 ALGORITHMS = ("MK", "MI")                  # FMU parameter algorithm = index
 FILTERS = ("butter4-zero-phase", "butter2-zero-phase", "butter4-causal", "fft-brickwall", "none")
 COUPLINGS = ("jacobi", "gauss-seidel", "iterative", "compliance")

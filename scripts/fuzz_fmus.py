@@ -59,35 +59,20 @@ REPORT_PATTERNS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime e
 
 # ----------------------------------------------------------------------------- builds
 
-def fuzz_resource() -> bytes:
-    """A small catenary (2 spans of scenarios/en50318_300.toml, 2 m elements: 149 DOFs, the static
-    local deflection), so that a doStep costs little and many sequences fit in a run."""
-    from catenary_model.discretise import discretise
+def fuzz_resource(local_deflection=True) -> bytes:
+    """A small catenary (2 spans of scenarios/en50318_300.toml, 2 m elements: 149 DOFs), so that a
+    doStep costs little and many sequences fit in a run; the static local deflection, or with
+    ``local_deflection="moving-load"`` the kernel (300 km/h, the scenario's step) in the resource
+    and a force history in every state."""
     from fmu_builder.resource import system_text
-    from simulation.case import solver_options
+    from simulation.case import section_system, solver_options
     from scenarios.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
     c = sc.catenary
-    system = discretise(replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
-                                contact_presag=c.contact_presag[:2], element_length=2.0, local_deflection=True))
-    return system_text(system, solver_options(sc)).encode("ascii")
-
-
-def fuzz_kernel_resource() -> bytes:
-    """The small catenary of fuzz_resource with the moving-load local deflection: its kernel
-    (300 km/h, the scenario's step) in the resource, a force history in every state."""
-    from catenary_model.discretise import discretise
-    from catenary_model.moving_contact import with_contact_kernel
-    from fmu_builder.resource import system_text
-    from simulation.case import solver_options
-    from scenarios.scenario import load_scenario
-    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
-    c = sc.catenary
-    system = discretise(replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
-                                contact_presag=c.contact_presag[:2], element_length=2.0,
-                                local_deflection="moving-load"))
-    system = with_contact_kernel(system, [sc.run.speed], solver_options(sc).h)
-    return system_text(system, solver_options(sc)).encode("ascii")
+    sc = replace(sc, catenary=replace(c, span_lengths=c.span_lengths[:2], dropper_positions=c.dropper_positions[:2],
+                                      contact_presag=c.contact_presag[:2], element_length=2.0,
+                                      local_deflection=local_deflection))
+    return system_text(section_system(sc), solver_options(sc)).encode("ascii")
 
 
 def fuzz_line_resource() -> bytes:
@@ -192,7 +177,7 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
     from fmu_builder.build import build_fmu
     resource = fuzz_resource()
     line_resource = fuzz_line_resource()
-    kernel_resource = fuzz_kernel_resource()
+    kernel_resource = fuzz_resource("moving-load")
     root = Path(cache_dir or os.environ.get("FMU_FUZZ_CACHE", Path(tempfile.gettempdir()) / "fmu-fuzz-cache"))
     d = root / _digest(resource + line_resource + kernel_resource)
     done = d / "complete"

@@ -14,6 +14,7 @@ from catenary_model.design import CatenaryDesign
 from evaluation.statistics import central_window
 from numerics.kinematics import Motion, end_time as _end_time
 from pantograph_model.design import PantographDesign
+from numerics import defaults as D
 
 if TYPE_CHECKING:       # imported where used: they bring the solvers (scipy) in
     from catenary_model.monolithic import PantographRun
@@ -98,7 +99,7 @@ def pantograph_runs(sc: Scenario) -> "list[PantographRun]":
 def kernel_speeds(sc: Scenario) -> list[float] | None:
     """The speed [m/s] of each pantograph, for a design whose local deflection is the moving-load
     kernel (the gate, schema.check_combinations, has refused a speed profile); None otherwise."""
-    if sc.catenary.local_deflection != "moving-load":
+    if sc.catenary.local_deflection != D.MOVING_LOAD:
         return None
     return [sc.run.speed] * len(sc.pantographs)
 

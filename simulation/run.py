@@ -16,7 +16,7 @@ from numerics.defaults import MODES
 from numerics.run_result import RunResult
 
 from .case import (Scenario, end_time, is_line, kernel_speeds, line_design, line_window, pantograph_runs,
-                   solver_options, with_kernel)
+                   section_system, solver_options, with_kernel)
 from .parameters import catenary_parameters, pantograph_parameters
 from .schema import check_scenario
 
@@ -31,10 +31,9 @@ def run_monolithic(sc: Scenario, progress=None, system: "CatenarySystem | None" 
                    **solver_overrides) -> RunResult:
     if is_line(sc) and system is None:
         return run_line_monolithic(sc, progress, **solver_overrides)
-    from catenary_model.discretise import discretise
     from catenary_model.monolithic import simulate
     options = solver_options(sc, **solver_overrides)
-    system = with_kernel(sc, system or discretise(sc.catenary), options)
+    system = section_system(sc, options) if system is None else with_kernel(sc, system, options)
     return simulate(system, pantograph_runs(sc), options, t_end=end_time(sc), progress=progress)
 
 
@@ -61,10 +60,7 @@ def run_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int | None
                                                         kernel_speeds=kernel_speeds(sc))
         section, support_x = tuple(meta["section"]), meta["support_x"]
     else:
-        if system is None:
-            from catenary_model.discretise import discretise
-            system = discretise(sc.catenary)
-        system = with_kernel(sc, system, solver_options(sc))
+        system = section_system(sc) if system is None else with_kernel(sc, system, solver_options(sc))
         cat_fmu, pan_fmu = fmus or cached_fmus(system, solver_options(sc), fmi_version)
         section, support_x = (float(system.wire_x[0]), float(system.wire_x[-1])), system.support_x
     pans = [PantographSpec(p.design.name, p.start_position, sc.run.speed, pantograph_parameters(sc, p),

@@ -48,7 +48,7 @@ SCHEMA: dict[str, list[tuple]] = {
         ("element_length", "float", (0.01, 10.0, False, False), 0.25),
         ("gravity", "float", POS, 9.81),
         ("messenger_ea_coupling", "bool", None, True),
-        ("local_deflection", "bool|str", ("moving-load",), True),
+        ("local_deflection", "bool|str", (D.MOVING_LOAD,), True),
         ("consistent_mass_fraction", "float", UNIT, 0.5),
     ],
     "catenary.messenger": [("linear_mass", "float", POS, MISSING), ("tension", "float", POS, MISSING),
@@ -416,14 +416,14 @@ def check_combinations(sc: Scenario, path) -> None:
     the line, the evaluation window inside the part of the line every pantograph runs over
     and holding a support."""
     from .case import is_line, line_length, line_support_positions
-    if sc.catenary.local_deflection == "moving-load":
+    if sc.catenary.local_deflection == D.MOVING_LOAD:
         # the kernel is made for one speed and sampled at the Newmark step (catenary_model.moving_contact)
         where = "catenary.local_deflection"
         if sc.run.speed_profile is not None:
-            raise ScenarioError(path, where, "moving-load", "true or false with [run] speed_profile_kmh: the "
+            raise ScenarioError(path, where, D.MOVING_LOAD, "true or false with [run] speed_profile_kmh: the "
                                 "moving-load kernel is made for one constant speed")
         if is_line(sc):
-            raise ScenarioError(path, where, "moving-load", "true or false on a [line] or with a [moving_window]: "
+            raise ScenarioError(path, where, D.MOVING_LOAD, "true or false on a [line] or with a [moving_window]: "
                                 "the moving-load kernel is available on a single section")
         ratio = sc.cosim.communication_step / sc.run.time_step
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:

@@ -22,7 +22,7 @@ from fmu_builder.cache import cached_fmus
 from pantograph_model import PantographDesign, PantographIntegrator, en50318_pantograph, static_equilibrium
 from pantograph_model.model import GRAVITY, base_force
 from scenarios.scenario import load_scenario
-from scenario_variants import former_default
+from simulation.case import former_default
 from simulation.case import solver_options
 from simulation.parameters import catenary_parameters, pantograph_parameters
 

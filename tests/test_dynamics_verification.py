@@ -26,7 +26,7 @@ from pantograph_model.design import en50318_pantograph
 from simulation.run import run_monolithic
 from simulation.summary import summarize
 from scenarios.scenario import load_scenario
-from scenario_variants import former_default
+from simulation.case import former_default
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 L, T, m = 60.0, 20000.0, 1.35          # contact wire of the EN 50318 catenary, one span

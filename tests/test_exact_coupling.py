@@ -29,7 +29,7 @@ from catenary_model.discretise import discretise
 from cosim.schemes.compliance import Compliance
 from fmu_builder.resource import system_text
 from scenarios.scenario import load_scenario
-from scenario_variants import former_default
+from simulation.case import former_default
 from simulation.run import run_cosim, run_monolithic
 from simulation.summary import summarize
 

@@ -25,7 +25,7 @@ from simulation.parameters import catenary_parameters, pantograph_parameters
 from cosim.master import PantographSpec, run_cosim_fmus
 from simulation.case import solver_options
 from scenarios.scenario import load_scenario
-from scenario_variants import former_default
+from simulation.case import former_default
 from cosim.container import build_container_fmu
 from simulation.ssp_export import export_ssp
 

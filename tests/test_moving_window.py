@@ -14,7 +14,7 @@ from catenary_model.monolithic import simulate
 from catenary_model.window import (MovingWindow, WindowSettings, default_spans, full_line_system,
                                    resolve_settings, simulate_line, window_system)
 from scenarios.scenario import load_scenario
-from scenario_variants import former_default
+from simulation.case import former_default
 from simulation.case import pantograph_runs, solver_options
 from simulation.schema import ScenarioError, scenario_from_data
 

@@ -37,7 +37,7 @@ from cosim.master import PantographSpec, run_cosim_fmus
 from fmu_builder.cache import build_line_fmus
 from fmu_builder.resource import window_placements, windows_text
 from scenarios.scenario import load_scenario
-from scenario_variants import former_default
+from simulation.case import former_default
 from simulation.case import pantograph_runs, solver_options
 from simulation.parameters import catenary_parameters, pantograph_parameters
 

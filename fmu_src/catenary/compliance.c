@@ -657,7 +657,7 @@ int cat_step_lookahead(cat_integrator *I, double dt, const double *F, const doub
             }
         }
     }
-    if (I->khist && dt > 0.0 && isfinite(dt) && dt - floor(dt / h + 1e-9) * h > 1e-9 * h)
+    if (dt > 0.0 && isfinite(dt) && cat_kernel_refuses(I, dt))
         return cat_step(I, dt, F, x);       /* the kernel refuses dt before touching anything: the
                                              * look-ahead of this state stays valid, bit for bit */
     if (L) L->valid = 0;

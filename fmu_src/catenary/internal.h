@@ -327,6 +327,9 @@ double cat_ds_coupling(const cat_integrator *I, int j, int k);
 int cat_set_loads(cat_integrator *I, const double *F, const double *x);
 void cat_loads_into_sweep(cat_integrator *I, const double *F);
 void cat_commit_regular(cat_integrator *I, int ns, const double *F);
+/* 1 if the resource's moving-load kernel refuses a step of dt (not a whole number of steps of h;
+ * cat_step's own rule), before anything is touched */
+int cat_kernel_refuses(const cat_integrator *I, double dt);
 
 /* compliance.c: while a look-ahead iterates, the dropper-space iterations hand their final
  * correction (f on sup) to it instead of applying it (returns 1 if it took it) */

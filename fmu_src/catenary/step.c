@@ -326,6 +326,12 @@ static void rollback_copy(cat_integrator *I, int save)
     }
 }
 
+int cat_kernel_refuses(const cat_integrator *I, double dt)
+{
+    const double h = I->par.h;
+    return I->khist != NULL && dt - floor(dt / h + 1e-9) * h > 1e-9 * h;
+}
+
 int cat_step(cat_integrator *I, double dt, const double *F, const double *x)
 {
     const double h = I->par.h;
@@ -343,7 +349,7 @@ int cat_step(cat_integrator *I, double dt, const double *F, const double *x)
     rest = dt - (double)n_full * h;
     extra = rest > 1e-9 * h;
     nsub = n_full + extra;
-    if (extra && I->khist)      /* refused before anything is touched (the look-ahead stays valid) */
+    if (cat_kernel_refuses(I, dt))      /* refused before anything is touched (the look-ahead stays valid) */
         return cat_seterr(I, CAT_ERR_ARG, "dt = %.17g s is not a whole number of steps of h = %.17g s, at which "
                           "the resource's moving-load kernel is sampled", dt, h);
     if ((rc = set_loads(I, F, x)) != 0) return rc;
