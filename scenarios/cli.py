@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import signal
 import sys
 from pathlib import Path
@@ -164,6 +165,37 @@ def _version() -> str:
         return "(not installed)"
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with the project's rule for bad input: one line on stderr, exit code 2 (argparse
+    prints the usage and the message, 4-9 lines); --help is unchanged.  Every subcommand's
+    parser is of this class (``add_subparsers(parser_class=...)``)."""
+
+    def error(self, message):
+        line = _one_line(message)
+        self.exit(2, f"error: {line}\n" if line.startswith(("option ", "argument ")) else f"error: {self.prog}: {line}\n")
+
+
+_ARGUMENT_ERROR = re.compile(r"argument (?P<arg>.+?): (?:invalid choice: (?P<choice>.+) \(choose from (?P<choices>.*)\)"
+                             r"|invalid (?P<type>\S+) value: (?P<value>.+))", re.S)
+_TYPE_WORDS = {"float": "a number", "int": "an integer"}
+
+
+def _one_line(message: str, limit: int = 200) -> str:
+    """argparse's message as the line ``option --x = 'v' is not allowed: ...`` for a value it
+    refused (a choice, a type), else ``argument ...: <argparse's message>`` folded to one line;
+    an echoed value is cut at ``limit`` characters."""
+    def short(v):
+        return v if len(v) <= limit else v[:limit] + f"… ({len(v)} characters)"
+    m = _ARGUMENT_ERROR.fullmatch(message)
+    if m is None:
+        return short(" ".join(message.split()))
+    name = m["arg"].split("/")[-1]
+    where = f"option {name}" if name.startswith("-") else f"argument {name}"
+    if m["choice"] is not None:
+        return f"{where} = {short(m['choice'])} is not allowed: one of {m['choices']}"
+    return f"{where} = {short(m['value'])} is not allowed: {_TYPE_WORDS.get(m['type'], 'a ' + m['type'] + ' value')}"
+
+
 class _VersionAction(argparse.Action):
     """--version, looked up only when asked (importlib.metadata costs a run ≈ 20–90 ms)."""
 
@@ -177,8 +209,8 @@ class _VersionAction(argparse.Action):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="catenary-cosim", description=__doc__)
-    sub = ap.add_subparsers(dest="command", required=True)
+    ap = OneLineParser(prog="catenary-cosim", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run a scenario and print the EN 50318 statistics")
     r.add_argument("scenario")
     r.add_argument("--mode", choices=D.MODES, default="cosim")
