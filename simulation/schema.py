@@ -16,32 +16,62 @@ from catenary_model.design import (CatenaryDesign, Damping, Droppers, MessengerS
 from numerics import defaults as D
 from pantograph_model.design import PantographDesign
 
-from .case import CosimOptions, EvaluationOptions, PantographEntry, RunOptions, Scenario
+from .case import (CosimOptions, EvaluationOptions, PantographEntry, RunOptions, Scenario, evaluation_window,
+                   line_length, line_support_positions)
+
+
+VALUE_SHOWN = 200            # characters of a refused value's repr in the one error line
+
+
+def shown(value, limit: int = VALUE_SHOWN) -> str:
+    """The repr of a refused value for the one error line: at most ``limit`` characters
+    (a 60 MB value is not echoed), and a value too deeply nested to repr said as such."""
+    try:
+        text = repr(value)
+    except RecursionError:
+        return "(a value nested too deeply to show)"
+    except ValueError:                     # an integer of more digits than Python converts
+        return f"(an integer of about {value.bit_length() * 0.30103:.0f} digits)" if isinstance(value, int) \
+            else "(a value that cannot be shown)"
+    return text if len(text) <= limit else f"{text[:limit]}… ({len(text)} characters)"
 
 
 class ScenarioError(ValueError):
     def __init__(self, path, field_name, value, allowed):
         self.path, self.field, self.value, self.allowed = str(path), field_name, value, allowed
         if str(field_name).startswith("--"):        # a command-line option on its own
-            super().__init__(f"option {field_name} = {value!r} is not allowed: {allowed}")
+            super().__init__(f"option {field_name} = {shown(value)} is not allowed: {allowed}")
         else:
-            super().__init__(f"{path}: field '{field_name}' = {value!r} is not allowed: {allowed}")
+            super().__init__(f"{path}: field '{field_name}' = {shown(value)} is not allowed: {allowed}")
 
 
-# (name, kind, allowed, default); kind: "float", "int", "bool", "str", "bool|str" (true, false or
-# one of the words), "floats", "floatss"
-# allowed: (lo, hi, lo_open, hi_open) for numbers, a tuple of words for str; MISSING = required
+# (name, kind, allowed, default); kind: "float", "int", "bool", "str" (one of the words), "text"
+# (free text), "name" (a name that is also part of file names), "bool|str" (true, false or one of
+# the words), "floats", "floatss"
+# allowed: (lo, hi, lo_open, hi_open) for numbers, a tuple of words for str, the most characters for
+# text and name; MISSING = required
 MISSING = object()
 POS = (0.0, math.inf, True, True)
 NONNEG = (0.0, math.inf, False, True)
 UNIT = (0.0, 1.0, False, False)
+# a catenary span is 20-80 m (EN 50119 systems); 1000 m leaves a margin of 10x and keeps the line's
+# length, times and step counts finite
+SPAN = (0.0, 1000.0, True, False, "m; catenary spans are tens of metres")
+# Newmark: gamma < 1/2 amplifies every mode (unstable at any step); gamma >= 1/2 with beta >= gamma/2
+# is unconditionally stable, beta < gamma/2 (Fox-Goodwin) stable up to a step the gate checks
+# (check_stable_step, check_pantograph_step); beta > 1/2 is outside numerics.newmark's range
+GAMMA_RANGE = (0.5, 1.0, False, False, "below 1/2 the Newmark scheme amplifies every mode at any step")
+BETA_RANGE = (0.0, 0.5, True, False, "beta >= gamma/2: unconditionally stable; below: stable up to a "
+              "step the gate checks")
+MAX_PANTOGRAPH_MASSES = 10   # plain-float elimination per step (pantograph_model.model): O(n^3);
+                             # EN 50318/50367 models have 1-3 masses (the FMU takes at most 3)
 
 SCHEMA: dict[str, list[tuple]] = {
-    "scenario": [("name", "str", None, MISSING), ("description", "str", None, "")],
+    "scenario": [("name", "text", 200, MISSING), ("description", "text", 10000, "")],
     "catenary": [
         ("n_spans", "int", (1, 10000, False, False), None),
-        ("span_length", "float", POS, None),
-        ("span_lengths", "floats", POS, None),
+        ("span_length", "float", SPAN, None),
+        ("span_lengths", "floats", SPAN, None),
         ("encumbrance", "float", POS, MISSING),
         ("dropper_positions", "floatss", POS, MISSING),
         ("contact_presag", "floatss", (-1.0, 1.0, False, False), None),
@@ -64,10 +94,13 @@ SCHEMA: dict[str, list[tuple]] = {
     "catenary.steady_arm": [("mass", "float", NONNEG, MISSING), ("stiffness", "float", NONNEG, MISSING),
                             ("holds_design_height", "bool", None, False)],
     "catenary.messenger_support": [("stiffness", "float", POS, None)],
+    # a stitch wire at every interior support (issue 22; simulation.span_geometry)
+    "catenary.stitch_wire": [("length", "float", POS, MISSING), ("tension", "float", POS, MISSING),
+                             ("linear_mass", "float", POS, MISSING), ("clamp_mass", "float", NONNEG, 0.0)],
     "catenary.damping": [("messenger_ratio", "float", (0.0, 0.5, False, False), 0.005),
                          ("contact_ratio", "float", (0.0, 0.5, False, False), 0.005),
                          ("band_hz", "floats", POS, [1.0, 20.0])],
-    "pantographs": [("name", "str", None, MISSING), ("masses", "floats", POS, MISSING),
+    "pantographs": [("name", "name", 64, MISSING), ("masses", "floats", POS, MISSING),
                     ("stiffnesses", "floats", NONNEG, MISSING), ("dampings", "floats", NONNEG, MISSING),
                     ("static_force", "float", POS, MISSING), ("aero_coefficient", "float", NONNEG, 0.0),
                     ("contact_stiffness", "float", POS, 50e3), ("contact_damping", "float", NONNEG, 0.0),
@@ -76,8 +109,8 @@ SCHEMA: dict[str, list[tuple]] = {
             ("speed_profile_kmh", "floatss", (0.0, 1e6, False, False), None),
             ("algorithm", "str", D.ALGORITHMS, D.ALGORITHM),
             ("time_step", "float", (1e-6, 0.1, False, False), D.TIME_STEP),
-            ("beta", "float", (0.0, 0.5, True, False), D.BETA),
-            ("gamma", "float", (0.0, 1.0, False, False), D.GAMMA),
+            ("beta", "float", BETA_RANGE, D.BETA),
+            ("gamma", "float", GAMMA_RANGE, D.GAMMA),
             ("tolerance", "float", (0.0, 1.0, True, False), D.TOLERANCE),
             ("max_iterations", "int", (1, 10000, False, False), D.MAX_ITERATIONS),
             ("extra_time", "float", NONNEG, 0.0)],
@@ -106,12 +139,17 @@ def _check(path, name, kind, allowed, value):
     def num(v, fname):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ScenarioError(path, fname, v, "a number")
-        v = float(v)
-        lo, hi, lo_open, hi_open = allowed
+        given = v                          # shown as given: n_spans = 0, not 0.0
+        try:
+            v = float(v)
+        except OverflowError:              # an integer beyond any float
+            v = math.inf
+        lo, hi, lo_open, hi_open = allowed[:4]
         bad = (not math.isfinite(v)) or v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi)
         if bad:
             lb = "(" if lo_open else "["; rb = ")" if hi_open else "]"
-            raise ScenarioError(path, fname, v, f"a number in {lb}{lo:g}, {hi:g}{rb}")
+            why = f" ({allowed[4]})" if len(allowed) > 4 else ""
+            raise ScenarioError(path, fname, given, f"a number in {lb}{lo:g}, {hi:g}{rb}{why}")
         return v
     if kind == "float":
         return num(value, name)
@@ -129,8 +167,22 @@ def _check(path, name, kind, allowed, value):
             raise ScenarioError(path, name, value, "true, false or " + " or ".join(repr(w) for w in allowed))
         return value
     if kind == "str":
-        if not isinstance(value, str) or (allowed and value not in allowed):
-            raise ScenarioError(path, name, value, f"one of {list(allowed)}" if allowed else "a string")
+        if not isinstance(value, str) or value not in allowed:
+            raise ScenarioError(path, name, value, f"one of {list(allowed)}")
+        return value
+    if kind == "text":
+        # shown in tables, titles and JSON: bounded, and no control characters but line breaks and tabs
+        if not isinstance(value, str) or len(value) > allowed or any(
+                ord(ch) < 32 and ch not in "\n\t" or ord(ch) == 127 for ch in value):
+            raise ScenarioError(path, name, value, f"a string of at most {allowed} characters without "
+                                "control characters")
+        return value
+    if kind == "name":
+        # part of file names (contact_force_<name>.png), CSV columns and FMU instance names
+        if not isinstance(value, str) or len(value) > allowed or not _FILE_NAME.fullmatch(value):
+            raise ScenarioError(path, name, value, f"1 to {allowed} letters, digits, spaces and _ . + - "
+                                "(beginning with a letter or digit, not ending with a space or dot): "
+                                "it is part of file names")
         return value
     if kind == "floats":
         if not isinstance(value, list) or not value:
@@ -179,6 +231,7 @@ def _sub(path, data, key):
     return _table(path, v, key)
 
 
+_FILE_NAME = re.compile(r"[^\W_](?:[\w .+-]*[\w+-])?")   # \w: letters and digits of any script, _
 _FIELD_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 
 
@@ -260,6 +313,8 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
     cat_raw = raw.get("catenary")
     if not isinstance(cat_raw, dict):
         raise ScenarioError(path, "catenary", cat_raw, "a [catenary] table")
+    from . import span_geometry     # the list forms of the per-support fields (issue 22)
+    cat_raw, per_support = span_geometry.per_support_forms(path, cat_raw)
     cat = _table(path, cat_raw, "catenary")
     if cat["span_lengths"] is not None:
         spans = tuple(cat["span_lengths"])
@@ -267,7 +322,9 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
         spans = (cat["span_length"],) * cat["n_spans"]
     else:
         raise ScenarioError(path, "catenary.span_lengths", None, "span_lengths, or n_spans and span_length")
+    spans_field = "catenary.span_lengths" if cat["span_lengths"] is not None else "catenary.n_spans"
     n = len(spans)
+    span_geometry.check_dropper_layout(path, cat["dropper_positions"], spans)
     dpos = _per_span(path, "catenary.dropper_positions", cat["dropper_positions"], n)
     for i, (L, ps) in enumerate(zip(spans, dpos)):
         if any(not (0 < p < L) for p in ps) or list(ps) != sorted(ps):
@@ -297,6 +354,7 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
         element_length=cat["element_length"], gravity=cat["gravity"],
         messenger_ea_coupling=cat["messenger_ea_coupling"], local_deflection=cat["local_deflection"],
         consistent_mass_fraction=cat["consistent_mass_fraction"])
+    design = span_geometry.with_span_by_span(path, design, cat_raw, per_support, raw)
 
     pans_raw = raw.get("pantographs")
     if not isinstance(pans_raw, list) or not pans_raw:
@@ -307,6 +365,15 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
             raise ScenarioError(path, f"pantographs[{i}]", p, "a table")
         d = _table(path, p, "pantographs", f"pantographs[{i}]")
         n = len(d["masses"])
+        if n > MAX_PANTOGRAPH_MASSES:
+            raise ScenarioError(path, f"pantographs[{i}].masses", f"{n} masses",
+                                f"at most {MAX_PANTOGRAPH_MASSES} masses (EN 50318/50367 models have 1 to 3; "
+                                "the work per step grows as the cube)")
+        twin = next((j for j, q in enumerate(pans) if q.design.name.casefold() == d["name"].casefold()), None)
+        if twin is not None:
+            raise ScenarioError(path, f"pantographs[{i}].name", d["name"],
+                                f"a name no other pantograph has (pantographs[{twin}] is {pans[twin].design.name!r}; "
+                                "upper and lower case count as one: the names are file names and columns)")
         for f in ("stiffnesses", "dampings"):
             if len(d[f]) != n:
                 raise ScenarioError(path, f"pantographs[{i}].{f}", d[f],
@@ -321,12 +388,15 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
     speed = run.pop("speed_kmh") / 3.6
     prof = run.pop("speed_profile_kmh")
     if prof is not None:
+        from .budget import MAX_SPEED_PROFILE_POINTS as most      # bounded work (simulation.budget)
+        if len(prof) > most:
+            raise ScenarioError(path, "run.speed_profile_kmh", f"{len(prof)} points", f"at most {most} [t, v] points")
         ok = (all(isinstance(p, list) and len(p) == 2 for p in prof) and len(prof) >= 2
               and prof[0][0] == 0.0 and all(b[0] > a[0] for a, b in zip(prof, prof[1:]))
-              and all(p[1] > 0.0 for p in prof))
+              and all(0.0 < p[1] <= 1000.0 for p in prof))              # as run.speed_kmh
         if not ok:
             raise ScenarioError(path, "run.speed_profile_kmh", prof,
-                                "[[t, v], ...] pairs: t in s ascending from 0, v > 0 km/h, two or more")
+                                "[[t, v], ...] pairs: t in s ascending from 0, 0 < v <= 1000 km/h, two or more")
         run["speed_profile"] = tuple((float(t), float(v) / 3.6) for t, v in prof)
     ev = _table(path, raw.get("evaluation", {}), "evaluation")
     if ev["window"] is not None and (len(ev["window"]) != 2 or ev["window"][0] >= ev["window"][1]):
@@ -339,6 +409,12 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
                                                      ev["cutoff_hz"], ev["filter"], ev["speed_class_kmh"]),
                         cosim=CosimOptions(**cs), line_sections=line, moving_window=window)
     check_combinations(scenario, path)
+    if len(line_support_positions(scenario)) < 3:
+        raise ScenarioError(path, spans_field, cat["n_spans"] if spans_field.endswith("n_spans") else list(spans),
+                            "at least 2 spans on the line: the evaluation takes the uplift at an interior "
+                            "support (the default window is the two central spans)")
+    check_mode(scenario, path, mode)
+    check_pantograph_step(scenario, path)
     from . import budget
     budget.check(scenario, path, mode, max_memory, **({"memory_origin": memory_origin} if memory_origin else {}))
     check_statics_exist(design, path)
@@ -349,20 +425,18 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
 def check_statics_exist(design, path) -> None:
     """The check that needs the whole design: its static equilibrium exists (form-finding
     succeeds).  A design found good once is remembered in the FMU cache folder (keyed by the
-    design and the statics code), so a repeated run does not form-find again just to check."""
+    design and the statics code; the marker names its key and carries a checksum), so a
+    repeated run does not form-find again just to check; a damaged marker is reported and the
+    design checked again."""
     marker = _design_marker("statics-ok", design)
-    if marker.exists():
+    if _read_marker(marker) == f"statics-ok {marker.name}":
         return
     from catenary_model.statics import form_find
     try:
         form_find(design)
     except ValueError as e:
         raise ScenarioError(path, "catenary", "(design)", str(e)) from None
-    try:
-        marker.parent.mkdir(parents=True, exist_ok=True)
-        marker.touch()
-    except OSError:
-        pass                 # a read-only cache only costs the check next time
+    _write_marker(marker, f"statics-ok {marker.name}")
 
 
 def _design_marker(kind: str, design, code=("statics.py", "mesh.py", "wires.py", "design.py")) -> Path:
@@ -374,6 +448,29 @@ def _design_marker(kind: str, design, code=("statics.py", "mesh.py", "wires.py",
     for name in code:
         h.update((here / name).read_bytes())
     return cache_folder() / kind / h.hexdigest()[:32]
+
+
+def _read_marker(marker: Path) -> str | None:
+    """A marker's text, verified against the checksum written with it (numerics.files); None
+    when absent, unreadable or damaged (reported: it is made again)."""
+    from numerics.defaults import report_damaged
+    from numerics.files import DamagedFile, read_checked
+    try:
+        data = read_checked(marker)
+    except DamagedFile as e:
+        report_damaged(f"{marker.parent.name} marker", marker, e.reason)
+        return None
+    except OSError:
+        return None
+    return None if data is None else data.decode("ascii", errors="replace")
+
+
+def _write_marker(marker: Path, text: str) -> None:
+    from numerics.files import write_checked
+    try:
+        write_checked(marker, text.encode("ascii"))
+    except OSError:
+        pass                 # a read-only cache only costs the check next time
 
 
 def check_stable_step(sc: Scenario, path) -> None:
@@ -390,25 +487,127 @@ def check_stable_step(sc: Scenario, path) -> None:
     from numerics.newmark import stable_step
     marker = _design_marker("omega-max", sc.catenary, ("statics.py", "mesh.py", "wires.py", "design.py",
                                                        "discretise.py", "solver.py"))
+    text = _read_marker(marker)                   # "omega-max <key> <repr(w)>"
     try:
-        w = float(marker.read_text())
-    except (OSError, ValueError):
+        kind, name, value = (text or "").split(" ")
+        w = float(value)
+        if (kind, name) != ("omega-max", marker.name) or not (w > 0.0 and math.isfinite(w)):
+            raise ValueError(text)
+    except ValueError:
         from catenary_model.discretise import discretise
         from catenary_model.solver import largest_frequency
         w = largest_frequency(discretise(sc.catenary))
-        try:
-            marker.parent.mkdir(parents=True, exist_ok=True)
-            tmp = marker.with_suffix(".tmp")
-            tmp.write_text(repr(w))
-            tmp.replace(marker)
-        except OSError:
-            pass
+        _write_marker(marker, f"omega-max {marker.name} {w!r}")
     h_max = stable_step(opts, w)
     if not opts.h <= h_max:
         raise ScenarioError(path, "run.time_step", opts.h,
                             f"at most {h_max:.4g} s with beta = {opts.beta:g}, gamma = {opts.gamma:g}: "
                             f"stable only for omega_max h <= {w * h_max:.3f}, and this mesh has omega_max = "
                             f"{w:.1f} rad/s (or beta >= gamma/2, e.g. 0.25: unconditionally stable)")
+
+
+# the statistics take at least 10 samples in the window (evaluation.statistics.contact_statistics); a
+# zero-phase Butterworth of n sections pads 3 (2 n + 1) samples on each side (evaluation.filters)
+MIN_WINDOW_SAMPLES = 10
+FILTER_PAD_SAMPLES = {"butter4-zero-phase": 15, "butter2-zero-phase": 9}
+
+
+def check_mode(sc: Scenario, path, mode: str | None) -> None:
+    """What a run in ``mode`` asks of the scenario: the samples it records (one per
+    communication step in co-simulation, one per time step in monolithic mode) resolve the
+    low-pass (cut-off below half the sampling rate) and fill the evaluation window for the
+    statistics and the filter; the co-simulation's FMUs take at most 4 pantographs of at most 3
+    masses.  ``mode=None`` (no run: the scenario as such): nothing to check here."""
+    if mode is None:
+        return
+    if mode == "cosim":
+        from fmu_builder.catenary_fmu import MAX_PANTOGRAPHS
+        from fmu_builder.pantograph_fmu import MAX_MASSES
+        if len(sc.pantographs) > MAX_PANTOGRAPHS:
+            raise ScenarioError(path, "pantographs", f"{len(sc.pantographs)} pantographs",
+                                f"at most {MAX_PANTOGRAPHS} in co-simulation (the catenary FMU couples up to "
+                                f"{MAX_PANTOGRAPHS}); --mode monolithic takes more")
+        for i, p in enumerate(sc.pantographs):
+            if p.design.n_masses > MAX_MASSES:
+                raise ScenarioError(path, f"pantographs[{i}].masses", list(p.design.masses),
+                                    f"at most {MAX_MASSES} masses in co-simulation (the pantograph FMU's chain); "
+                                    "--mode monolithic takes more")
+        step_field, dt = "cosim.communication_step", sc.cosim.communication_step
+    else:
+        step_field, dt = "run.time_step", sc.run.time_step
+    fs, ev = 1.0 / dt, sc.evaluation
+    if ev.filter != "none" and not ev.cutoff_hz < 0.5 * fs:
+        raise ScenarioError(path, "evaluation.cutoff_hz", ev.cutoff_hz,
+                            f"below half the sampling rate, < {0.5 * fs:g} Hz: {mode} mode samples at "
+                            f"1/{step_field} = {fs:g} Hz (or a shorter {step_field})")
+    vmax = max([sc.run.speed] + [v for _, v in sc.run.speed_profile or ()])
+    need = max(MIN_WINDOW_SAMPLES, FILTER_PAD_SAMPLES.get(ev.filter, 0) + 1)
+    win = evaluation_window(sc)
+    if win[1] - win[0] < need * vmax * dt:
+        which = "" if ev.window is not None else " (the default window: the two central spans)"
+        raise ScenarioError(path, "evaluation.window", list(win),
+                            f"an interval of at least {need * vmax * dt:.4g} m{which}: {need} samples for the "
+                            f"statistics and the {ev.filter} filter at {vmax * 3.6:g} km/h, one every "
+                            f"{dt:g} s ({step_field})")
+
+
+def pantograph_frequency(design: PantographDesign, wire_node_mass: float) -> float:
+    """The highest natural frequency [rad/s] of the pantograph's chain with its contact spring
+    joining the head to a contact-wire node of ``wire_node_mass`` (otherwise free: the local mode
+    of the contact, above the head's on a held wire, which is what the co-simulation's pantograph
+    integrator sees).  inf when the masses and springs give no finite frequency."""
+    import numpy as np
+    n = design.n_masses
+    m = np.array((wire_node_mass,) + design.masses)
+    K = np.zeros((n + 1, n + 1))
+    springs = [(0, 1, design.contact_stiffness)] + [(i + 1, i + 2, k) for i, k in enumerate(design.stiffnesses)]
+    for a, b, k in springs:            # the last spring joins the lowest mass to the base (b = n + 1)
+        K[a, a] += k
+        if b <= n:
+            K[b, b] += k
+            K[a, b] -= k
+            K[b, a] -= k
+    with np.errstate(all="ignore"):
+        s = 1.0 / np.sqrt(m)
+        A = K * s[:, None] * s[None, :]
+        if not np.isfinite(A).all():
+            return math.inf
+        w2 = float(np.linalg.eigvalsh(A)[-1])
+    return math.sqrt(w2) if math.isfinite(w2) and w2 > 0.0 else (0.0 if w2 <= 0.0 else math.inf)
+
+
+def check_pantograph_step(sc: Scenario, path) -> None:
+    """A conditionally stable Newmark scheme (β < γ/2, e.g. Fox–Goodwin) at a step a pantograph's
+    own frequencies do not allow is refused (as check_stable_step does for the catenary's mesh):
+    ω h ≤ 1/√(γ/2 − β) with ω the pantograph's highest frequency with its contact spring
+    (``pantograph_frequency``, on a contact-wire node of linear mass × element length).  This is
+    what a head mass of 1e-30 kg breaks (forces ~1e290 with Fox–Goodwin); with β ≥ γ/2 the
+    scheme is stable at any step and a massless head is the well-posed limit: nothing to check."""
+    from numerics.newmark import stable_step
+
+    from .case import solver_options
+    opts = solver_options(sc)
+    if opts.beta >= 0.5 * opts.gamma:
+        return
+    node = sc.catenary.contact_wire.linear_mass * sc.catenary.element_length
+    for i, p in enumerate(sc.pantographs):
+        w = pantograph_frequency(p.design, node)
+        h_max = stable_step(opts, w) if w > 0.0 else math.inf
+        if not opts.h <= h_max:
+            d = p.design
+            # the masses' own chain unresolved, or only with the contact spring
+            from dataclasses import replace
+            own = pantograph_frequency(replace(d, contact_stiffness=0.0), node)
+            if own > 0.0 and not opts.h <= stable_step(opts, own):
+                field, value = "masses", list(d.masses)
+            else:
+                field, value = "contact_stiffness", d.contact_stiffness
+            raise ScenarioError(path, f"pantographs[{i}].{field}", value,
+                                f"masses, springs and contact_stiffness whose highest frequency the step resolves: "
+                                f"omega h <= {1.0 / math.sqrt(0.5 * opts.gamma - opts.beta):.3f} with beta = "
+                                f"{opts.beta:g}, gamma = {opts.gamma:g}, and these give omega = {w:.4g} rad/s "
+                                f"(with the contact spring {d.contact_stiffness:g} N/m), which needs run.time_step "
+                                f"<= {h_max:.3g} s (or beta >= gamma/2, e.g. 0.25: unconditionally stable)")
 
 
 def check_combinations(sc: Scenario, path) -> None:
@@ -463,6 +662,8 @@ def scenario_data(sc: Scenario) -> dict:
            else {"stiffness": c.messenger_support.stiffness},
            "damping": {"messenger_ratio": c.damping.messenger_ratio, "contact_ratio": c.damping.contact_ratio,
                        "band_hz": list(c.damping.band_hz)}}
+    from .span_geometry import span_by_span_data
+    cat.update(span_by_span_data(c))
     pans = []
     for p in sc.pantographs:
         d = p.design

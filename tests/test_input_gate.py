@@ -67,7 +67,7 @@ def test_bad_options_exit_2_before_any_work(small, capsys, nothing_runs, argv, w
 
 
 @pytest.mark.parametrize("old, new, field", [
-    ("span_length = 60.0", "span_length = 1e9", "(resources)"),
+    ("span_length = 60.0", "span_length = 1e9", "catenary.span_length"),   # spans are at most 1000 m
     ("start_position = 0.0 ", "start_position = 700.0 ", "pantographs[0].start_position"),
     ("[evaluation]\n", "[evaluation]\nwindow = [500.0, 900.0]\n", "evaluation.window"),
     ("[evaluation]\n", "[evaluation]\nwindow = [70.0, 110.0]\n", "evaluation.window"),   # no support inside
