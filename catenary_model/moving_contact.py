@@ -167,25 +167,35 @@ def contact_kernel(wire: UniformWire, speed: float, element: float, h: float, f_
 def cached_contact_kernel(wire: UniformWire, speed: float, element: float, h: float,
                           cache_root=None) -> np.ndarray:
     """``contact_kernel``'s taps, kept in ``<cache>/contact_kernels`` (≈ 2 s to compute, read in
-    milliseconds).  The key is every input and KERNEL_FORMAT; an unreadable or unwritable cache
-    computes the kernel again."""
-    from numerics.defaults import cache_folder
-    from numerics.files import atomic_write
+    milliseconds), with their size and SHA-256 beside them (``<file>.sha256``).  The key is every
+    input and KERNEL_FORMAT; a kernel that does not match its checksum is reported on stderr and
+    computed again, as is one that cannot be read; an unwritable cache computes it each time."""
+    import io
+
+    from numerics.defaults import cache_folder, report_damaged
+    from numerics.files import DamagedFile, read_checked, write_checked
     key = json.dumps({"format": KERNEL_FORMAT, "wire": asdict(wire), "speed": float(speed),
                       "element": float(element), "h": float(h)}, sort_keys=True)
     path = cache_folder(cache_root) / "contact_kernels" / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".npy")
     try:
-        taps = np.load(path, allow_pickle=False)
-        if taps.ndim == 1 and taps.size and np.all(np.isfinite(taps)):
-            return taps
-    except (OSError, ValueError):
-        pass
+        data = read_checked(path)            # None: absent (or without its checksum)
+    except DamagedFile as e:
+        report_damaged("moving-load kernel", path, e.reason)
+        data = None
+    except OSError:
+        data = None
+    if data is not None:
+        try:
+            taps = np.load(io.BytesIO(data), allow_pickle=False)
+            if taps.ndim == 1 and taps.size and np.all(np.isfinite(taps)):
+                return taps
+        except (OSError, ValueError):
+            pass                             # whole, but not a kernel: computed again
     taps, _ = contact_kernel(wire, speed, element, h)
     try:
-        import io
         buf = io.BytesIO()
         np.save(buf, taps, allow_pickle=False)
-        atomic_write(path, buf.getvalue())
+        write_checked(path, buf.getvalue())
     except OSError:
         pass
     return taps

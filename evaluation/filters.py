@@ -4,7 +4,10 @@ warm run.
 scipy designs the filter (``scipy.signal.butter`` → second-order sections, and
 ``sosfilt_zi`` → the steady-state initial conditions); the coefficients are kept in the user
 cache (``numerics.defaults.cache_folder() / "filters"``, one small JSON file per order,
-cut-off and sample rate, floats written with ``repr``: exact round trip).  Applying them is
+cut-off and sample rate, floats written with ``repr``: exact round trip, with its size and
+SHA-256 beside it in ``<file>.sha256``: a design that does not match it — one changed
+coefficient moves the mean contact force by tens of newtons — is reported on stderr and
+designed again, never used).  Applying them is
 a two-line recursion per section (direct form II transposed), done here in plain Python
 floats in the same operation order as scipy's compiled loop, and the zero-phase variant
 pads and runs forward and backward as ``scipy.signal.sosfiltfilt`` does (odd extension of
@@ -21,8 +24,8 @@ import json
 
 import numpy as np
 
-from numerics.defaults import cache_folder
-from numerics.files import atomic_write
+from numerics.defaults import cache_folder, report_damaged
+from numerics.files import DamagedFile, read_checked, write_checked
 
 _DESIGNS: dict = {}         # (order, cutoff, fs) → (sos, zi) in this process
 
@@ -36,14 +39,22 @@ def butterworth(order: int, cutoff_hz: float, fs: float):
     path = cache_folder() / "filters" / f"butter{key[0]}_{key[1]!r}Hz_{key[2]!r}Hz.json"
     design = None
     try:
-        data = json.loads(path.read_text())
-        sos = tuple(tuple(float(v) for v in row) for row in data["sos"])
-        zi = tuple(tuple(float(v) for v in row) for row in data["zi"])
-        if (len(sos) == len(zi) and all(len(r) == 6 and r[3] == 1.0 for r in sos)
-                and all(len(r) == 2 for r in zi)):
-            design = (sos, zi)
-    except (OSError, ValueError, KeyError, TypeError):
-        pass                                  # absent or damaged: design it again
+        raw = read_checked(path)              # None: absent (or without its checksum)
+    except DamagedFile as e:
+        report_damaged("filter design", path, e.reason)
+        raw = None
+    except OSError:
+        raw = None
+    try:
+        if raw is not None:
+            data = json.loads(raw)
+            sos = tuple(tuple(float(v) for v in row) for row in data["sos"])
+            zi = tuple(tuple(float(v) for v in row) for row in data["zi"])
+            if ((data["order"], data["cutoff_hz"], data["fs_hz"]) == key and len(sos) == len(zi)
+                    and all(len(r) == 6 and r[3] == 1.0 for r in sos) and all(len(r) == 2 for r in zi)):
+                design = (sos, zi)
+    except (ValueError, KeyError, TypeError):
+        pass                                  # whole but not a design of this filter: design it again
     if design is None:
         from scipy import signal              # once per filter and machine
         s = signal.butter(key[0], key[1], btype="low", fs=key[2], output="sos")
@@ -57,10 +68,10 @@ def butterworth(order: int, cutoff_hz: float, fs: float):
 
 
 def _store(path, data) -> None:
-    """Write the design file whole (a temporary file renamed into place), or not at all: a
-    read-only cache only costs the design again next time."""
+    """Write the design file and its checksum, each whole (a temporary file renamed into place),
+    or not at all: a read-only cache only costs the design again next time."""
     try:
-        atomic_write(path, json.dumps(data))
+        write_checked(path, json.dumps(data).encode())
     except OSError:
         pass
 

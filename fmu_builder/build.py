@@ -654,7 +654,9 @@ def build_fmu(model: str | ModelSpec, out_dir: str | os.PathLike, fmi_version: i
             for path in sorted(root.rglob("*")):
                 if path.is_file():
                     zf.write(path, path.relative_to(root).as_posix())
-        shutil.move(str(tmp_fmu), fmu_path)
+        # whole or not at all: a reader (or the cache's manifest) never sees a part of the zip
+        from numerics.files import atomic_path
+        atomic_path(fmu_path, lambda dest: shutil.copyfile(tmp_fmu, dest))
     return fmu_path
 
 

@@ -3,19 +3,31 @@
 The cache key is the hash of everything a binary is made from (the C sources, this
 builder's Python files) plus the exported system, so a changed source or design rebuilds.
 ``CATENARY_COSIM_CACHE`` moves the cache (default ``~/.cache/catenary-cosim``).
+
+Every entry is verified before it is used, and rebuilt (one line on stderr) when it does not
+match: a build folder and an unzipped FMU (``<name>.unzipped/``) hold a ``manifest.json``
+with the size and SHA-256 of each of their files, written last, inside a temporary folder
+that is then renamed into place — so a half-done build is never found, and a truncated
+``.fmu``, a garbled or missing binary or resource is rebuilt before fmpy reads the zip or
+loads the binary.  The small indexes (``designs/``, ``lines/``) carry a checksum
+(numerics.files.write_checked).  A file is hashed once per process while it is unchanged
+(its size, times and inode), so a warm run hashes ≈ 1.5 MB once (≈ 3 ms).
 """
 from __future__ import annotations
 
 import hashlib
+import json
+import os
 import shutil
 import tempfile
+import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from numerics.defaults import cache_folder
-from numerics.files import atomic_write
+from numerics.defaults import cache_folder, report_damaged
+from numerics.files import DamagedFile, atomic_write, read_checked, write_checked
 
-from .build import FMU_SRC, build_fmu
+from .build import FMU_SRC, BuildError, build_fmu
 from .resource import system_text
 
 if TYPE_CHECKING:
@@ -23,6 +35,88 @@ if TYPE_CHECKING:
     from catenary_model.options import SolverOptions
 
 HERE = Path(__file__).resolve().parent
+MANIFEST = "manifest.json"           # in a build folder and an unzipped FMU: every file's size and SHA-256
+FMU_PAIR = ("catenary.fmu", "pantograph.fmu")
+_ABSENT = "absent"                   # _damage: nothing there yet (not a damage: nothing to report)
+_HASHES: dict = {}                   # path -> (stat identity, size, SHA-256): hashed once while unchanged
+
+
+def _file_record(path: Path) -> tuple[int, str]:
+    """(size, SHA-256 hex) of a file, from _HASHES while its size, times and inode are those it
+    had when it was hashed (every write changes its ctime)."""
+    st = os.stat(path)
+    ident = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    hit = _HASHES.get(str(path))
+    if hit is not None and hit[0] == ident:
+        return hit[1], hit[2]
+    h, n = hashlib.sha256(), 0
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 20):
+            h.update(chunk)
+            n += len(chunk)
+    _HASHES[str(path)] = (ident, n, h.hexdigest())
+    return n, h.hexdigest()
+
+
+def _write_manifest(folder: Path, source: dict | None = None) -> None:
+    """``folder/manifest.json``: the size and SHA-256 of every file in ``folder`` (and ``source``:
+    what the folder was made from), written last and whole."""
+    files = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name != MANIFEST:
+            files[p.relative_to(folder).as_posix()] = list(_file_record(p))
+    atomic_write(folder / MANIFEST, json.dumps({"format": 1, "files": files, "source": source}, indent=1))
+
+
+def _damage(folder: Path, required: tuple[str, ...], source: dict | None = None) -> str | None:
+    """None when ``folder`` holds ``required`` and every file its manifest lists, each of the
+    size and SHA-256 listed (and was made from ``source``); _ABSENT when there is no folder;
+    otherwise what is wrong, in a few words."""
+    if not folder.is_dir():
+        return _ABSENT
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+        files = manifest["files"]
+        listed = {str(k): (int(v[0]), str(v[1])) for k, v in files.items()}
+    except FileNotFoundError:
+        return "it has no manifest: a build that did not finish"
+    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
+        return "its manifest is unreadable"
+    for name in required:
+        if name not in listed:
+            return f"its manifest does not list {name}"
+    if source is not None and manifest.get("source") != source:
+        return f"it was made from another {source.get('name', 'file')}"
+    for name, (size, sha) in listed.items():
+        p = folder / name
+        try:
+            actual = p.stat().st_size
+        except FileNotFoundError:
+            return f"{name} is missing"
+        except OSError as e:
+            return f"{name} cannot be read: {e.strerror}"
+        if actual != size:
+            return f"{name}: {actual} bytes where the manifest says {size}"
+    for name, (size, sha) in listed.items():
+        try:
+            if _file_record(folder / name) != (size, sha):
+                return f"{name}: its SHA-256 differs from the manifest's"
+        except OSError as e:
+            return f"{name} cannot be read: {e.strerror}"
+    return None
+
+
+def _discard(folder: Path) -> None:
+    """Remove a damaged entry: renamed aside first (a concurrent reader finds it gone, not half
+    removed), then deleted."""
+    trash = folder.with_name(f".damaged-{folder.name}-{uuid.uuid4().hex[:8]}")
+    try:
+        folder.rename(trash)
+    except FileNotFoundError:
+        return                              # another process discarded it already
+    except OSError:
+        trash = folder
+    shutil.rmtree(trash, ignore_errors=True)
 
 
 def _source_digest() -> str:
@@ -50,20 +144,32 @@ def build_fmus(system: "CatenarySystem", options: "SolverOptions", out_dir, fmi_
     return cat, pan
 
 
-def _cached_build(root: Path, name: str, files: tuple[str, ...], build) -> Path:
-    """``root/name`` holding ``files``: found, or made by ``build(folder)`` in a temporary folder
-    that is renamed into place (atomic: a concurrent builder either wins or finds it)."""
+def _cached_build(root: Path, name: str, files: tuple[str, ...], build, what: str = "FMU build",
+                  source: dict | None = None) -> Path:
+    """``root/name`` holding ``files``: found and verified against its manifest, or made by
+    ``build(folder)`` in a temporary folder whose manifest is written last and that is then
+    renamed into place (atomic: a concurrent builder either wins or finds it).  A damaged entry
+    is reported on stderr, removed and built again — never used."""
     d = root / name
-    if all((d / f).exists() for f in files):
+    reason = _damage(d, files, source)
+    if reason is None:
         return d
+    if reason != _ABSENT:
+        report_damaged(what, d, reason)
+        _discard(d)
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="build-", dir=root))
     try:
         build(tmp)
+        _write_manifest(tmp, source)
         try:
             tmp.rename(d)
-        except OSError:
-            shutil.rmtree(tmp, ignore_errors=True)
+        except OSError:                     # a concurrent builder's entry is there
+            if _damage(d, files, source) is not None:
+                _discard(d)                 # (a damaged one that builder had not removed yet)
+                tmp.rename(d)
+            else:
+                shutil.rmtree(tmp, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -76,25 +182,34 @@ def cached_fmus(system: "CatenarySystem", options: "SolverOptions", fmi_version:
     variable tables or the catenary design (its exported system) change."""
     root = cache_folder(cache_root)
     key = hashlib.sha256((_source_digest() + system_text(system, options)).encode()).hexdigest()[:20]
-    d = _cached_build(root, f"fmi{fmi_version}-{key}", ("catenary.fmu", "pantograph.fmu"),
+    d = _cached_build(root, f"fmi{fmi_version}-{key}", FMU_PAIR,
                       lambda tmp: build_fmus(system, options, tmp, fmi_version))
     return d / "catenary.fmu", d / "pantograph.fmu"
 
 
 def _indexed_fmus(root: Path, index: Path, build) -> tuple[Path, Path, dict]:
     """(catenary.fmu, pantograph.fmu, meta) found through the small JSON ``index`` (meta's
-    "folder" names the build under ``root``), or ``build()`` -> meta, written to the index
-    (atomically) and returned."""
-    import json
+    "folder" names the build under ``root``; the index carries a checksum, the build its
+    manifest), or ``build()`` -> meta, written to the index and returned.  A damaged index
+    is reported and built again; a damaged build is rebuilt by ``build()`` (_cached_build)."""
     try:
-        meta = json.loads(index.read_text())
-        cat, pan = root / meta["folder"] / "catenary.fmu", root / meta["folder"] / "pantograph.fmu"
-        if cat.exists() and pan.exists():
-            return cat, pan, meta
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
+        data = read_checked(index)
+    except DamagedFile as e:
+        report_damaged("FMU index", index, e.reason)
+        data = None
+    if data is not None:
+        try:
+            meta = json.loads(data)
+            folder = root / meta["folder"]
+            if _damage(folder, FMU_PAIR) is None:
+                return folder / "catenary.fmu", folder / "pantograph.fmu", meta
+        except (ValueError, KeyError, TypeError):
+            pass                            # whole, but not an index of this version: built again
     meta = build()
-    atomic_write(index, json.dumps(meta))
+    try:
+        write_checked(index, json.dumps(meta).encode())
+    except OSError:
+        pass                                # an index that cannot be written costs the lookup next time
     return root / meta["folder"] / "catenary.fmu", root / meta["folder"] / "pantograph.fmu", meta
 
 
@@ -138,15 +253,27 @@ def cached_model_fmu(model: str, fmi_version: int = 2, cache_root=None) -> Path:
 def unzipped_in_cache(fmu, cache_root=None) -> Path | None:
     """An FMU of the cache, unzipped once beside it (``<name>.unzipped/``, made atomically) so
     that a run does not extract it into a temporary folder and delete it again (≈ 20 ms a
-    run); None for an FMU outside the cache (the host then unzips it for the instance)."""
+    run); None for an FMU outside the cache (the host then unzips it for the instance).  The
+    FMU is checked against its build's manifest and the unzipped folder (binary, resources,
+    model description) against its own, made from this very FMU, before anything loads it: a
+    damaged folder is reported and unzipped again."""
     fmu = Path(fmu).resolve()
     root = cache_folder(cache_root).resolve()
     if root not in fmu.parents or not fmu.is_file():
         return None
+    if (fmu.parent / MANIFEST).exists():
+        reason = _damage(fmu.parent, (fmu.name,))
+        if reason is not None:              # damaged since its lookup verified it: built again on the next
+            report_damaged("FMU build", fmu.parent, reason)
+            _discard(fmu.parent)
+            raise BuildError(f"the cached FMU {fmu} was damaged while in use ({reason}); it is built again "
+                             "on the next run")
+    size, sha = _file_record(fmu)
     from fmpy import extract
     try:
         return _cached_build(fmu.parent, fmu.stem + ".unzipped", ("modelDescription.xml",),
-                             lambda tmp: extract(str(fmu), str(tmp)))
+                             lambda tmp: extract(str(fmu), str(tmp)), what="unzipped FMU",
+                             source={"name": fmu.name, "size": size, "sha256": sha})
     except OSError:              # a read-only (shared) cache: the host unzips for the instance
         return None
 
@@ -181,7 +308,7 @@ def cached_line_fmus(window, options: "SolverOptions", fmi_version: int = 2,
 
     def build() -> dict:
         from .resource import window_placements
-        d = _cached_build(root, f"line-fmi{fmi_version}-{key}", ("catenary.fmu", "pantograph.fmu"),
+        d = _cached_build(root, f"line-fmi{fmi_version}-{key}", FMU_PAIR,
                           lambda tmp: build_line_fmus(window, options, tmp, fmi_version))
         rows, reps = window_placements(window)
         sup = window.line.support_positions_array

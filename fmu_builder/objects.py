@@ -16,7 +16,9 @@ names temporary folders).
 
 The objects live in ``<cache>/objects`` (``CATENARY_COSIM_CACHE``, numerics.defaults); a file
 is written whole (a temporary file renamed into place) under a lock, so concurrent builders
-compile an object once.  When the cache cannot be written the object is just compiled.  The
+compile an object once, with its size and SHA-256 beside it (``<key>.o.sha256``, written
+after it: numerics.files.write_checked).  A hit is verified against it: a damaged object is
+reported on stderr and compiled again, never linked.  When the cache cannot be written the object is just compiled.  The
 cache keeps the MAX_OBJECTS objects used last (an edited source leaves its old objects
 behind; they are pruned once there are too many).
 """
@@ -30,8 +32,8 @@ import subprocess
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from numerics.defaults import cache_folder
-from numerics.files import atomic_path
+from numerics.defaults import cache_folder, report_damaged
+from numerics.files import CHECKSUM_SUFFIX, DamagedFile, read_checked, write_checked
 
 __all__ = ["compile_object", "compile_command", "object_key", "prune", "MAX_OBJECTS"]
 
@@ -140,14 +142,20 @@ def compile_object(tool: Sequence[str], flags: Sequence[str], source: str, obj: 
         return False
     with _Lock(store / f"{key}.lock"):
         try:
-            shutil.copyfile(cached, obj)
-            os.utime(cached)                # its last use, for the pruning
+            data = read_checked(cached)     # None: not there (or pruned just now), or without its checksum
+        except DamagedFile as e:
+            report_damaged("compiled object", cached, e.reason)
+            data = None
+        if data is not None:
+            Path(obj).write_bytes(data)
+            try:
+                os.utime(cached)            # its last use, for the pruning
+            except OSError:
+                pass
             return True
-        except FileNotFoundError:           # not there (or pruned by another builder just now)
-            pass
         run(command, cwd, what)
         try:
-            atomic_path(cached, lambda tmp: shutil.copyfile(obj, tmp))
+            write_checked(cached, Path(obj).read_bytes())
         except OSError:
             return False                    # a cache that cannot be written: the object is built all the same
     prune(store)
@@ -166,7 +174,7 @@ def prune(store: Path, most: int = MAX_OBJECTS) -> int:
     entries.sort()
     removed = 0
     for _, path in entries[:len(entries) - (3 * most) // 4]:
-        for f in (path, path[:-2] + ".lock"):
+        for f in (path, path + CHECKSUM_SUFFIX, path[:-2] + ".lock"):
             try:
                 os.unlink(f)
             except OSError:

@@ -42,6 +42,73 @@ FILTER = "butter4-zero-phase"
 CACHE_ENV = "CATENARY_COSIM_CACHE"
 
 
+# Kernel file systems: a folder there is no place for files (writes fail, or mean something else).
+_KERNEL_FILE_SYSTEMS = ("/proc", "/sys")
+
+
+class CacheFolderError(ValueError):
+    """The cache folder cannot be used; the message is the one line the command line prints."""
+
+
 def cache_folder(cache_root=None) -> Path:
-    """The cache (``CATENARY_COSIM_CACHE``, default ``~/.cache/catenary-cosim``)."""
-    return Path(cache_root or os.environ.get(CACHE_ENV, Path.home() / ".cache" / "catenary-cosim"))
+    """The cache (``CATENARY_COSIM_CACHE``, default ``~/.cache/catenary-cosim``).  The variable set
+    to the empty string is refused (it would put the cache in the current folder)."""
+    if cache_root:
+        return Path(cache_root)
+    raw = os.environ.get(CACHE_ENV)
+    if raw is None:
+        return Path.home() / ".cache" / "catenary-cosim"
+    if raw == "":
+        raise CacheFolderError(_refusal(raw, "a folder path (unset it for the default ~/.cache/catenary-cosim; "
+                                             "the empty string would put the cache in the current folder)"))
+    return Path(raw)
+
+
+def _refusal(value: str, allowed: str, default: bool = False) -> str:
+    where = (f"cache folder (the default: {CACHE_ENV} is not set)" if default
+             else f"environment variable {CACHE_ENV}")
+    return f"{where} = {value!r} is not allowed: {allowed}"
+
+
+def check_cache_folder(cache_root=None) -> Path:
+    """The cache folder, checked before any work (the commands that build or run call this
+    first): made if needed and written to once (a probe file, removed), so that a file, a
+    folder under a file, a kernel file system (/proc, /sys), a read-only or an unwritable
+    place, or the empty string ends with CacheFolderError (one line) instead of a traceback
+    after the work.  Returns the folder."""
+    import tempfile
+    default = not cache_root and CACHE_ENV not in os.environ
+    folder = cache_folder(cache_root)
+    value = str(folder)
+
+    def refuse(why: str):
+        raise CacheFolderError(_refusal(value, f"a folder the cache can be written to ({why})", default))
+    real = os.path.realpath(folder)
+    for kernel in _KERNEL_FILE_SYSTEMS:
+        if real == kernel or real.startswith(kernel + os.sep):
+            refuse(f"{real} is in {kernel}, a kernel file system")
+    absolute = Path(os.path.abspath(folder))
+    for p in (absolute, *absolute.parents):
+        if p.exists() and not p.is_dir():
+            refuse("it is a file" if p == absolute else f"it is under {p}, a file")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        refuse(f"it cannot be made: {e.strerror or e}")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-check-", dir=folder)
+        try:
+            os.write(fd, b"x")
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as e:
+        refuse(f"it cannot be written: {e.strerror or e}")
+    return folder
+
+
+def report_damaged(what: str, path, reason: str) -> None:
+    """One line on stderr when a cache entry fails its check and is rebuilt: the run goes on
+    with the rebuilt entry, never with the damaged one."""
+    import sys
+    print(f"catenary-cosim: the cached {what} {path} is damaged ({reason}): rebuilding it", file=sys.stderr, flush=True)

@@ -12,7 +12,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["atomic_write", "atomic_path"]
+__all__ = ["atomic_write", "atomic_path", "write_checked", "read_checked", "file_checksum", "DamagedFile"]
 
 # A temporary file is made private (0600); the file it becomes gets the mode a plain open()
 # would have given it (0666 less the umask), read once here: os.umask can only be read by
@@ -69,3 +69,55 @@ def atomic_path(path, fill: Callable[[Path], object]) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+# --- files whose content is checked when read back (the caches' derived data) -------------
+CHECKSUM_SUFFIX = ".sha256"
+
+
+class DamagedFile(ValueError):
+    """A file read back does not match the checksum written with it (``reason`` says how)."""
+
+    def __init__(self, path, reason: str):
+        self.path, self.reason = Path(path), reason
+        super().__init__(f"{path}: {reason}")
+
+
+def file_checksum(data: bytes) -> str:
+    """``"<size> <SHA-256 hex>"`` of ``data``: the line a checksum file holds."""
+    import hashlib
+    return f"{len(data)} {hashlib.sha256(data).hexdigest()}"
+
+
+def write_checked(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` and its checksum to ``path + ".sha256"``, each whole or not at
+    all (atomic_write), the checksum last: a reader that finds the checksum finds the whole data."""
+    path = Path(path)
+    atomic_write(path, bytes(data))
+    atomic_write(path.with_name(path.name + CHECKSUM_SUFFIX), file_checksum(data) + "\n")
+    return path
+
+
+def read_checked(path) -> bytes | None:
+    """The content of a file written by ``write_checked``, verified against its checksum.  None when
+    there is no checksum (never written whole by write_checked: nothing to trust, and nothing to
+    report); ``DamagedFile`` when the content is missing or does not match it."""
+    path = Path(path)
+    try:
+        expected = path.with_name(path.name + CHECKSUM_SUFFIX).read_text(encoding="ascii", errors="replace").strip()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as e:
+        raise DamagedFile(path, f"its checksum cannot be read ({e.strerror})") from None
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise DamagedFile(path, "missing (its checksum is there)") from None
+    except OSError as e:
+        raise DamagedFile(path, f"cannot be read ({e.strerror})") from None
+    if file_checksum(data) != expected:
+        size = expected.split(" ", 1)[0]
+        why = (f"{len(data)} bytes where {size} were written" if size != str(len(data))
+               else "its SHA-256 differs from the one written with it")
+        raise DamagedFile(path, why)
+    return data
