@@ -265,8 +265,9 @@ def main(argv=None) -> int:
     from .runner import OutputError
     previous = _on_sigterm()
     try:
+        D.check_cache_folder()      # every command builds or reads the cache: its folder first, before work
         return args.func(args)
-    except (ScenarioError, OutputError) as e:
+    except (ScenarioError, OutputError, D.CacheFolderError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
