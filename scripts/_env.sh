@@ -15,7 +15,7 @@ ensure_venv() {   # $1: pip extras, e.g. "test,interop" or ""
             # Debian/Ubuntu ship the venv module separately
             if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
                 say "installing python3-venv (Debian's venv module)"
-                apt-get update -qq >/dev/null && apt-get install -y -qq python3-venv >/dev/null
+                source "$ROOT/scripts/apt.sh"; apt_run update -qq && apt_run install -y -qq python3-venv
                 rm -rf "$VENV"; "$PY" -m venv "$VENV"
             else
                 say "error: '$PY -m venv' failed: install your distribution's venv package (Debian/Ubuntu: python3-venv)"

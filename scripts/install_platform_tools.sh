@@ -34,8 +34,9 @@ if ((${#missing[@]})); then
     SUDO=""
     if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
     echo "install_platform_tools: installing ${missing[*]}"
-    $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+    source scripts/apt.sh
+    apt_run update -qq
+    apt_run install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
 if [ "${1:-}" != "--no-pip" ]; then

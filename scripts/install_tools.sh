@@ -11,5 +11,6 @@ if [ "$(id -u)" != 0 ] || ! command -v apt-get >/dev/null; then
     exit 2
 fi
 echo "installing ${need[*]} (Debian packages)" >&2
-apt-get update -qq >/dev/null
-DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+source "$(dirname "$0")/apt.sh"
+apt_run update -qq
+apt_run install -y -qq --no-install-recommends "${need[@]}"

@@ -77,8 +77,10 @@ def main(argv=None) -> int:
     t_end, H = end_time(sc), sc.cosim.communication_step
 
     t0 = time.perf_counter()
+    # libcosim's initialisation propagates initial values one round per simulator (three here):
+    # the master does the same, so the two runs start from the same values
     r = run_with_vehicle(sc, body, coupling="jacobi", fmi_version=2, initial_equilibrium=False,
-                         positions="pantograph", time_grid="ns")
+                         positions="pantograph", time_grid="ns", init_rounds=3)
     wall_master = time.perf_counter() - t0
     summary = summarize(sc, r)
     print("our master (catenary + pantograph + car body, Jacobi):")
