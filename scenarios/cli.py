@@ -44,9 +44,19 @@ def _gate(args, mode: str) -> dict:
 
 def _run(args) -> int:
     from . import runner
-    out = runner.check_output_dir(Path(args.out)) if args.out else None
+    out = runner.check_result_dir(Path(args.out)) if args.out else None
     sc = load_scenario(scenario_path(args.scenario), _overrides(args), **_gate(args, args.mode))
-    r, summary = runner.run_scenario(sc, args.mode, progress=not args.json)
+    try:
+        r, summary = runner.run_scenario(sc, args.mode, progress=not args.json)
+    except RuntimeError as e:             # not converged, an FMU error: exit 1, one line
+        if not runner.run_failure(e):
+            raise
+        print(runner.failure_line(sc, args.mode, e), file=sys.stderr)
+        return 1
+    bad = runner.not_finite(r, summary)
+    if bad is not None:                   # garbage is not a result: no table, nothing written
+        print(runner.not_finite_line(sc, args.mode, bad), file=sys.stderr)
+        return 1
     print(json.dumps(summary, indent=2) if args.json else runner.statistics_table(summary), flush=True)
     return runner.save_run(out, sc, r, summary) if out is not None else 0
 
@@ -65,7 +75,18 @@ def _validate(args) -> int:
         summaries = []
         for kappa in (sc.catenary.droppers.kappa, 0.0):
             s = with_overrides(sc, kappa=kappa)
-            summaries.append(runner.run_scenario(s, args.mode, progress=not args.json)[1])
+            try:
+                r, summary = runner.run_scenario(s, args.mode, progress=not args.json)
+            except RuntimeError as e:     # not converged, an FMU error: exit 1, one line
+                if not runner.run_failure(e):
+                    raise
+                print(runner.failure_line(s, f"{args.mode}, κ = {kappa:g}", e), file=sys.stderr)
+                return 1
+            bad = runner.not_finite(r, summary)
+            if bad is not None:
+                print(runner.not_finite_line(s, f"{args.mode}, κ = {kappa:g}", bad), file=sys.stderr)
+                return 1
+            summaries.append(summary)
             if args.no_kappa0:
                 summaries.append(None)
                 break

@@ -348,7 +348,7 @@ def _command(args) -> int:
     from . import runner
     from .scenario import load_scenario, scenario_path
     sc = load_scenario(scenario_path(args.scenario))
-    out = runner.check_output_dir(Path(args.out)) if args.out else None
+    out = runner.check_result_dir(Path(args.out)) if args.out else None
     try:
         sc, r, summary, notes = evaluate(args.results, sc, args.time, args.force, args.position, args.speed)
     except EvaluateError as e:
@@ -357,7 +357,7 @@ def _command(args) -> int:
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
     print(json.dumps(summary, indent=2) if args.json else table_text(summary, len(r.t)), flush=True)
-    return runner.save_run(out, sc, r, summary) if out is not None else 0
+    return runner.save_run(out, sc, r, summary, "catenary-cosim evaluate") if out is not None else 0
 
 
 def add_parser(subparsers) -> None:

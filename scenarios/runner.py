@@ -4,18 +4,19 @@ timeseries.csv and the plots into the output folder whole or not at all."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
+import math
 import sys
-import tempfile
 from pathlib import Path
 
+import numpy as np
 
+from numerics import folders
 from simulation.case import Scenario, end_time
 from simulation.run import run
 from simulation.summary import statistics_table, summarize, timeseries_columns, write_csv
 
-__all__ = ["run_scenario", "progress_bar", "check_output_dir", "check_output_file", "write_outputs", "statistics_table"]
+__all__ = ["run_scenario", "progress_bar", "check_output_dir", "check_result_dir", "check_output_file",
+           "write_outputs", "write_folder", "run_failure", "not_finite", "statistics_table"]
 
 
 class OutputError(ValueError):
@@ -40,12 +41,32 @@ def progress_bar(total: float, label: str):
 
 
 def check_output_dir(out: Path, option: str = "--out") -> Path:
-    """The output folder is usable: a folder (or not there yet) whose nearest existing
+    """A folder written into (build-fmus): a folder (or not there yet) whose nearest existing
     ancestor is a writable folder.  Raises OutputError naming the option and the path."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{option} {str(out)!r}: exists and is not a folder (allowed: a folder, new or existing)")
-    _check_writable_ancestor(out, out if out.exists() else out.parent, option)
+    _writable(out, option, into=True)
+    return out
+
+
+# what a result folder (run, evaluate, study --out) may be; numerics.folders says why
+RESULT_FOLDERS = ("a new folder, an empty one, or a folder catenary-cosim wrote a result to "
+                  "and nobody changed since")
+
+
+def check_result_dir(out: Path, option: str = "--out") -> Path:
+    """The result folder of run / evaluate / study (before any work): new, empty, or a result
+    of ours to be replaced whole; never a folder that holds anything else.  Raises OutputError
+    naming the option, the path and what is in the way; nothing is touched."""
+    out = Path(out)
+    try:
+        folders.result_folder_state(out)
+    except folders.FolderError as e:
+        if out.exists() and not out.is_dir():
+            raise OutputError(f"{option} {str(out)!r}: exists and is not a folder (allowed: {RESULT_FOLDERS})") from None
+        raise OutputError(f"{option} {str(out)!r}: {e}; nothing was changed (allowed: {RESULT_FOLDERS})") from None
+    _writable(out, option)
     return out
 
 
@@ -55,54 +76,42 @@ def check_output_file(out: Path, option: str) -> Path:
     out = Path(out)
     if out.is_dir():
         raise OutputError(f"{option} {str(out)!r}: is a folder (allowed: a file path)")
-    _check_writable_ancestor(out, out.parent, option)
+    _writable(out, option)
     return out
 
 
-def _check_writable_ancestor(out: Path, p: Path, option: str) -> None:
-    while not p.exists():
-        p = p.parent
-    if not p.is_dir():
-        raise OutputError(f"{option} {str(out)!r}: {str(p)!r} is a file, so the folder cannot be made there")
-    # Make and remove a folder there: permission bits do not tell (root, read-only or
-    # virtual file systems such as /proc), a real attempt does.
+def _writable(out: Path, option: str, into: bool = False) -> None:
     try:
-        os.rmdir(tempfile.mkdtemp(prefix=".catenary-cosim-check-", dir=p))
-    except OSError as exc:
-        raise OutputError(f"{option} {str(out)!r}: {str(p)!r} is not writable ({exc.strerror or exc})") from None
+        folders.check_writable(out, into=into)
+    except folders.FolderError as e:
+        raise OutputError(f"{option} {str(out)!r}: {e}") from None
 
 
-def write_outputs(out_dir: Path, summary: dict, columns: dict, plots=None) -> Path:
+def write_outputs(out_dir: Path, summary: dict, columns: dict, plots=None,
+                  written_by: str = "catenary-cosim run") -> Path:
     """summary.json, timeseries.csv and the plots into ``out_dir``, whole or not at all."""
     def write(tmp: Path):
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
         write_csv(tmp / "timeseries.csv", columns)
         if plots is not None:
             plots(tmp)
-    return write_folder(out_dir, write)
+    return write_folder(out_dir, write, written_by)
 
 
-def write_folder(out_dir: Path, write) -> Path:
-    """``write(folder)`` into a new folder beside ``out_dir``, which then replaces it: on any
-    failure or interruption ``out_dir`` keeps its previous content and no partial folder is
-    left."""
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
+def write_folder(out_dir: Path, write, written_by: str = "catenary-cosim") -> Path:
+    """``write(folder)`` into a new folder beside ``out_dir``, which then replaces it
+    (numerics.folders.replace_folder): ``out_dir`` must be new, empty or a result folder of
+    ours (else OutputError, nothing touched); on any failure or interruption ``out_dir`` keeps
+    its previous content and no partial folder is left."""
     try:
-        write(tmp)
-        old = None
-        if out_dir.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
-            os.rmdir(old)
-            os.rename(out_dir, old)
-        os.rename(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-    return out_dir
+        out, kept = folders.replace_folder(out_dir, write, written_by)
+    except folders.FolderError as e:
+        raise OutputError(f"{str(out_dir)!r} {e} (it changed while the results were computed); "
+                          f"it was left as it is") from None
+    for k in kept:
+        print(f"warning: the previous {str(out_dir)!r} was kept as {str(k)!r}: something not written by "
+              f"catenary-cosim appeared in it while it was replaced", file=sys.stderr)
+    return out
 
 
 def run_scenario(sc: Scenario, mode: str = "cosim", progress: bool = True, checked: bool = True, **options):
@@ -117,18 +126,88 @@ def run_scenario(sc: Scenario, mode: str = "cosim", progress: bool = True, check
     finally:
         if bar is not None:
             bar.close()
-    return r, summarize(sc, r)
+    with np.errstate(all="ignore"):       # a result that is not finite is said in one line (not_finite)
+        return r, summarize(sc, r)
 
 
-def save_run(out: Path, sc: Scenario, r, summary: dict) -> int:
+def save_run(out: Path, sc: Scenario, r, summary: dict, written_by: str = "catenary-cosim run") -> int:
     """summary.json, timeseries.csv and the plots of a run into ``out``; returns the exit code:
     0, or 1 with one line on stderr when writing failed (``out`` keeps its previous content,
     the statistics were printed before)."""
     from .plots import plot_run
     try:
-        write_outputs(out, summary, timeseries_columns(sc, r), plots=lambda d: plot_run(d, sc, r))
+        write_outputs(out, summary, timeseries_columns(sc, r), plots=lambda d: plot_run(d, sc, r),
+                      written_by=written_by)
+    except OutputError as e:
+        print(f"error: writing the results to --out failed: {e} (the statistics are above)", file=sys.stderr)
+        return 1
     except OSError as e:
         print(f"error: writing the results to --out {str(out)!r} failed ({e}); its previous "
               f"content is unchanged (the statistics are above)", file=sys.stderr)
         return 1
     return 0
+
+
+# ------------------------------------------------------------------ failures after the gate
+# (module, class) of the failures a checked run can still end in: the monolithic solver's
+# and the co-simulation's (not converged, an FMU refusing a step).  Looked up only in modules
+# already imported (a monolithic run never imports fmpy).
+_RUN_FAILURES = (("catenary_model.solver", "SolverError"), ("cosim.host", "CosimError"))
+
+
+def run_failure(exc: BaseException) -> bool:
+    """True when ``exc`` is a run that did not finish (not converged, an FMU error)."""
+    return any(isinstance(exc, getattr(sys.modules[m], c)) for m, c in _RUN_FAILURES if m in sys.modules)
+
+
+def failure_line(sc: Scenario, mode: str, exc: BaseException) -> str:
+    """The one line of a run that did not finish: the scenario, the mode, what failed (its time
+    and reason are in the solver's message)."""
+    what = " | ".join(str(exc).split("\n"))
+    return f"error: the run of {sc.name!r} ({mode}) did not finish: {what} ({type(exc).__name__}); no result was written"
+
+
+def not_finite(r, summary: dict) -> str | None:
+    """What is not finite in a run's results, or None: the recorded series (positions, head
+    displacement, the contact force wherever the wire under the head is recorded, uplift) and
+    every statistic of the summary."""
+    names = [p.get("name", str(J)) for J, p in enumerate(summary.get("pantographs", []))]
+    t = np.asarray(r.t, float)
+    for J in range(len(r.x)):
+        x, zh = np.asarray(r.x[J], float), np.asarray(r.z_head[J], float)
+        force, zw = np.asarray(r.force[J], float), np.asarray(r.z_wire[J], float)
+        # off the line the force and the wire under the head are NaN by design, both at once
+        for label, values, bad in (("position", x, ~np.isfinite(x)), ("head displacement", zh, ~np.isfinite(zh)),
+                                   ("contact force", force, np.isinf(force) | (np.isnan(force) & ~np.isnan(zw))),
+                                   ("contact-wire displacement", zw, np.isinf(zw) | (np.isnan(zw) & ~np.isnan(force)))):
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                n = names[J] if J < len(names) else str(J)
+                return f"pantograph {n!r}: {label} = {float(values[i])!r} at t = {t[i]:.6g} s"
+    for label, a in (("uplift", r.uplift), ("uplift maximum", r.uplift_max)):
+        if a is not None and np.size(a) and not np.isfinite(a).all():
+            return f"{label} at a support = {float(np.asarray(a)[~np.isfinite(a)][0])!r}"
+    for J, p in enumerate(summary.get("pantographs", [])):
+        for k, v in p.items():
+            if _bad_number(v):
+                return f"pantograph {names[J]!r}: {k} = {v!r}"
+    v = summary.get("max_uplift_at_support_mm")
+    if _bad_number(v) or v is None:
+        return f"max_uplift_at_support_mm = {v!r}"
+    for sec in (summary.get("line") or {}).get("per_section", []):
+        for p in sec.get("pantographs") or []:
+            for k, v in (p or {}).items():
+                if _bad_number(v):
+                    return f"section {sec.get('section')}, pantograph {p.get('name')!r}: {k} = {v!r}"
+        if _bad_number(sec.get("max_uplift_at_support_mm")):
+            return f"section {sec.get('section')}: max_uplift_at_support_mm = {sec['max_uplift_at_support_mm']!r}"
+    return None
+
+
+def _bad_number(v) -> bool:
+    return isinstance(v, float) and not math.isfinite(v)
+
+
+def not_finite_line(sc: Scenario, mode: str, what: str) -> str:
+    return (f"error: the run of {sc.name!r} ({mode}) gave results that are not finite: {what}; "
+            f"no result was written")

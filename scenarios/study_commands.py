@@ -56,11 +56,16 @@ def add_parsers(sub) -> None:
 def _scenario(args):
     """The study's scenario and options, through the gate before any work."""
     from simulation.schema import ScenarioError, check_field, check_scenario
-    from .runner import check_output_dir
-    check_output_dir(Path(args.out))
+    from .runner import check_result_dir
+    check_result_dir(Path(args.out))
     if args.workers < 1:
         raise ScenarioError("", "--workers", args.workers, "a whole number ≥ 1")
-    for v in args.kappas or ():
+    if args.scheduler is not None:          # as for sweep: a bad address is one line before any work
+        from sweeps.engine import check_scheduler_address
+        why = check_scheduler_address(args.scheduler)
+        if why is not None:
+            raise ScenarioError("", "--scheduler", args.scheduler, why)
+    for v in getattr(args, "kappas", None) or ():      # only-wire has no --kappas
         check_field("catenary.droppers.kappa", v / 100.0, f"option --kappas ({v:g} %)")
     for opt, fp in (("time_step", "run.time_step"), ("max_iterations", "run.max_iterations"),
                     ("spans", "catenary.n_spans"), ("element_length", "catenary.element_length"),
@@ -78,7 +83,7 @@ def _scenario(args):
 def _finish(args, name: str, text: str, results, wall: float, figures) -> int:
     from studies.common import results_json
 
-    from .runner import write_folder
+    from .runner import OutputError, write_folder
     out = Path(args.out)
     failures = [r for r in results if not r.ok]
     text += f"\n\nStudy wall time {wall:.1f} s with {args.workers} worker(s)."
@@ -92,7 +97,12 @@ def _finish(args, name: str, text: str, results, wall: float, figures) -> int:
         (folder / "results.json").write_text(json.dumps({"study": name, "wall_time_s": wall,
                                                          "runs": results_json(results)}, indent=2))
         names.extend(["tables.md", "results.json"] + [Path(f).name for f in figures(folder)])
-    write_folder(out, write)
+    try:
+        write_folder(out, write, f"catenary-cosim study {name}")
+    except (OSError, OutputError) as e:
+        print(f"error: writing the study's results to --out {str(out)!r} failed ({e}); its previous "
+              f"content is unchanged (the tables are above)", file=sys.stderr)
+        return 1
     print("\nwrote " + ", ".join(str(out / n) for n in names))
     return 1 if failures else 0
 

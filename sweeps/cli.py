@@ -48,6 +48,25 @@ def _err(msg: str):
     print(msg, file=sys.stderr, flush=True)
 
 
+class _WriteFailed(Exception):
+    """Writing the sweep's files failed (a full disk, ...): carries the OSError."""
+
+
+def _writing(fn, *args):
+    try:
+        return fn(*args)
+    except OSError as e:
+        raise _WriteFailed(e) from None
+
+
+def _write_failed(out: Path, e: OSError, records: dict, sweep) -> int:
+    n_ok = sum(1 for r in records.values() if r.get("status") == "ok")
+    _err(f"error: writing the sweep's results to --out {str(out)!r} failed ({e.strerror or e}: "
+         f"{e.filename or out}): {n_ok} of {len(sweep.cases)} cases finished and kept; rerun the same "
+         f"command to compute the others")
+    return 1
+
+
 def command(args) -> int:
     from . import results, spec
     from .engine import Engine, Interrupted, deferred_signals, install_signal_handlers
@@ -62,6 +81,14 @@ def command(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         _err(f"error: --out {out} exists and is not a folder")
+        return 2
+    from numerics import folders
+    try:                                   # resumable: only a sweep's own files may be there
+        folders.sweep_folder_state(out)
+        folders.check_writable(out, into=True)
+    except folders.FolderError as e:
+        _err(f"error: --out {str(out)!r}: {e}; nothing was changed (allowed: a new folder, an empty one, "
+             f"or the results folder of a sweep, to resume)")
         return 2
     done = results.finished(out, sweep.cases, args.keep_timeseries, retry_failed=not args.skip_failed)
     invalid = [c for c in sweep.cases if c.invalid and c.id not in done]
@@ -84,10 +111,10 @@ def command(args) -> int:
     try:
         if to_run:
             engine.start(len(to_run))      # a bad --scheduler fails here, before anything is written
-        out.mkdir(parents=True, exist_ok=True)
+        _writing(folders.mark_sweep_folder, out)
         for c in invalid:                  # on_invalid = "record": refused by the scenario checks
             rec = results.make_record(c, "failed", f"refused by the scenario checks: {c.invalid}")
-            results.write_case(out, c, rec)
+            _writing(results.write_case, out, c, rec)
             records[c.id] = rec
         n_w = engine.n_workers() if to_run else 0
         where = (f" on {args.scheduler} ({n_w} workers)" if args.scheduler else
@@ -113,13 +140,13 @@ def command(args) -> int:
                 rec = results.make_record(case, o["status"], o.get("message", ""), o.get("wall_time_s"),
                                           o.get("summary") if ok else None, o.get("worker", ""),
                                           o.get("en50318") if ok else None)
-                results.write_case(out, case, {k: v for k, v in rec.items() if k != "summary"},
-                                   o.get("columns") if ok else None, o.get("summary") if ok else None)
+                _writing(results.write_case, out, case, {k: v for k, v in rec.items() if k != "summary"},
+                         o.get("columns") if ok else None, o.get("summary") if ok else None)
                 records[case.id] = rec
                 counts["ok" if ok else "failed"] += 1
                 now = time.monotonic()
                 if now - counts.get("tables_at", now) > 30.0:   # results.csv current on long sweeps
-                    results.write_tables(out, sweep, records)
+                    _writing(results.write_tables, out, sweep, records)
                     counts["tables_at"] = now
                 counts.setdefault("tables_at", now)
                 if bar is not None:
@@ -145,6 +172,8 @@ def command(args) -> int:
     except ConnectionError as e:
         _err(f"error: {e}")
         return 2
+    except _WriteFailed as e:              # writing a case's files (a full disk, ...): one line
+        return _write_failed(out, e.args[0], records, sweep)
     finally:
         if bar is not None:
             bar.close()
@@ -155,7 +184,10 @@ def command(args) -> int:
                      "cases_per_minute": 60.0 * (len(to_run) - len(lost)) / wall if to_run and wall > 0 else None,
                      "scheduler": args.scheduler or "LocalCluster",
                      "workers": {k: v for k, v in info.items()} if info else {}}}
-    results.write_tables(out, sweep, records, extra)
+    try:
+        results.write_tables(out, sweep, records, extra)
+    except OSError as e:
+        return _write_failed(out, e, records, sweep)
     if not args.no_plots:
         try:
             from . import plots
