@@ -26,7 +26,7 @@ from pantograph_model.model import matrices as pantograph_matrices
 from numerics import defaults as D
 from .discretise import CatenarySystem
 from numerics.kinematics import Motion, end_time, on_line
-from numerics.run_result import RunResult
+from numerics.run_result import Recording, RunResult
 from numerics.newmark import NewmarkCoefficients, coefficients, static_coefficients, update
 from .solver import CatenaryIntegrator, SolverError, SolverOptions, solve_step
 
@@ -204,13 +204,8 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
     pan = _Pantographs(runs)
     motions = [r.motion for r in runs]
 
-    out_F = np.full((P, nt), np.nan)
-    out_zh = np.zeros((P, nt))
-    out_zw = np.full((P, nt), np.nan)
-    out_x = np.zeros((P, nt))
-    uplift = np.zeros((len(system.support_x), nt))
-    iters = np.zeros(nt, int)
-    slack_n = np.zeros(nt, int)
+    rec = series_recording(nt, P, len(system.support_x), h)
+    b = rec.buf
 
     local = _LocalDeflection(system, P, h) if system.design.local_deflection == D.MOVING_LOAD else None
 
@@ -232,16 +227,18 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] for J in on], c, rhs, opts, **extra)
         return q, info, xs, on, parts
 
-    def record(n, xs, on, forces):
-        out_x[:, n] = xs
+    def record(n, xs, on, forces, iterations=0):
+        k = rec.col(n)
+        b["x"][:, k] = xs
         for i, J in enumerate(on):
-            out_F[J, n] = forces[i]
-            out_zh[J, n] = pan.z[J][0]
-            out_zw[J, n] = float(system.wire_vector(xs[J]) @ cat.q) + (
+            b["force"][J, k] = forces[i]
+            b["z_head"][J, k] = pan.z[J][0]
+            b["z_wire"][J, k] = float(system.wire_vector(xs[J]) @ cat.q) + (
                 local.after(J, forces[i], system.kernel_weight(xs[J])) if local is not None
                 else system.local_compliance(xs[J]) * forces[i])
-        uplift[:, n] = cat.support_uplift()
-        slack_n[n] = int(cat.slack.sum())
+        b["uplift"][:, k] = cat.support_uplift()
+        b["slack_count"][0, k] = int(cat.slack.sum())
+        b["iterations"][0, k] = iterations
 
     wall0 = time.perf_counter()
     # static equilibrium at t = 0 with the pantographs on the section pressing
@@ -265,12 +262,32 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         pan.advance(c, on, parts)
         if local is not None:
             local.push(on, info.forces)
-        iters[n] = info.iterations
-        record(n, xs, on, info.forces)
+        record(n, xs, on, info.forces, info.iterations)
         if progress is not None and n % 100 == 0:
             progress(t, t_end, time.perf_counter() - wall0)
     wall = time.perf_counter() - wall0
-    return RunResult(mode="monolithic", t=np.arange(nt) * h, x=out_x, force=out_F, z_head=out_zh,
-                     z_wire=out_zw, uplift=uplift, support_x=system.support_x, iterations=iters,
-                     wall_time=wall, slack_count=slack_n,
-                     details={"options": options, "system": system, "pantographs": runs})
+    return series_result(rec, nt, wall, support_x=system.support_x,
+                         details={"options": options, "system": system, "pantographs": runs})
+
+
+def series_recording(nt: int, P: int, S: int, h: float, extra: dict | None = None) -> Recording:
+    """The monolithic runs' series (in memory, or streamed to disk for a long run:
+    ``numerics.run_result``); the time t_n = n·h is added chunk by chunk when streamed."""
+    fields = {"x": (P, float, 0.0), "force": (P, float, np.nan), "z_head": (P, float, 0.0),
+              "z_wire": (P, float, np.nan), "uplift": (S, float, 0.0), "iterations": (1, int, 0),
+              "slack_count": (1, int, 0), **(extra or {})}
+    rec = Recording(nt, fields)
+    if rec.store is not None:
+        rec.store.add("t", 1, float)
+        rec.on_flush = lambda n0, k, buf: rec.store.write("t", n0, (np.arange(n0, n0 + k) * h)[None])
+    return rec
+
+
+def series_result(rec: Recording, nt: int, wall: float, support_x, details: dict) -> RunResult:
+    """The RunResult of a monolithic recording (the last step recorded: nt − 1)."""
+    o = rec.finish(nt - 1)
+    h = details["options"].h
+    t = rec.store.array("t")[0] if rec.store is not None else np.arange(nt) * h
+    return RunResult(mode="monolithic", t=t, x=o["x"], force=o["force"], z_head=o["z_head"],
+                     z_wire=o["z_wire"], uplift=o["uplift"], support_x=support_x, iterations=o["iterations"][0],
+                     wall_time=wall, slack_count=o["slack_count"][0], details=details, store=rec.store)

@@ -49,7 +49,7 @@ from numerics.run_result import RunResult
 from .discretise import CatenarySystem, _rayleigh, discretise
 from .line import LineDesign
 from .mesh import Mesh, build_mesh
-from .monolithic import _Pantographs, contact_step, simulate
+from .monolithic import _Pantographs, contact_step, series_recording, series_result, simulate
 from .solver import CatenaryIntegrator, SolverError, SolverOptions, solve_step
 from .statics import StaticState, form_find
 
@@ -229,6 +229,16 @@ def window_system(line: LineDesign, s0: int, W: int, layer_spans: int = 0,
     return replace(sys, C=C, ea_coefficient=ea_c, ea_vector=ea_g)
 
 
+def uplift_maxima(r: RunResult) -> np.ndarray | None:
+    """The largest uplift per support over the run, at least 0 (the full model of a line):
+    from the series, chunk by chunk when it is on disk (the same values: max has no order)."""
+    if not r.uplift.size:
+        return None
+    if r.store is not None:
+        return np.maximum(r.store.row_max("uplift"), 0.0)
+    return np.maximum(np.max(r.uplift, axis=1), 0.0)
+
+
 def full_line_system(line: LineDesign) -> CatenarySystem:
     """The whole line as one system (the full model): a single section is today's
     ``discretise(section)``; several have one EA term each."""
@@ -355,7 +365,7 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     win = MovingWindow(line, ws, sep)
     if full or win.covers_line:
         r = simulate(full_line_system(line), runs, options, t_end=t_end, progress=progress)
-        r.uplift_max = np.maximum(np.max(r.uplift, axis=1), 0.0) if r.uplift.size else None
+        r.uplift_max = uplift_maxima(r)
         r.details["window"] = None
         return r
 
@@ -365,15 +375,9 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     sup_x = line.support_positions_array[1:-1].copy()
     S = len(sup_x)
     series = S <= uplift_series_masts
-    out_F = np.full((P, nt), np.nan)
-    out_zh = np.zeros((P, nt))
-    out_zw = np.full((P, nt), np.nan)
-    out_x = np.zeros((P, nt))
-    uplift = np.zeros((S if series else 0, nt))
+    rec = series_recording(nt, P, S if series else 0, h, extra={"first_span": (1, np.int32, 0)})
+    b = rec.buf
     uplift_max = np.zeros(S)
-    iters = np.zeros(nt, int)
-    slack_n = np.zeros(nt, int)
-    first_spans = np.zeros(nt, np.int32)
     cur = {"s0": None, "cat": None, "sys": None, "off": 0.0}
 
     def place(t: float):
@@ -403,21 +407,23 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
         q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] - off for J in on], c, rhs, opts)
         return q, info, on, parts
 
-    def record(n, xs, on, forces):
+    def record(n, xs, on, forces, iterations=0):
         system, cat, off, s0 = cur["sys"], cur["cat"], cur["off"], cur["s0"]
-        out_x[:, n] = xs
+        k = rec.col(n)
+        b["x"][:, k] = xs
         for i, J in enumerate(on):
             xl = xs[J] - off
-            out_F[J, n] = forces[i]
-            out_zh[J, n] = pan.z[J][0]
-            out_zw[J, n] = float(system.wire_vector(xl) @ cat.q) + system.local_compliance(xl) * forces[i]
+            b["force"][J, k] = forces[i]
+            b["z_head"][J, k] = pan.z[J][0]
+            b["z_wire"][J, k] = float(system.wire_vector(xl) @ cat.q) + system.local_compliance(xl) * forces[i]
         u = cat.support_uplift()
         seg = slice(s0[0], s0[1] - 1)
         np.maximum(uplift_max[seg], u, out=uplift_max[seg])
         if series:
-            uplift[seg, n] = u
-        slack_n[n] = int(cat.slack.sum())
-        first_spans[n] = s0[2]
+            b["uplift"][seg, k] = u
+        b["slack_count"][0, k] = int(cat.slack.sum())
+        b["first_span"][0, k] = s0[2]
+        b["iterations"][0, k] = iterations
 
     wall0 = time.perf_counter()
     sc = static_coefficients()
@@ -444,19 +450,18 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
         cat.advance(c, q)
         cat.slack = info.slack
         pan.advance(c, on, parts)
-        iters[n] = info.iterations
-        record(n, xs, on, info.forces)
+        record(n, xs, on, info.forces, info.iterations)
         if progress is not None and n % 100 == 0:
             progress(t, t_end, time.perf_counter() - wall0)
     wall = time.perf_counter() - wall0
-    r = RunResult(mode="monolithic", t=np.arange(nt) * h, x=out_x, force=out_F, z_head=out_zh,
-                  z_wire=out_zw, uplift=uplift, support_x=sup_x, iterations=iters,
-                  wall_time=wall, slack_count=slack_n,
-                  details={"options": options, "system": cur["sys"], "pantographs": runs,
+    first_spans = rec.buf["first_span"]
+    r = series_result(rec, nt, wall, support_x=sup_x,
+                      details={"options": options, "system": cur["sys"], "pantographs": runs,
                            "window": {"spans": win.width, "settings": ws, "shifts": n_shifts,
-                                      "systems": len(win._systems), "first_span": first_spans,
+                                      "systems": len(win._systems), "first_span": None,
                                       "build_time_s": win.build_time,
                                       "dofs": cur["sys"].n_dof,
                                       "window_spans_total": cur["s0"][1] - cur["s0"][0]}})
+    r.details["window"]["first_span"] = (r.store.array("first_span") if r.store is not None else first_spans)[0]
     r.uplift_max = uplift_max
     return r

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from numerics.defaults import COUPLING as D_COUPLING, COUPLING_TOLERANCE, COUPLINGS, MAX_COUPLING_ITERATIONS
-from numerics.run_result import RunResult
+from numerics.run_result import RunResult, chunk_steps, SeriesStore, streaming
 
 from .exchange import CoupledFmus, PantographSpec, VehicleSpec
 from .host import CosimError
@@ -31,21 +31,29 @@ def _positions(motions, t) -> list[float]:
 class _Recording:
     """The output series of a run.  Per step each FMU's output buffer is copied whole into a
     preallocated array (one row copy through a NumPy view of the buffer: no per-value
-    conversion in the time loop); ``arrays`` cuts the result's series from them at the end."""
+    conversion in the time loop); ``arrays`` cuts the result's series from them at the end.
+    A long run (``numerics.run_result.streaming``) holds one chunk of steps: each full chunk is
+    cut into the result's series, written to a ``SeriesStore`` and the buffers reused, so the
+    recording does not grow with the simulated time."""
 
-    def __init__(self, fmus: CoupledFmus, nt: int, support_x, line: bool, uplift_series: bool):
+    def __init__(self, fmus: CoupledFmus, nt: int, support_x, line: bool, uplift_series: bool, t_of):
         self.fmus = fmus
         P = fmus.P
+        self.nt, self.t_of = nt, t_of
+        self.stream = streaming(nt)
+        width = min(chunk_steps(), nt) if self.stream else nt
+        self.width, self.n0 = width, 0
         # the exchange's output ports, read directly (fewer Python calls per step)
         self._cat, self._pans, self._iters = fmus._cat_out, fmus._pan_out, fmus._cat_iters
         # per step: the catenary's output buffer (z_wire_J, v_wire_J, then uplift_support_K or, on
         # a line, uplift_J_k and uplift_x_J_k) and each pantograph's (F_contact, z_head, x)
-        self.cat = np.empty((nt, self._cat.n))
-        self.pan = np.empty((P, nt, 3))
+        self.cat = np.empty((width, self._cat.n))
+        self.pan = np.empty((P, width, 3))
         self._copies = [(np.frombuffer(port.buf), rows)
                         for port, rows in zip([self._cat] + self._pans, [self.cat] + list(self.pan))]
-        self.x = []                                   # the positions the steps were made for
-        self.iterations = np.zeros(nt, int)
+        self.x = np.zeros((width, P))                 # the positions the steps were made for
+        self.iterations = np.zeros(width, int)
+        self.coupling_iterations = np.zeros(width, int)
         # a line: the uplift of the masts around the pantographs, found per step (FMU outputs
         # uplift_J_k, uplift_x_J_k), the largest per mast, the series if ``uplift_series``
         self.line = line
@@ -53,55 +61,96 @@ class _Recording:
         n_sup = len(self.support_x)
         self.uplift_max = np.zeros(n_sup) if line else None
         self.uplift_series = uplift_series
-        self.uplift = np.zeros((n_sup if uplift_series else 0, nt)) if line else None
+        self.uplift = np.zeros((n_sup if uplift_series else 0, width)) if line else None
         self.vehicles = bool(fmus.vehicles)
         if self.vehicles:
-            self.F_base = np.full((P, nt), np.nan)
-            self.z_base = np.full((P, nt), np.nan)
+            self.F_base = np.full((P, width), np.nan)
+            self.z_base = np.full((P, width), np.nan)
+        self.store = None
+        if self.stream:
+            self.store = SeriesStore(nt)
+            S = (n_sup if uplift_series else 0) if line else self._cat.n - 2 * P
+            for name, rows, dt in (("t", 1, float), ("x", P, float), ("force", P, float), ("z_head", P, float),
+                                   ("z_wire", P, float), ("uplift", S, float), ("iterations", 1, int),
+                                   ("coupling_iterations", 1, int)) + ((("F_base", P, float), ("z_base", P, float))
+                                                                      if self.vehicles else ()):
+                self.store.add(name, rows, dt)
 
-    def record(self, n: int, t: float, xs) -> list[float]:
+    def record(self, n: int, t: float, xs, coupling_iterations: int = 0) -> list[float]:
         """The outputs at step n (time t, the pantographs at xs); returns the contact forces."""
         fmus = self.fmus
+        k = n - self.n0
+        if k >= self.width:
+            self._flush(k)
+            self.n0, k = n, 0
         self._cat.get(t)
         F = [port.get(t)[0] for port in self._pans]
         for view, rows in self._copies:
-            rows[n] = view
-        self.x.append(xs)
+            rows[k] = view
+        self.x[k] = xs
         if n:
-            self.iterations[n] = self._iters.get(t)[0]
+            self.iterations[k] = self._iters.get(t)[0]
+            self.coupling_iterations[k] = coupling_iterations
         if self.line and len(self.support_x):
-            self._masts(n)
+            self._masts(k)
         if self.vehicles:
             for J, fb in fmus.base_forces(t).items():
-                self.F_base[J, n] = fb
+                self.F_base[J, k] = fb
             for J, zb in fmus.roof_displacements(t).items():
-                self.z_base[J, n] = zb
+                self.z_base[J, k] = zb
         return F
 
-    def _masts(self, n: int) -> None:
+    def _masts(self, k: int) -> None:
         P, sup = self.fmus.P, self.support_x
         n_sup, m = len(sup), 3 * P
-        b = self.cat[n]
+        b = self.cat[k]
         u, ux = b[2 * P:2 * P + m], b[2 * P + m:2 * P + 2 * m]
         idx = np.searchsorted(sup, ux)
         ok = (idx < n_sup) & (sup[np.minimum(idx, n_sup - 1)] == ux)
         for i, v in zip(idx[ok], u[ok]):
             self.uplift_max[i] = max(self.uplift_max[i], v)
             if self.uplift_series:
-                self.uplift[i, n] = v
+                self.uplift[i, k] = v
+
+    def _cut(self, k: int) -> dict:
+        """The result's series of the first k buffered steps: (P, k) x, force and z_wire (NaN
+        off the line), z_head; the uplift; the catenary's iterations; F_base, z_base with vehicles."""
+        fmus, P = self.fmus, self.fmus.P
+        x = self.x[:k].T
+        on = (fmus.lo <= x) & (x < fmus.hi)
+        out = {"x": x, "force": np.where(on, self.pan[:, :k, 0], np.nan), "z_head": self.pan[:, :k, 1],
+               "z_wire": np.where(on, self.cat[:k, :P].T, np.nan),
+               "uplift": self.uplift[:, :k] if self.line else self.cat[:k, 2 * P:].T,
+               "iterations": self.iterations[:k], "coupling_iterations": self.coupling_iterations[:k]}
+        if self.vehicles:
+            out.update(F_base=self.F_base[:, :k], z_base=self.z_base[:, :k])
+        return out
+
+    def _flush(self, k: int) -> None:
+        for name, v in self._cut(k).items():
+            self.store.write(name, self.n0, v)
+        self.store.write("t", self.n0, np.array([self.t_of(n) for n in range(self.n0, self.n0 + k)])[None])
+        # buffers reused: what is written only at some steps starts again from its fill
+        self.iterations[:] = 0
+        self.coupling_iterations[:] = 0
+        if self.line:
+            self.uplift[:] = 0.0
+        if self.vehicles:
+            self.F_base[:] = np.nan
+            self.z_base[:] = np.nan
 
     def arrays(self) -> dict:
-        """The result's arrays: (P, nt) x, force and z_wire (NaN off the line), z_head; the
-        uplift; the catenary's iterations; F_base, z_base with vehicles."""
-        fmus, P = self.fmus, self.fmus.P
-        x = np.array(self.x, float).T
-        on = (fmus.lo <= x) & (x < fmus.hi)
-        out = {"x": x, "force": np.where(on, self.pan[:, :, 0], np.nan), "z_head": self.pan[:, :, 1],
-               "z_wire": np.where(on, self.cat[:, :P].T, np.nan),
-               "uplift": self.uplift if self.line else self.cat[:, 2 * P:].T, "iterations": self.iterations}
-        if self.vehicles:
-            out.update(F_base=self.F_base, z_base=self.z_base)
-        return {k: np.ascontiguousarray(v) for k, v in out.items()}
+        """The result's whole series (``_cut``), and the time t: in memory, or memory maps of
+        the store."""
+        if self.stream:
+            self._flush(self.nt - self.n0)
+            out = {name: self.store.array(name) for name in self.store.series}
+            for name in ("t", "iterations", "coupling_iterations"):
+                out[name] = out[name][0]
+            return out
+        out = {k: np.ascontiguousarray(v) for k, v in self._cut(self.nt).items()}
+        out["t"] = np.array([self.t_of(n) for n in range(self.nt)])
+        return out
 
 
 def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[PantographSpec],
@@ -222,8 +271,8 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         if positions == "pantograph":
             xs0 = fmus.pantograph_positions(0.0)
 
-        rec = _Recording(fmus, nt, support_x, line, uplift_series=not line or n_sup <= uplift_series_masts)
-        c_it = np.zeros(nt, int)
+        rec = _Recording(fmus, nt, support_x, line, uplift_series=not line or n_sup <= uplift_series_masts,
+                         t_of=t_of)
         F_now = rec.record(0, 0.0, xs0)
         F_prev = F_now
         x_prev = xs0
@@ -241,11 +290,11 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
                     fmus.set_speed(J, motions[J].speed_at(ts_), t0)
             if has_vehicles:
                 fmus.couple_vehicles(t0)
-            c_it[n] = scheme.step(fmus, StepContext(t0, t1, Hn, x_prev, x1s, F_now, F_prev))
+            c_it = scheme.step(fmus, StepContext(t0, t1, Hn, x_prev, x1s, F_now, F_prev))
             if has_vehicles:
                 fmus.step_vehicles(t0, Hn)
             x_prev = x1s if positions == "scenario" else fmus.pantograph_positions(t1)
-            F_prev, F_now = F_now, rec.record(n, t1, x_prev)
+            F_prev, F_now = F_now, rec.record(n, t1, x_prev, c_it)
             if progress is not None and n % 100 == 0:
                 progress(t1, t_end, time.perf_counter() - wall0)
         fmus.terminate()
@@ -254,12 +303,12 @@ def run_cosim_fmus(catenary_fmu: Path, pantograph_fmu: Path, pantographs: list[P
         details = {"coupling": coupling, "communication_step": H}
         if has_vehicles:
             details.update(F_base=out["F_base"], z_base=out["z_base"])
-        r = RunResult(mode="cosim", t=np.array([t_of(n) for n in range(nt)]), x=out["x"], force=out["force"],
+        r = RunResult(mode="cosim", t=out["t"], x=out["x"], force=out["force"],
                       z_head=out["z_head"], z_wire=out["z_wire"], uplift=out["uplift"],
                       support_x=np.asarray(support_x if support_x is not None else []),
-                      iterations=out["iterations"], wall_time=wall, coupling_iterations=c_it,
+                      iterations=out["iterations"], wall_time=wall, coupling_iterations=out["coupling_iterations"],
                       fmu_time=fmus.fmu_time,
-                      details=details)
+                      details=details, store=rec.store)
         if line:
             r.uplift_max = rec.uplift_max
         return r

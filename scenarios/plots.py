@@ -25,6 +25,10 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
     if is_line(sc):
         span_edges = list(line_design(sc).section_starts())      # a tick per tensioning section
     cutoff_hz = sc.evaluation.cutoff_hz
+    full = r
+    if getattr(r, "store", None) is not None:   # a long run on disk: its envelope (simulation.summary)
+        from simulation.summary import plot_view
+        r = plot_view(sc, r)
     t, x, force, z_head, uplift, support_x = r.t, r.x, r.force, r.z_head, r.uplift, r.support_x
     files = []
     for J, p in enumerate(sc.pantographs):
@@ -34,7 +38,8 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
         idx = np.flatnonzero(on)
         seg = slice(idx[0], idx[-1] + 1)
         ax[0].plot(x[J][seg], force[J][seg], lw=0.5, color="0.6", label="raw")
-        filt = filtered_force(t, force[J], cutoff_hz, sc.evaluation.filter)[seg]
+        filt = (r.filtered[J] if getattr(r, "filtered", None) is not None
+                else filtered_force(t, force[J], cutoff_hz, sc.evaluation.filter))[seg]
         ax[0].plot(x[J][seg], filt, lw=1.2, label=f"low-pass {cutoff_hz:g} Hz")
         ax[0].set_ylabel("contact force [N]")
         # the head running into the anchored end makes a spike that would flatten the plot
@@ -65,7 +70,7 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
     f = out_dir / "uplift_at_supports.png"
     fig.savefig(f, dpi=110); plt.close(fig); files.append(f)
     if is_line(sc):
-        files.append(plot_line_std(out_dir, sc, r))
+        files.append(plot_line_std(out_dir, sc, full))
     return files
 
 

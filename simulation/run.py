@@ -90,7 +90,7 @@ def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int |
     system (as ``run_line_monolithic``'s full model).  A window that covers the line is the
     full model, as in the reference."""
     import numpy as np
-    from catenary_model.window import full_line_system
+    from catenary_model.window import full_line_system, uplift_maxima
     from cosim.master import PantographSpec, run_cosim_fmus
     from fmu_builder.cache import cached_fmus, cached_line_fmus
     coupling = coupling or sc.cosim.coupling
@@ -110,7 +110,7 @@ def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int |
         r = run_cosim_fmus(cat_fmu, pan_fmu, pans, catenary_parameters(sc), end_time(sc), H, coupling,
                            section=(float(system.wire_x[0]), float(system.wire_x[-1])),
                            support_x=system.support_x, **kw)
-        r.uplift_max = np.maximum(np.max(r.uplift, axis=1), 0.0) if r.uplift.size else None
+        r.uplift_max = uplift_maxima(r)
         r.details.update(fmi_version=fmi_version, system=system, window=None)
         return r
     cat_fmu, pan_fmu, meta = cached_line_fmus(win, options, fmi_version)
@@ -119,15 +119,32 @@ def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int |
     # the window's facts, as simulate_line gives them: the placement of every step from the
     # trailing pantograph (the FMU's own rule, the resource's table)
     rows = np.asarray(meta["placements"])
-    trail = np.clip(np.min(r.x, axis=0), 0.0, line.length)
-    span = np.clip(np.searchsorted(line.support_positions_array, trail, side="right") - 1, 0, line.n_spans - 1)
-    pl = rows[span]
-    shifts = int(np.sum(np.any(pl[1:, :4] != pl[:-1, :4], axis=1)))
+
+    def placements(x):                     # (k, 5) the placement rows of the steps with positions x (P, k)
+        trail = np.clip(np.min(x, axis=0), 0.0, line.length)
+        span = np.clip(np.searchsorted(line.support_positions_array, trail, side="right") - 1, 0, line.n_spans - 1)
+        return rows[span]
+    if r.store is None:
+        pl = placements(r.x)
+        shifts = int(np.sum(np.any(pl[1:, :4] != pl[:-1, :4], axis=1)))
+        first_span, last = pl[:, 2].astype(np.int32), pl[-1]
+    else:                                  # a long run on disk: chunk by chunk, the same counts
+        st = r.store
+        st.add("first_span", 1, np.int32)
+        shifts, last = 0, None
+        for a, b in st.chunks():
+            pl = placements(np.array([st.read("x", J, a, b) for J in range(len(pans))]))
+            if last is not None:
+                pl = np.concatenate((last[None], pl))
+            shifts += int(np.sum(np.any(pl[1:, :4] != pl[:-1, :4], axis=1)))
+            st.write("first_span", a, pl[-(b - a):, 2].astype(np.int32)[None])
+            last = pl[-1]
+        first_span = st.array("first_span")[0]
     r.details.update(fmi_version=fmi_version, system=None,
                      window={"spans": win.width, "settings": ws, "shifts": shifts,
-                             "systems": len(meta["window_dofs"]), "first_span": pl[:, 2].astype(np.int32),
-                             "dofs": int(meta["window_dofs"][pl[-1, 4]]),
-                             "window_spans_total": int(pl[-1, 1] - pl[-1, 0])})
+                             "systems": len(meta["window_dofs"]), "first_span": first_span,
+                             "dofs": int(meta["window_dofs"][last[4]]),
+                             "window_spans_total": int(last[1] - last[0])})
     return r
 
 
