@@ -172,19 +172,24 @@ def not_finite(r, summary: dict) -> str | None:
     displacement, the contact force wherever the wire under the head is recorded, uplift) and
     every statistic of the summary."""
     names = [p.get("name", str(J)) for J, p in enumerate(summary.get("pantographs", []))]
-    t = np.asarray(r.t, float)
     for J in range(len(r.x)):
-        x, zh = np.asarray(r.x[J], float), np.asarray(r.z_head[J], float)
-        force, zw = np.asarray(r.force[J], float), np.asarray(r.z_wire[J], float)
-        # off the line the force and the wire under the head are NaN by design, both at once
-        for label, values, bad in (("position", x, ~np.isfinite(x)), ("head displacement", zh, ~np.isfinite(zh)),
-                                   ("contact force", force, np.isinf(force) | (np.isnan(force) & ~np.isnan(zw))),
-                                   ("contact-wire displacement", zw, np.isinf(zw) | (np.isnan(zw) & ~np.isnan(force)))):
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                n = names[J] if J < len(names) else str(J)
-                return f"pantograph {n!r}: {label} = {float(values[i])!r} at t = {t[i]:.6g} s"
-    for label, a in (("uplift", r.uplift), ("uplift maximum", r.uplift_max)):
+        for n0, series in _pieces(r, J):
+            x, zh, force, zw = series
+            # off the line the force and the wire under the head are NaN by design, both at once
+            for label, values, bad in (("position", x, ~np.isfinite(x)), ("head displacement", zh, ~np.isfinite(zh)),
+                                       ("contact force", force, np.isinf(force) | (np.isnan(force) & ~np.isnan(zw))),
+                                       ("contact-wire displacement", zw, np.isinf(zw) | (np.isnan(zw) & ~np.isnan(force)))):
+                if bad.any():
+                    i = int(np.flatnonzero(bad)[0])
+                    n = names[J] if J < len(names) else str(J)
+                    return f"pantograph {n!r}: {label} = {float(values[i])!r} at t = {float(r.t[n0 + i]):.6g} s"
+    if r.store is not None and "uplift" in r.store.series:
+        rows = r.store.series["uplift"][0]
+        for k in range(rows):
+            m = r.store.reduce("uplift", k, lambda a: bool(np.isfinite(a).all()))
+            if not all(m):
+                return "uplift at a support is not finite"
+    for label, a in ((("uplift", r.uplift),) if r.store is None else ()) + (("uplift maximum", r.uplift_max),):
         if a is not None and np.size(a) and not np.isfinite(a).all():
             return f"{label} at a support = {float(np.asarray(a)[~np.isfinite(a)][0])!r}"
     for J, p in enumerate(summary.get("pantographs", [])):
@@ -202,6 +207,18 @@ def not_finite(r, summary: dict) -> str | None:
         if _bad_number(sec.get("max_uplift_at_support_mm")):
             return f"section {sec.get('section')}: max_uplift_at_support_mm = {sec['max_uplift_at_support_mm']!r}"
     return None
+
+
+def _pieces(r, J: int):
+    """(first step, (x, z_head, force, z_wire)) of pantograph J: the whole arrays, or for a long
+    run on disk chunk by chunk (read with pread: nothing stays resident)."""
+    names = ("x", "z_head", "force", "z_wire")
+    st = r.store
+    if st is None or not all(n in st.series for n in names):
+        yield 0, tuple(np.asarray(getattr(r, n)[J], float) for n in names)
+        return
+    for a, b in st.chunks():
+        yield a, tuple(st.read(n, J, a, b).astype(float, copy=False) for n in names)
 
 
 def _bad_number(v) -> bool:

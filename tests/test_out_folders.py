@@ -354,7 +354,10 @@ def run(*a, **k):
     r = real_run(*a, **k)
     if how == "force":                    # a sample on the line, mid-run
         on = np.flatnonzero(np.isfinite(r.force[0]))
-        r.force[0][on[len(on) // 3]] = np.inf
+        if r.store is None:
+            r.force[0][on[len(on) // 3]] = np.inf
+        else:                             # a run streamed to disk: its series are read-only maps
+            r.store.write_row("force", 0, int(on[len(on) // 3]), [np.inf])
     return r
 def summarize(sc, r):
     s = real_summarize(sc, r)
@@ -372,16 +375,26 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
-@pytest.mark.parametrize("how, words", [("force", ["contact force = inf at t = "]),
-                                        ("statistic", ["std_force_N = nan"])])
-def test_run_whose_results_are_not_finite_exit_1_one_line(small, tmp_path, how, words):
+@pytest.mark.parametrize("how, streamed, words", [("force", False, ["contact force = inf at t = "]),
+                                                  ("force", True, ["contact force = inf at t = "]),
+                                                  ("statistic", False, ["std_force_N = nan"])])
+def test_run_whose_results_are_not_finite_exit_1_one_line(small, tmp_path, how, streamed, words):
+    """Streamed: the run's series on disk (numerics.run_result), checked chunk by chunk."""
     out = tmp_path / "out"
-    rc, stdout, err, _ = cli(how, "run", small, "--mode", "monolithic", "--out", out, code=PATCHED)
+    env = {**ENV, "CATENARY_COSIM_STREAM_STEPS": "200", "CATENARY_COSIM_STREAM_CHUNK": "150"} if streamed else None
+    rc, stdout, err, _ = cli(how, "run", small, "--mode", "monolithic", "--out", out, code=PATCHED, env=env)
     line = one_error_line(err)
     assert rc == 1 and stdout == "" and "not finite" in line and "'pantograph'" in line, line
     for w in words:
         assert w in line, (w, line)
     assert not out.exists() and hidden_beside(out) == []
+
+
+def test_a_streamed_run_is_finite(small, tmp_path):
+    """No false alarm: a run streamed to disk in chunks of 200 steps passes the check."""
+    env = {**ENV, "CATENARY_COSIM_STREAM_STEPS": "200", "CATENARY_COSIM_STREAM_CHUNK": "150"}
+    rc, stdout, err, _ = cli("run", small, "--mode", "monolithic", "--out", tmp_path / "out", env=env)
+    assert rc == 0 and "Standard deviation" in stdout, err
 
 
 def test_validate_that_does_not_converge_exit_1_one_line():
