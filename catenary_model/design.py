@@ -61,6 +61,22 @@ class MessengerSupport:
 
 
 @dataclass(frozen=True)
+class StitchWire:
+    """A stitch wire at every interior support (stitched high-speed catenaries, e.g. Re 330).
+
+    A tensioned cable of ``length`` [m] hung from two clamps on the messenger, ``length``/2
+    either side of the support; it passes under the support free (not held by the mast), and
+    the droppers within its reach (strictly between its clamps) hang from it instead of the
+    messenger.  Between the clamps the messenger carries ``messenger.tension − tension``
+    (horizontal equilibrium of each clamp: the messenger slides on its support).
+    ``clamp_mass`` [kg] is each of its two clamps on the messenger."""
+    length: float
+    tension: float
+    linear_mass: float
+    clamp_mass: float = 0.0
+
+
+@dataclass(frozen=True)
 class Damping:
     """Rayleigh damping C = alpha M + beta K per wire, fitted to the damping ratios at the
     two frequencies of ``band_hz``."""
@@ -77,6 +93,11 @@ class CatenaryDesign:
     left support; ``contact_presag[i]`` the contact-wire pre-sag (downward, m) at each of
     those droppers.  The contact wire is at its design height 0 at every support, the
     messenger at ``encumbrance``.
+
+    Span by span (issue 22): ``support_encumbrance`` gives the system height at every support
+    (section ends included, n_spans + 1 values; None: ``encumbrance`` everywhere) and
+    ``steady_arms`` one steady arm per interior support (None: ``steady_arm`` everywhere);
+    ``stitch_wire`` a stitch wire at every interior support (None: none).
     """
     span_lengths: tuple[float, ...]
     encumbrance: float
@@ -97,6 +118,9 @@ class CatenaryDesign:
     local_deflection: bool | str = True
     # wire mass matrix: μ·consistent + (1 − μ)·lumped; 1/2 = their mean (catenary_model.wires)
     consistent_mass_fraction: float = 0.5
+    support_encumbrance: Optional[tuple[float, ...]] = None
+    steady_arms: Optional[tuple[SteadyArm, ...]] = None
+    stitch_wire: Optional[StitchWire] = None
 
     @property
     def n_spans(self) -> int:
@@ -105,6 +129,18 @@ class CatenaryDesign:
     @property
     def length(self) -> float:
         return float(sum(self.span_lengths))
+
+    def encumbrances(self) -> tuple[float, ...]:
+        """System height at every support (section ends included)."""
+        if self.support_encumbrance is None:
+            return (self.encumbrance,) * (self.n_spans + 1)
+        return tuple(self.support_encumbrance)
+
+    def interior_steady_arms(self) -> tuple[SteadyArm, ...]:
+        """The steady arm of every interior support, in order along the section."""
+        if self.steady_arms is None:
+            return (self.steady_arm,) * (self.n_spans - 1)
+        return tuple(self.steady_arms)
 
     def support_positions(self) -> list[float]:
         """Abscissae of all masts, section ends included."""

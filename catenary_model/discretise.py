@@ -18,7 +18,7 @@ import scipy.sparse as sp
 from numerics import defaults as D
 from . import banded
 from .design import CatenaryDesign
-from .statics import StaticState, form_find
+from .statics import StaticState, form_find, messenger_tensions, stitch_node_map
 from .wires import bending_matrix, string_matrices
 
 
@@ -48,6 +48,9 @@ class CatenarySystem:
     # contact_kernel_step; None otherwise
     contact_kernel: np.ndarray | None = None
     contact_kernel_step: float = 0.0
+    # per node the stitch-wire DOF (-1 where none: outside the stitch wires and at their
+    # clamps, which are messenger nodes); None without stitch wires
+    stitch_dof: np.ndarray | None = None
 
     @property
     def n_dof(self) -> int:
@@ -123,7 +126,12 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
     interior = mesh.support_nodes[1:-1]
     rigid = design.messenger_support.stiffness is None
 
-    # DOF numbering: per node messenger then contact wire, skipping fixed ones.
+    # DOF numbering: per node messenger, stitch wire (where one runs) then contact wire,
+    # skipping fixed ones: the interleaving keeps the band narrow (half-bandwidth 3 in the
+    # stitched stretches, 2 elsewhere, for strings).
+    stitched = np.zeros(n, bool)
+    for nodes in stitch_node_map(mesh):
+        stitched[nodes[1:-1]] = True
     m_fixed = np.zeros(n, bool)
     m_fixed[mesh.support_nodes[[0, -1]]] = True
     if rigid:
@@ -132,10 +140,13 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
     c_fixed[mesh.support_nodes[[0, -1]]] = True
     dof_m = -np.ones(n, int)
     dof_c = -np.ones(n, int)
+    dof_s = -np.ones(n, int)
     k = 0
     for i in range(n):
         if not m_fixed[i]:
             dof_m[i] = k; k += 1
+        if stitched[i]:
+            dof_s[i] = k; k += 1
         if not c_fixed[i]:
             dof_c[i] = k; k += 1
     N = k
@@ -154,9 +165,19 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
     dmp = design.damping
     # messenger: string at its tension (common to all spans: it slides on the supports)
     mw = design.messenger
-    r, c, kv, mv = string_matrices(x, mw.linear_mass, mw.tension, design.consistent_mass_fraction)
+    # (less the stitch-wire tension between a stitch wire's clamps: statics.messenger_tensions)
+    r, c, kv, mv = string_matrices(x, mw.linear_mass, messenger_tensions(design, mesh),
+                                   design.consistent_mass_fraction)
     al, be = _rayleigh(dmp.messenger_ratio, dmp.band_hz)
     add(dof_m, r, c, kv, mv, al * mv + be * kv)
+    # stitch wires: strings between their two clamps on the messenger (the end nodes are the
+    # messenger's DOFs), damped as the messenger
+    sw = design.stitch_wire
+    for nodes in stitch_node_map(mesh):
+        smap = np.concatenate([dof_m[nodes[:1]], dof_s[nodes[1:-1]], dof_m[nodes[-1:]]])
+        r, c, kv, mv = string_matrices(x[nodes], sw.linear_mass, sw.tension, design.consistent_mass_fraction)
+        add(smap, r, c, kv, mv, al * mv + be * kv)
+        add(dof_m, nodes[[0, -1]], nodes[[0, -1]], None, np.full(2, sw.clamp_mass), al * np.full(2, sw.clamp_mass))
     # contact wire: string (+ bending)
     cw = design.contact_wire
     r, c, kv, mv = string_matrices(x, cw.linear_mass, cw.tension, design.consistent_mass_fraction)
@@ -169,18 +190,21 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
     # lumped masses (damped with the wire they sit on) and point springs
     dr_ = design.droppers
     dn = mesh.dropper_nodes
-    add(dof_m, dn, dn, None, np.full(len(dn), dr_.clamp_mass_messenger + dr_.mass / 2),
+    # the upper DOF of every dropper: the messenger's, or the stitch wire's it hangs from
+    top = dof_m if design.stitch_wire is None else np.where(dof_s >= 0, dof_s, dof_m)
+    add(top, dn, dn, None, np.full(len(dn), dr_.clamp_mass_messenger + dr_.mass / 2),
         al * np.full(len(dn), dr_.clamp_mass_messenger + dr_.mass / 2))
     add(dof_c, dn, dn, None, np.full(len(dn), dr_.clamp_mass_contact + dr_.mass / 2),
         al_c * np.full(len(dn), dr_.clamp_mass_contact + dr_.mass / 2))
-    sa = design.steady_arm
-    add(dof_c, interior, interior, np.full(len(interior), sa.stiffness),
-        np.full(len(interior), sa.mass), al_c * np.full(len(interior), sa.mass))
+    arms = design.interior_steady_arms()
+    arm_k = np.asarray([a.stiffness for a in arms], dtype=float)
+    arm_m = np.asarray([a.mass for a in arms], dtype=float)
+    add(dof_c, interior, interior, arm_k, arm_m, al_c * arm_m)
     if not rigid:
         add(dof_m, interior, interior, np.full(len(interior), design.messenger_support.stiffness))
 
     # droppers: k (e_m − e_c)(e_m − e_c)ᵀ
-    ddm, ddc = dof_m[dn], dof_c[dn]
+    ddm, ddc = top[dn], dof_c[dn]
     kd = np.full(len(dn), dr_.stiffness)
     rows += [ddm, ddc, ddm, ddc]; cols += [ddm, ddc, ddc, ddm]
     kvals += [kd, kd, -kd, -kd]
@@ -212,7 +236,8 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
         dropper_x=st.dropper_x.copy(), wire_x=x.copy(), wire_dof=dof_c.copy(),
         support_x=x[interior].copy(), support_dof_c=dof_c[interior].copy(),
         support_dof_m=dof_m[interior].copy(), messenger_dof=dof_m.copy(),
-        contact_tension=cw.tension if design.local_deflection is True else 0.0)
+        contact_tension=cw.tension if design.local_deflection is True else 0.0,
+        stitch_dof=dof_s if design.stitch_wire is not None else None)
 
 
 def with_droppers(system: CatenarySystem, kappa: float | None = None, law: str | None = None) -> CatenarySystem:

@@ -279,6 +279,8 @@ def main(argv=None) -> int:
     study_commands.add_parsers(sub)
     from .evaluate import add_parser as add_evaluate_parser
     add_evaluate_parser(sub)
+    from .elasticity_command import add_parser as add_elasticity_parser
+    add_elasticity_parser(sub)
     from sweeps.cli import add_parser as add_sweep_parser
     add_sweep_parser(sub)
     ap.add_argument("--version", action=_VersionAction)
