@@ -15,6 +15,7 @@ pre-sag per span (lists per span), the system height per support (a list form of
 """
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import tomllib
@@ -177,3 +178,26 @@ def test_span_by_span_file_is_accepted_and_scheduled(tmp_path):
     from simulation.schema import check_scenario, scenario_data
     assert check_scenario(sc) is sc
     assert scenario_data(sc)["catenary"]["encumbrance"] == [1.2, 1.4, 1.1, 1.2]
+
+
+def test_span_by_span_stitched_section_runs_the_same_in_both_modes(tmp_path):
+    # the whole product on a section with per-support heights and steady arms and stitch
+    # wires: `run --mode monolithic` (Python) and `--mode cosim` (the FMUs, compliance coupling)
+    # give the same statistics to 1e-6 N (measured: 1.3e-9 N)
+    def edit(c):
+        c["n_spans"] = 4
+        c["element_length"] = 0.5
+        c["encumbrance"] = [1.2, 1.3, 1.2, 1.3, 1.2]
+        c["steady_arm"]["mass"] = [1.0, 1.5, 1.0]
+        c["stitch_wire"] = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31, "clamp_mass": 0.2}
+    p = _scenario_file(tmp_path, edit)
+    out = {}
+    for mode in ("monolithic", "cosim"):
+        r = subprocess.run([sys.executable, "-m", "scenarios", "run", str(p), "--mode", mode, "--json"], cwd=ROOT,
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+        out[mode] = json.loads(r.stdout)
+    a, b = out["monolithic"]["pantographs"][0], out["cosim"]["pantographs"][0]
+    for k in ("mean_force_N", "std_force_N", "max_force_N", "min_force_N"):
+        assert abs(a[k] - b[k]) <= 1e-6, (k, a[k], b[k])
+    assert abs(out["monolithic"]["max_uplift_at_support_mm"] - out["cosim"]["max_uplift_at_support_mm"]) <= 1e-6
