@@ -113,6 +113,29 @@ def test_messenger_carries_the_difference_between_the_clamps_and_the_band_stays_
     assert set(s.dropper_dof_m[on]) <= set(s.stitch_dof[s.stitch_dof >= 0])
 
 
+def test_stitch_wire_between_held_clamps_vibrates_as_a_string():
+    # the stitch-wire block of M and K (its own DOFs; the messenger, with its clamps, held and
+    # the droppers removed) has the modes of a taut string of length L:
+    # f_n = n/(2L)·sqrt(T/m).  Averaged mass on 0.5 m elements: dispersion O((kl)^4), below
+    # 1e-5 relative for the first three modes
+    from scipy.linalg import eigh
+
+    from catenary_model import banded
+    from catenary_model.droppers import DropperSet
+    d = _section(stitch=replace(STITCH, clamp_mass=0.0))
+    s = discretise(d)
+    no_droppers = DropperSet(s.dropper_dof_m, s.dropper_dof_c, s.dropper_k, s.dropper_R0, 0.0, "paper")
+    K = banded.to_dense(no_droppers.corrected_band(s.K, np.ones(len(s.dropper_k), bool)))
+    M = banded.to_dense(s.M)
+    a, b = s.statics.mesh.clamp_nodes[1]
+    dofs = s.stitch_dof[a + 1:b]
+    assert np.all(dofs >= 0)
+    w2 = eigh(K[np.ix_(dofs, dofs)], M[np.ix_(dofs, dofs)], eigvals_only=True)[:3]
+    f = np.sqrt(w2) / (2 * np.pi)
+    exact = np.arange(1, 4) / (2 * STITCH.length) * np.sqrt(STITCH.tension / STITCH.linear_mass)
+    assert np.max(np.abs(f / exact - 1)) < 1e-5, (f, exact)
+
+
 @pytest.fixture(scope="module")
 def stitched_case():
     sc = load_scenario(SCEN / "en50318_300.toml")
