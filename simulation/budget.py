@@ -1,9 +1,23 @@
 """What a run will need, estimated before anything is allocated, and the limits it must stay in.
 
-The estimate is deliberately simple and on the safe side: the discretised system has about
-two DOFs per mesh node (messenger and contact wire); every banded matrix, factorisation and
-state vector is a small multiple of the DOF count (``BYTES_PER_DOF``, measured on en50318_300:
-4 869 DOFs, bandwidth 2); the recorded time series grow with the number of output steps.
+The estimate (``estimate``) is the sum of what a run holds at its peak, each term measured
+(benchmarks/bench_memory.py: peak resident set of whole ``scenarios run --out`` processes
+against it; benchmarks/README.md, "Memory"):
+
+* the interpreter with numpy, scipy, fmpy and matplotlib imported and a figure drawn
+  (``BASE_BYTES``);
+* the systems: per DOF of every system the run holds (the section or the line; a moving
+  window holds one integrator per window placement it meets, ``window_systems``) the
+  matrices, factorisations and the factorisation cache, and per DOF and dropper the
+  dropper-space columns (``BYTES_PER_DOF``, ``BYTES_PER_DOF_DROPPER`` per mode: the C
+  kernel in the catenary FMU, the Python solver with numpy/scipy);
+* the recording and the outputs: per output step and recorded value the buffers, the
+  result's arrays, the filter (plain Python floats), timeseries.csv and the plots
+  (``BYTES_PER_VALUE``).  A long run (``numerics.run_result.streaming``) keeps one chunk
+  of steps in memory and the rest on disk: its recording term is a chunk, not the run.
+
+Every product is taken in floats and checked finite, so no field value, however large,
+overflows here: a run that does not fit is one ScenarioError line.
 """
 from __future__ import annotations
 
@@ -13,7 +27,11 @@ import re
 
 from .case import Scenario, end_time
 
-BYTES_PER_DOF = 8 * 400          # matrices, factorisation cache, history and dropper-space vectors
+# calibrated on 14 cases (benchmarks/results/memory.json): peak ≤ estimate, estimate ≤ 3 × peak
+BASE_BYTES = {"cosim": 100 << 20, "monolithic": 110 << 20}     # interpreter, imports, a figure
+BYTES_PER_DOF = {"cosim": 8 * 400, "monolithic": 8 * 600}       # matrices, factorisations, state
+BYTES_PER_DOF_DROPPER = {"cosim": 8 * 2, "monolithic": 8 * 1}   # dropper-space columns
+BYTES_PER_VALUE = {"cosim": 8 * 12, "monolithic": 8 * 12}       # per output step and recorded value
 MAX_SUBSTEPS_PER_COMMUNICATION_STEP = 10 ** 6
 MAX_OUTPUT_STEPS = 10 ** 7       # 10 000 s of simulated time at 1 ms: split longer studies into runs
 BUDGET_FRACTION = 0.5            # default: half of the machine's memory
@@ -45,6 +63,8 @@ def parse_size(text: str) -> int:
 
 
 def _human(n: float) -> str:
+    if not math.isfinite(n):
+        return "more than can be counted"
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if n < 1024 or unit == "PiB":
             return f"{n:.3g} {unit}"
@@ -52,33 +72,103 @@ def _human(n: float) -> str:
     return f"{n:.3g}"
 
 
-def estimate(sc: Scenario, mode: str | None = None) -> dict:
-    """n_dof, output steps, internal steps per output step and bytes of one run (upper bounds)."""
+class _Huge(ArithmeticError):
+    """A quantity of the estimate is not a finite number (a field far outside any run)."""
+
+    def __init__(self, what: str):
+        super().__init__(what)
+        self.what = what
+
+
+def _finite(x: float, what: str) -> float:
+    if not math.isfinite(x):
+        raise _Huge(what)
+    return x
+
+
+def _span_nodes(c, L: float, droppers: int, fine: bool = True) -> float:
+    """Mesh nodes of one span (without its first mast): fine: elements ≤ element_length plus
+    the dropper clamps; coarse (a moving window's outer spans): the clamps only."""
+    return _finite(math.ceil(_finite(L / c.element_length, "catenary.span_length / element_length"))
+                   + droppers if fine else droppers + 1.0, "the mesh")
+
+
+def window_systems(sc: Scenario) -> list[tuple[float, int]]:
+    """(DOFs, droppers) of every window a moving-window line meets (one integrator each, held
+    to the end: catenary_model.window.MovingWindow, the catenary FMU's window keys)."""
     c = sc.catenary
-    section_nodes = sum(math.ceil(L / c.element_length) for L in c.span_lengths) + 1 \
-        + sum(len(p) for p in c.dropper_positions)
+    win = _line_window(sc)
+    line = win.line
+    N, S = line.n_spans, line.spans_per_section
+    keys = {}
+    for span in range(N):
+        e0, e1, f0, f1 = win.placement(float(line.support_positions_array[span]))
+        k = win.key((e0, e1, f0, f1))
+        if k not in keys:
+            nodes, drop = 1.0, 0
+            for i in range(e0, e1):
+                j = i % S
+                d = len(c.dropper_positions[j])
+                nodes += _span_nodes(c, c.span_lengths[j], d, fine=f0 <= i < f1)
+                drop += d
+            keys[k] = (2.0 * nodes, drop)
+    return list(keys.values())
+
+
+def _line_window(sc: Scenario):
+    from .case import line_window
+    return line_window(sc)
+
+
+def estimate(sc: Scenario, mode: str | None = None) -> dict:
+    """n_dof, output steps, internal steps per output step and bytes of one run (upper
+    bounds), with the bytes per term ("terms"); mode None: the larger of the two modes.
+    Raises ``_Huge`` (turned into a ScenarioError by ``check``) for quantities beyond floats."""
+    if mode is None:
+        a, b = estimate(sc, "cosim"), estimate(sc, "monolithic")
+        return a if a["bytes"] >= b["bytes"] else b
+    from numerics.run_result import CHUNK_STEPS, STREAM_MIN_STEPS
+    c = sc.catenary
     sections = getattr(sc, "line_sections", 1)
-    if getattr(sc, "moving_window", None) is None:
-        n_dof = 2 * section_nodes * sections
-    else:       # the window: at most the three sections it spans, the rest not held
-        n_dof = 2 * section_nodes * min(sections, 3)
-    t_end = end_time(sc)
+    section_nodes = 1.0 + sum(_span_nodes(c, L, len(p)) for L, p in zip(c.span_lengths, c.dropper_positions))
+    section_droppers = sum(len(p) for p in c.dropper_positions)
+    if getattr(sc, "moving_window", None) is None or sections * c.n_spans <= 3:
+        systems = [(_finite(2.0 * section_nodes * sections, "the mesh"), section_droppers * sections)]
+    else:
+        systems = window_systems(sc)
+        if len(systems) == 1 and _line_window(sc).covers_line:
+            systems = [(_finite(2.0 * section_nodes * sections, "the mesh"), section_droppers * sections)]
+    n_dof = max(n for n, _ in systems)
+    t_end = _finite(float(end_time(sc)), "the run's end time")
     h = sc.run.time_step
-    H = {"cosim": sc.cosim.communication_step, "monolithic": h}.get(mode, min(h, sc.cosim.communication_step))
-    n_out = t_end / H + 1
+    H = {"cosim": sc.cosim.communication_step, "monolithic": h}[mode]
+    n_out = _finite(t_end / H + 1.0, "output steps")
     P = len(sc.pantographs)
-    S = min(max(c.n_spans * sections - 1, 0), 50)     # uplift series: at most 50 masts (moving window)
-    series = n_out * 8 * (6 * P + S + 4)
-    return {"n_dof": n_dof, "output_steps": n_out, "substeps_per_step": H / h,
-            "bytes": n_dof * BYTES_PER_DOF + series}
+    masts = c.n_spans * sections - 1
+    S = masts if masts <= 50 or mode == "monolithic" and getattr(sc, "moving_window", None) is None else 0
+    values = 6 * P + S + 4                       # recorded per output step (cosim: + its buffers)
+    held_steps = min(n_out, CHUNK_STEPS) if n_out >= STREAM_MIN_STEPS else n_out
+    terms = {"base": float(BASE_BYTES[mode]),
+             "systems": _finite(sum(n * BYTES_PER_DOF[mode] + n * d * BYTES_PER_DOF_DROPPER[mode]
+                                    for n, d in systems), "the systems"),
+             "recording": _finite(held_steps * values * BYTES_PER_VALUE[mode], "the recording")}
+    total = _finite(sum(terms.values()), "the estimate")
+    return {"n_dof": n_dof, "output_steps": n_out, "substeps_per_step": H / h, "bytes": total,
+            "terms": terms, "streamed": n_out >= STREAM_MIN_STEPS, "systems_held": len(systems)}
 
 
 def check(sc: Scenario, source, mode: str | None = None, max_memory: int | None = None,
           memory_origin: str = "the default budget (half of the machine's memory; --max-memory)") -> dict:
     """Raise ScenarioError (from .schema) if the run would exceed the budget; returns the estimate."""
     from .schema import ScenarioError
-    e = estimate(sc, mode)
     limit = default_budget() if max_memory is None else max_memory
+    try:
+        e = estimate(sc, mode)
+    except (_Huge, OverflowError, ValueError) as exc:
+        what = exc.what if isinstance(exc, _Huge) else "the run's size"
+        raise ScenarioError(source, "(resources)", f"{what} is too large to count",
+                            f"a run within at most {_human(limit)}, {memory_origin}: fewer or shorter "
+                            f"spans, a coarser catenary.element_length, or a larger time step") from None
     if e["bytes"] > limit:
         raise ScenarioError(source, "(resources)", f"≈ {_human(e['bytes'])} for {e['n_dof']:.3g} DOFs and "
                             f"{e['output_steps']:.3g} output steps",
@@ -94,3 +184,65 @@ def check(sc: Scenario, source, mode: str | None = None, max_memory: int | None 
                             f"at most {MAX_SUBSTEPS_PER_COMMUNICATION_STEP:.0e} internal steps of run.time_step = "
                             f"{sc.run.time_step:g} s per communication step")
     return e
+
+# ============================================================================ work limits
+# Bounds on how much work one command may be asked to do, checked before any of it starts
+# (each refusal is one line, exit 2).  They are separate from the memory budget above: they
+# bound counts a user writes down (cases, samples, workers, profile points), whose cost is
+# known only roughly per unit, so each limit is set well above any sensible study and well
+# below what would tie up a machine for hours before the first result.
+
+# Cases of one sweep (grid × cases × sample, computed from the block sizes BEFORE any case is
+# generated).  Every case is generated and put through the scenario checks on the client before
+# the run (≈ 2.7 ms and ≈ 5 KB each, measured on en50318_300 with 10 000 grid cases: 27.5 s,
+# 76 MB peak), and is run at ≈ 100 cases / min per worker: 100 000 cases are ≈ 5 min of
+# checks and ≈ 0.5 GB on the client and ≈ 16 min on 64 workers — a large study, not a typo.
+# A grid of three fields × 100 values (10⁶ cases) is refused at once.
+MAX_SWEEP_CASES = 100_000
+
+# Bytes of a sweep file or of its base scenario read before parsing: a TOML file of 100 000
+# [[cases]] of two fields is ≈ 6 MB; a scenario with a 100 000-point speed profile ≈ 3 MB.
+# /dev/zero or a large binary is refused instead of being read until memory runs out.
+MAX_SWEEP_FILE_BYTES = 16 << 20
+
+# Points of run.speed_profile_kmh: a profile recorded at 10 Hz for 2.7 h (a 600 km line at
+# 220 km/h) has ≈ 100 000 points; the profile is checked and interpolated point by point.
+MAX_SPEED_PROFILE_POINTS = 100_000
+
+# Worker processes of a sweep's embedded LocalCluster: at most one per core unless the user
+# says so with --oversubscribe (more single-threaded workers than cores only share the cores,
+# each taking ≈ 160 MB: 40 workers on 2 cores took 2.7 GB for no gain).  Even then, at most
+# OVERSUBSCRIBE_FACTOR per core and within the memory budget at WORKER_MEMORY_BYTES each.
+OVERSUBSCRIBE_FACTOR = 8
+WORKER_MEMORY_BYTES = 250 << 20  # measured 150-165 MB per worker on the test sweeps, with margin
+
+
+def machine_cores() -> int:
+    """Cores this process may run on (the affinity mask where the OS has one)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except (AttributeError, OSError):
+        return max(os.cpu_count() or 1, 1)
+
+
+def check_sweep_cases(n_cases: int) -> str | None:
+    """None if a sweep of ``n_cases`` cases is within the limit, else what is allowed."""
+    if n_cases <= MAX_SWEEP_CASES:
+        return None
+    return (f"at most {MAX_SWEEP_CASES} cases in one sweep (simulation.budget.MAX_SWEEP_CASES): "
+            f"split the study into several sweeps or use fewer values")
+
+
+def check_workers(n: int, oversubscribe: bool = False) -> str | None:
+    """None if ``n`` local worker processes are allowed, else what is allowed (for the one line)."""
+    cores = machine_cores()
+    if n <= cores:
+        return None
+    if not oversubscribe:
+        return (f"at most {cores} (the cores of this machine; more workers only share them: "
+                f"pass --oversubscribe to start more anyway)")
+    most = min(OVERSUBSCRIBE_FACTOR * cores, max(default_budget() // WORKER_MEMORY_BYTES, 1))
+    if n <= most:
+        return None
+    return (f"at most {most} with --oversubscribe ({OVERSUBSCRIBE_FACTOR} per core, and "
+            f"≈ {_human(WORKER_MEMORY_BYTES)} each within {_human(default_budget())}, half of the machine's memory)")

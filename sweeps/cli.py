@@ -33,7 +33,10 @@ def add_parser(subparsers):
     p.add_argument("--out", required=True, help="results folder (results.csv, results.json, cases/, plots/)")
     p.add_argument("--scheduler", default=None, help="address of an existing dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--workers", type=_positive_int, default=None,
-                   help="worker processes of the embedded LocalCluster (default: one per core)")
+                   help="worker processes of the embedded LocalCluster (default: one per core; at most "
+                        "one per core without --oversubscribe)")
+    p.add_argument("--oversubscribe", action="store_true",
+                   help="allow --workers above the number of cores (up to 8 per core, within the memory budget)")
     p.add_argument("--keep-timeseries", action="store_true", help="also write each case's timeseries.csv")
     p.add_argument("--skip-failed", action="store_true",
                    help="on a rerun, keep the recorded failures instead of running those cases again")
@@ -67,9 +70,43 @@ def _write_failed(out: Path, e: OSError, records: dict, sweep) -> int:
     return 1
 
 
+def _check_options(args) -> str | None:
+    """The one line for an option that is not allowed (checked before the sweep file), or None."""
+    from .engine import check_scheduler_address
+    from .run_case import work_limits
+    if args.scheduler is not None:
+        allowed = check_scheduler_address(args.scheduler)
+        if allowed:
+            return f"error: option '--scheduler' = {args.scheduler!r} is not allowed: {allowed}"
+    if args.workers is not None and not args.scheduler:
+        allowed = work_limits().check_workers(args.workers, args.oversubscribe)
+        if allowed:
+            return f"error: option '--workers' = {args.workers} is not allowed: {allowed}"
+    return None
+
+
 def command(args) -> int:
+    """Options first (one line, exit 2), then the sweep.  SIGINT / SIGTERM are handled from the
+    start: one that arrives while the sweep file and its cases are being checked ends here."""
+    from .engine import Interrupted, install_signal_handlers, said
+    bad = _check_options(args)
+    if bad:
+        _err(bad)
+        return 2
+    restore = install_signal_handlers()
+    try:
+        return _command(args)
+    except Interrupted as e:
+        said()
+        _err(f"interrupted by {signal.Signals(e.signum).name} before any case ran: nothing was written")
+        return 128 + e.signum
+    finally:
+        restore()
+
+
+def _command(args) -> int:
     from . import results, spec
-    from .engine import Engine, Interrupted, deferred_signals, install_signal_handlers
+    from .engine import Engine, Interrupted, deferred_signals, hard_exit, install_signal_handlers, said
     try:
         sweep = spec.load_sweep(args.spec)
     except spec.SweepError as e:
@@ -90,7 +127,13 @@ def command(args) -> int:
         _err(f"error: --out {str(out)!r}: {e}; nothing was changed (allowed: a new folder, an empty one, "
              f"or the results folder of a sweep, to resume)")
         return 2
-    done = results.finished(out, sweep.cases, args.keep_timeseries, retry_failed=not args.skip_failed)
+    damaged: list = []                     # (file, what is wrong): those cases run again
+    done = results.finished(out, sweep.cases, args.keep_timeseries, retry_failed=not args.skip_failed,
+                            damaged=damaged)
+    for file, why in damaged[:10]:
+        _err(f"warning: {file} is damaged ({why}): that case runs again")
+    if len(damaged) > 10:
+        _err(f"warning: {len(damaged) - 10} more damaged case files: those cases run again")
     invalid = [c for c in sweep.cases if c.invalid and c.id not in done]
     to_run = [c for c in sweep.cases if c.id not in done and not c.invalid]
     dup = f", {sweep.duplicates} duplicate(s) merged" if sweep.duplicates else ""
@@ -161,13 +204,16 @@ def command(args) -> int:
             if bar is not None:
                 bar.close()
                 bar = None
-            engine.close()
+            clean = engine.abort()         # bounded: the workers are stopped, not waited for
             if out.is_dir():
                 results.write_tables(out, sweep, records)
             n_ok = sum(1 for r in records.values() if r.get("status") == "ok")
             name = signal.Signals(e.signum).name
             _err(f"interrupted by {name}: {n_ok} of {len(sweep.cases)} cases finished and kept in {out}; "
                  f"rerun the same command to compute the other {len(sweep.cases) - n_ok}")
+            said()
+        if not clean:                      # dask's exit-time handlers would wait for what did not close
+            hard_exit(128 + e.signum)
         return 128 + e.signum
     except ConnectionError as e:
         _err(f"error: {e}")

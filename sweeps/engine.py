@@ -58,10 +58,74 @@ def worker_info() -> dict:
     return info
 
 
+ABORT_GRACE_S = 5.0     # an interrupt: how long the cluster and the client may take to close
+HARD_EXIT_S = 12.0      # an interrupt: the process ends this long after the signal, whatever still runs
+
+
+def check_scheduler_address(address: str) -> str | None:
+    """None if ``address`` is a dask scheduler address this client can dial (scheme, host and
+    port well formed; whether something listens there is found out on connecting), else what
+    is allowed — so that ``--scheduler garbage://::`` is one line before any work."""
+    allowed = "a dask scheduler address such as tcp://host:8786 (schemes: {})"
+    try:
+        from distributed.comm import parse_address, registry
+        from distributed.comm.addressing import parse_host_port
+    except ImportError:
+        return None                 # the engine's own ConnectionError says what to install
+    schemes = sorted(registry.backends)
+    if not isinstance(address, str) or "://" not in address:
+        return allowed.format(", ".join(schemes))
+    try:
+        scheme, loc = parse_address(address, strict=True)
+        registry.get_backend(scheme)
+        if scheme in ("tcp", "tls", "ws", "wss"):
+            host, port = parse_host_port(loc)
+            if not host or not 0 < int(port) < 65536:
+                raise ValueError("no host or port")
+        elif scheme != "inproc" and not loc:
+            raise ValueError("no location")
+    except (ValueError, TypeError):
+        return allowed.format(", ".join(schemes))
+    return None
+
+
+def _descendants() -> list:
+    """This process's child processes (the LocalCluster's worker processes), recursively,
+    without multiprocessing's resource tracker (it exits with this process, and killing it
+    makes the workers print tracebacks)."""
+    import psutil
+    out = []
+    for p in psutil.Process().children(recursive=True):
+        try:
+            if "resource_tracker" not in " ".join(p.cmdline()):
+                out.append(p)
+        except psutil.Error:
+            pass
+    return out
+
+
+def _stop_processes(procs, wait: float = 2.0):
+    """SIGTERM, then SIGKILL after ``wait`` s for those still there."""
+    import psutil
+    for p in procs:
+        try:
+            p.terminate()
+        except psutil.Error:
+            pass
+    _, alive = psutil.wait_procs(procs, timeout=wait)
+    for p in alive:
+        try:
+            p.kill()
+        except psutil.Error:
+            pass
+    psutil.wait_procs(alive, timeout=wait)
+
+
 class Engine:
     def __init__(self, scheduler: str | None = None, workers: int | None = None, quiet: bool = True):
         self.scheduler, self.workers, self.quiet = scheduler, workers, quiet
         self.client = self.cluster = None
+        self._partial: list = []        # clients / clusters of a start that was interrupted
 
     def start(self, n_cases: int):
         try:
@@ -73,24 +137,64 @@ class Engine:
             for name in ("distributed", "distributed.nanny", "distributed.worker", "distributed.scheduler",
                          "distributed.client", "distributed.core", "distributed.comm", "tornado", "asyncio"):
                 logging.getLogger(name).setLevel(logging.CRITICAL)
-        if self.scheduler:
-            try:
-                self.client = Client(self.scheduler, timeout="10s")
-            except (OSError, TimeoutError) as e:
-                raise ConnectionError(f"no dask scheduler at {self.scheduler}: {e}") from None
-            return self
-        n = self.workers or min(os.cpu_count() or 1, max(n_cases, 1))
-        # workers ignore SIGINT (an ignored signal stays ignored in the spawned processes):
-        # a Ctrl-C reaches the whole process group, but only this process decides what stops
-        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        from distributed.deploy.spec import SpecCluster
+        before = set(Client._instances) | set(SpecCluster._instances)
         try:
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                        silence_logs=logging.CRITICAL if self.quiet else logging.WARNING)
-            self.client = Client(self.cluster)
-        finally:
-            signal.signal(signal.SIGINT, old)
+            if self.scheduler:
+                try:
+                    self.client = Client(self.scheduler, timeout="10s")
+                except (OSError, TimeoutError, ValueError) as e:
+                    raise ConnectionError(f"no dask scheduler at {self.scheduler}: {e}") from None
+                return self
+            from sweeps import run_case
+            n = self.workers or min(run_case.work_limits().machine_cores(), max(n_cases, 1))
+            # The workers ignore SIGINT (an ignored signal stays ignored in the spawned processes;
+            # a blocked one does not: multiprocessing's spawn clears the mask): a Ctrl-C reaches
+            # the whole process group, but only this process decides what stops.  So a Ctrl-C
+            # during the start (seconds) is lost; SIGTERM interrupts the start at once.
+            old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                            silence_logs=logging.CRITICAL if self.quiet else logging.WARNING)
+                self.client = Client(self.cluster)
+            finally:
+                signal.signal(signal.SIGINT, old)
+        except BaseException:           # an interrupt mid-start: what was made is closed by abort()
+            self._partial = [o for o in set(Client._instances) | set(SpecCluster._instances)
+                             if o not in before and o is not self.client and o is not self.cluster]
+            raise
         return self
+
+    def abort(self, grace: float = ABORT_GRACE_S) -> bool:
+        """Stop at once (an interrupt): the cluster and the client are closed in helper threads
+        while the worker processes are terminated (their running cases are abandoned: a rerun
+        computes them), so no close waits for a case to finish.  Bounded: ≈ ``grace`` + 3 s at
+        most.  True if everything closed (else the caller ends the process with ``os._exit``:
+        dask's exit-time handlers would wait again for what did not close)."""
+        import threading
+        objs = [o for o in (self.cluster, self.client) if o is not None] + self._partial
+        self.client = self.cluster = None
+        self._partial = []
+
+        def close(o):
+            try:
+                o.close(timeout=grace)
+            except BaseException:
+                pass
+        threads = [threading.Thread(target=close, args=(o,), name="sweep-abort", daemon=True) for o in objs]
+        for t in threads:               # the cluster first: its nannies close, so they restart no worker
+            t.start()
+        deadline = time.monotonic() + grace + 0.5
+        if self.scheduler is None:
+            time.sleep(0.3)
+            _stop_processes(_descendants())
+        for t in threads:
+            t.join(max(deadline - time.monotonic(), 0.0))
+        if self.scheduler is None and _descendants():   # started meanwhile (an interrupted start)
+            _stop_processes(_descendants(), wait=1.0)
+        return all(str(getattr(o, "status", "closed")).split(".")[-1] == "closed" for o in objs) \
+            and not (self.scheduler is None and _descendants())
 
     def close(self):
         for obj in (self.client, self.cluster):
@@ -160,13 +264,20 @@ class Engine:
                         lost += [futs.pop(f) for f in list(pending)]
                         break
                     time.sleep(0.05)
-        finally:
-            if futs:
-                try:
-                    self.client.cancel(list(futs), force=True)
-                except BaseException:
-                    pass
+        except Interrupted:
+            raise                       # abort() closes the client: the scheduler forgets its tasks
+        except BaseException:
+            self._cancel(futs)
+            raise
+        self._cancel(futs)
         return lost
+
+    def _cancel(self, futs):
+        if futs:
+            try:
+                self.client.cancel(list(futs), force=True)
+            except Exception:
+                pass
 
     @staticmethod
     def _outcome(f):
@@ -195,7 +306,7 @@ class Engine:
         return None                         # cancelled / lost: not a result, rerun computes it
 
 
-_SIG = {"defer": 0, "pending": None}
+_SIG = {"defer": 0, "pending": None, "said": False}
 
 
 class deferred_signals:
@@ -211,11 +322,54 @@ class deferred_signals:
             raise Interrupted(signum)
 
 
-def install_signal_handlers():
-    """SIGINT / SIGTERM raise Interrupted in the main thread (once; a second one exits now)."""
+def _watchdog(signum: int, after: float):
+    """The hard bound on an interrupt: ``after`` s after the signal, whatever is still running
+    (a close that hangs, dask's exit-time handlers), the worker processes are killed and the
+    process ends with 128 + signum, with the one line if it was not written yet."""
+    time.sleep(after)
+    try:
+        import psutil
+        for p in _descendants():
+            try:
+                p.kill()
+            except psutil.Error:
+                pass
+        if not _SIG["said"]:
+            eprint(f"interrupted by {signal.Signals(signum).name}: stopped after {after:g} s; the finished "
+                   f"cases are kept; rerun the same command to compute the others")
+    finally:
+        hard_exit(128 + signum)
+
+
+def hard_exit(code: int):
+    """End the process now (os._exit: no exit-time handler waits for a cluster that did not
+    close), after flushing stderr and unlinking the semaphores of the multiprocessing queues
+    (their finalizers: else the resource tracker warns about each on stderr)."""
+    try:
+        sys.stderr.flush()
+        sys.stdout.flush()
+        import multiprocessing.util
+        multiprocessing.util._run_finalizers(0)
+    except BaseException:
+        pass
+    os._exit(code)
+
+
+def said():
+    """The interrupt's one line has been written (the watchdog will not write its own)."""
+    _SIG["said"] = True
+
+
+def install_signal_handlers(hard_exit_s: float = HARD_EXIT_S):
+    """SIGINT / SIGTERM raise Interrupted in the main thread (once; a second one exits now), and
+    start the watchdog that ends the process ``hard_exit_s`` s later at the latest."""
+    import threading
+
     def handler(signum, frame):
         signal.signal(signal.SIGINT, lambda *a: os._exit(128 + signal.SIGINT))
         signal.signal(signal.SIGTERM, lambda *a: os._exit(128 + signal.SIGTERM))
+        threading.Thread(target=_watchdog, args=(signum, hard_exit_s), name="sweep-watchdog",
+                         daemon=True).start()
         if _SIG["defer"]:
             _SIG["pending"] = signum
             return

@@ -89,26 +89,110 @@ def write_case(out: Path, case, record: dict, columns: dict | None = None, summa
     atomic_write(d / RESULT, json.dumps(record, indent=2))
 
 
-def read_record(out: Path, cid: str) -> dict | None:
-    p = case_dir(out, cid) / RESULT
+_MAX_CASE_FILE = 16 << 20       # a result.json / summary.json is a few KB: more is not ours
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _read_json(p: Path):
+    """The JSON value of a case file; raises ValueError (what is wrong) or FileNotFoundError."""
+    if p.is_dir():
+        raise ValueError("a folder, not a file")
+    with open(p, "rb") as fh:
+        data = fh.read(_MAX_CASE_FILE + 1)
+    if len(data) > _MAX_CASE_FILE:
+        raise ValueError(f"more than {_MAX_CASE_FILE >> 20} MiB")
     try:
-        rec = json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
-    if rec.get("status") == "ok":
+        return json.loads(data.decode("utf-8"))
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"not UTF-8 text (byte {e.start})") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"not valid JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
+
+
+def _record_damage(rec, cid: str) -> str | None:
+    """What is wrong with a result.json's content (as ``make_record`` writes it), or None."""
+    if not isinstance(rec, dict):
+        return f"a JSON {type(rec).__name__}, not the case's record"
+    if rec.get("case") != cid:
+        return f"'case' = {str(rec.get('case'))[:40]!r}, not this folder's case {cid}"
+    if rec.get("status") not in ("ok", "failed"):
+        return f"'status' = {str(rec.get('status'))[:40]!r}, not \"ok\" or \"failed\""
+    for k, ok in (("message", lambda v: v is None or isinstance(v, str)),
+                  ("worker", lambda v: v is None or isinstance(v, str)),
+                  ("wall_time_s", lambda v: v is None or _is_num(v)),
+                  ("inputs", lambda v: v is None or isinstance(v, dict)),
+                  ("speed_class_kmh", lambda v: v is None or _is_num(v))):
+        if not ok(rec.get(k)):
+            return f"'{k}' has the wrong type ({type(rec.get(k)).__name__})"
+    en = rec.get("en50318")
+    if en is not None and not (isinstance(en, dict) and all(
+            isinstance(e, dict) and isinstance(e.get("ok"), bool) for e in en.values())):
+        return "'en50318' is not a table of {value, low, high, ok} entries"
+    return None
+
+
+def _summary_damage(summary) -> str | None:
+    """What is wrong with a summary.json's content (as ``catenary-cosim run --out`` writes it)."""
+    if not isinstance(summary, dict):
+        return f"a JSON {type(summary).__name__}, not a summary"
+    pans = summary.get("pantographs")
+    if not isinstance(pans, list) or not pans or not all(isinstance(p, dict) for p in pans):
+        return "'pantographs' is not a non-empty list of tables"
+    for p in pans:
+        for k, v in p.items():
+            if k != "name" and not (_is_num(v) or v is None):
+                return f"pantograph statistic '{k}' is not a number"
+    for k in SUMMARY_SCALARS:
+        if k in summary and not (_is_num(summary[k]) or summary[k] is None):
+            return f"'{k}' is not a number"
+    return None
+
+
+def read_record(out: Path, cid: str, damaged: list | None = None) -> dict | None:
+    """The case's record (with its summary if ok), or None if the case has to run: not
+    finished (no result.json), or a file of it damaged — then ``(file, what is wrong)`` is
+    appended to ``damaged``: resuming re-runs such a case rather than refusing the sweep (its
+    other cases are fine, and re-running is what the user would do by hand)."""
+    d = case_dir(out, cid)
+    p = d / RESULT
+    try:
+        rec = _read_json(p)
+        why = _record_damage(rec, cid)
+    except FileNotFoundError:
+        return None              # not finished: result.json is written last
+    except (OSError, ValueError) as e:
+        why = str(e) if isinstance(e, ValueError) else (e.strerror or type(e).__name__)
+    if why is None and rec.get("status") == "ok":
+        p = d / "summary.json"
         try:
-            rec["summary"] = json.loads((case_dir(out, cid) / "summary.json").read_text())
-        except (OSError, ValueError):
-            return None          # incomplete: recompute
+            summary = _read_json(p)
+            why = _summary_damage(summary)
+        except FileNotFoundError:
+            why = "missing, though result.json says the case is ok"
+        except (OSError, ValueError) as e:
+            why = str(e) if isinstance(e, ValueError) else (e.strerror or type(e).__name__)
+        if why is None:
+            rec["summary"] = summary
+    if why is not None:
+        if damaged is not None:
+            damaged.append((p, why))
+        return None
     return rec
 
 
-def finished(out: Path, cases, keep_timeseries: bool, retry_failed: bool = True) -> dict[str, dict]:
+def finished(out: Path, cases, keep_timeseries: bool, retry_failed: bool = True,
+             damaged: list | None = None) -> dict[str, dict]:
     """{case id: record} of the cases that need no run: ok (with the time series if asked
-    for) and, unless `retry_failed`, the failed ones."""
+    for) and, unless `retry_failed`, the failed ones; the damaged case files (which make
+    their cases run again) are appended to ``damaged``."""
     done = {}
     for c in cases:
-        rec = read_record(out, c.id)
+        rec = read_record(out, c.id, damaged)
         if rec is None:
             continue
         if rec.get("status") == "ok":

@@ -36,6 +36,18 @@ def scenario_tables() -> dict[str, set[str]]:
     return {k: {f[0] for f in v} for k, v in SCHEMA.items()}
 
 
+def work_limits():
+    """``simulation.budget``: the limits on a sweep's work (cases, file sizes, workers)."""
+    from simulation import budget
+    return budget
+
+
+def couplings() -> tuple[str, ...]:
+    """The values of the scenario's ``cosim.coupling`` (the schema's own list)."""
+    from simulation.schema import SCHEMA
+    return tuple(next(f[2] for f in SCHEMA["cosim"] if f[0] == "coupling"))
+
+
 def bundled_scenario(name: str) -> Path | None:
     """A bundled scenario file by name (``en50318_300``), or None."""
     p = SCENARIO_DIR / f"{name}.toml"

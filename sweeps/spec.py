@@ -3,7 +3,7 @@
     [sweep]
     scenario = "en50318_300"          # bundled name, or a path (relative to the sweep file)
     mode = "cosim"                    # or "monolithic"
-    coupling = "iterative"            # optional: cosim.coupling of every case
+    coupling = "iterative"            # optional: cosim.coupling of every case (default: the scenario's)
     on_invalid = "error"              # or "record": cases the scenario checks refuse
 
     [set]                             # optional: fixed changes applied to every case
@@ -40,14 +40,18 @@ from pathlib import Path
 
 from . import run_case
 
+_LIMITS = run_case.work_limits()          # simulation.budget, through the one adapter
+MAX_SWEEP_CASES = _LIMITS.MAX_SWEEP_CASES
+MAX_SWEEP_FILE_BYTES = _LIMITS.MAX_SWEEP_FILE_BYTES
+check_sweep_cases = _LIMITS.check_sweep_cases
+
 TOP_KEYS = {"sweep", "set", "grid", "cases", "sample"}
 SWEEP_KEYS = {"scenario": "a bundled scenario name or a path to a scenario file",
               "mode": '"cosim" or "monolithic"',
-              "coupling": '"jacobi", "gauss-seidel" or "iterative"',
+              "coupling": "one of the scenario's cosim.coupling values",
               "on_invalid": '"error" (default: refuse the sweep) or "record" (record such cases as failed)',
               "description": "a string"}
 MODES = ("cosim", "monolithic")
-COUPLINGS = ("jacobi", "gauss-seidel", "iterative")
 SAMPLE_KEYS = {"method", "n", "seed"}
 SAMPLE_METHODS = ("lhs", "random")
 _STEP = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
@@ -207,6 +211,8 @@ def _resolve_base(sweep_path: Path, name) -> Path:
 
 
 def _block_grid(where, tbl) -> tuple[list[str], list[list]]:
+    """The grid's field paths and their value lists; the cases are their product, generated
+    only once its size has been checked (``_count_cases``)."""
     if not isinstance(tbl, dict) or not tbl:
         raise SweepError(f"{where}: [grid] must be a table of \"field path\" = [values] (one or more)")
     paths, values = [], []
@@ -217,7 +223,7 @@ def _block_grid(where, tbl) -> tuple[list[str], list[list]]:
             raise _err(f"{where}: [grid]", k, v, "a list of numbers, strings, booleans or lists")
         paths.append(k)
         values.append(v)
-    return paths, [list(c) for c in itertools.product(*values)]
+    return paths, values
 
 
 def _block_cases(where, cases) -> tuple[list[str], list[list]]:
@@ -259,15 +265,23 @@ def _block_cases(where, cases) -> tuple[list[str], list[list]]:
 _UNSET = object()
 
 
-def _block_sample(where, tbl) -> tuple[list[str], list[list]]:
+def _check_sample(where, tbl) -> int:
+    """The [sample] table's n (checked against the limit before anything is drawn)."""
     if not isinstance(tbl, dict):
         raise _err(where, "sample", tbl, "a [sample] table")
+    n = tbl.get("n")
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_SWEEP_CASES:
+        raise _err(f"{where}: [sample]", "n", n, f"an integer number of cases in [1, {MAX_SWEEP_CASES}] "
+                   "(simulation.budget.MAX_SWEEP_CASES)")
+    return n
+
+
+def _block_sample(where, tbl) -> tuple[list[str], int, object]:
+    """Paths, n and a function that draws the n rows (called once the sweep's size is checked)."""
+    n = _check_sample(where, tbl)
     method = tbl.get("method", "lhs")
     if method not in SAMPLE_METHODS:
         raise _err(f"{where}: [sample]", "method", method, f"one of {list(SAMPLE_METHODS)}")
-    n = tbl.get("n")
-    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 1_000_000:
-        raise _err(f"{where}: [sample]", "n", n, "an integer number of cases in [1, 1000000]")
     seed = tbl.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _err(f"{where}: [sample]", "seed", seed, "a non-negative integer")
@@ -285,20 +299,75 @@ def _block_sample(where, tbl) -> tuple[list[str], list[list]]:
             raise _err(f"{where}: [sample]", k, v, "a range [low, high] of two numbers, low < high "
                        "(two integers sample integers)")
         kinds.append("int" if all(isinstance(x, int) for x in v) else "float")
-    import numpy as np
-    rng = np.random.default_rng(seed)
-    d = len(ranges)
-    if method == "lhs":
-        u = (np.argsort(rng.random((d, n)), axis=1) + rng.random((d, n))) / n
-    else:
-        u = rng.random((d, n))
-    cols = []
-    for (k, (lo, hi)), kind, ud in zip(ranges.items(), kinds, u):
-        if kind == "int":
-            cols.append([int(min(hi, lo + math.floor(x * (hi - lo + 1)))) for x in ud])
+
+    def draw() -> list[list]:
+        import numpy as np
+        rng = np.random.default_rng(seed)
+        d = len(ranges)
+        if method == "lhs":
+            u = (np.argsort(rng.random((d, n)), axis=1) + rng.random((d, n))) / n
         else:
-            cols.append([float(lo + x * (hi - lo)) for x in ud])
-    return list(ranges), [list(r) for r in zip(*cols)]
+            u = rng.random((d, n))
+        cols = []
+        for (k, (lo, hi)), kind, ud in zip(ranges.items(), kinds, u):
+            if kind == "int":
+                cols.append([int(min(hi, lo + math.floor(x * (hi - lo + 1)))) for x in ud])
+            else:
+                cols.append([float(lo + x * (hi - lo)) for x in ud])
+        return [list(r) for r in zip(*cols)]
+    return list(ranges), n, draw
+
+
+def _count_cases(where, blocks) -> int:
+    """The number of cases (the product of the blocks' sizes), refused above the limit before
+    a single case is generated (a [grid] of 3 fields × 100 values is 10⁶ cases)."""
+    n = math.prod(count for _, _, count, _ in blocks)
+    if n > MAX_SWEEP_CASES:
+        sizes = " × ".join(f"{count} ([{kind}])" for kind, _, count, _ in blocks)
+        grid = [b for b in blocks if b[0] == "grid"]
+        if grid and len(blocks) == 1:
+            sizes = " × ".join(str(len(v)) for v in grid[0][3]) + " values of [grid]"
+        raise SweepError(f"{where}: the number of cases = {n} ({sizes}) is not allowed: "
+                         + check_sweep_cases(n))
+    return n
+
+
+def _read_toml(path: Path, what: str, where: str) -> dict:
+    """A TOML file's table, read with a bound (simulation.budget.MAX_SWEEP_FILE_BYTES); every
+    way it can be wrong (missing, a folder, unreadable, binary, too large, bad syntax, nested
+    too deeply) is a SweepError naming the file."""
+    def bad(value, allowed):
+        file = where if str(path) == where else f"{where}: {what} {path}"
+        return SweepError(f"{file}: '(file)' = {value} is not allowed: {allowed}")
+    try:
+        if path.is_dir():
+            raise bad("a folder", f"a {what} (TOML text file)")
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_SWEEP_FILE_BYTES + 1)
+    except SweepError:
+        raise
+    except FileNotFoundError:
+        raise bad("missing", f"an existing {what}") from None
+    except PermissionError:
+        raise bad("unreadable (permission denied)", f"a readable {what}") from None
+    except OSError as e:
+        raise bad(f"unreadable ({e.strerror or type(e).__name__})", f"a readable {what}") from None
+    if len(data) > MAX_SWEEP_FILE_BYTES:
+        raise bad(f"more than {MAX_SWEEP_FILE_BYTES >> 20} MiB", f"a {what} of at most "
+                  f"{MAX_SWEEP_FILE_BYTES >> 20} MiB (simulation.budget.MAX_SWEEP_FILE_BYTES)")
+    try:
+        text = data.decode("utf-8")
+        if "\0" in text:
+            raise UnicodeDecodeError("utf-8", data, text.index("\0"), text.index("\0") + 1, "NUL byte")
+    except UnicodeDecodeError as e:
+        raise bad(f"binary (byte {e.start})", "a UTF-8 text file (TOML)") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SweepError(f"{where}: {what} {path}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise bad("nested too deeply", "TOML whose arrays and tables are nested at most a few "
+                  "hundred levels deep") from None
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -306,11 +375,16 @@ def load_sweep(path: str | Path) -> Sweep:
     SweepError (one line) on any bad input; nothing is run."""
     path = Path(path)
     try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SweepError(f"{path}: no such sweep file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SweepError(f"{path}: not valid TOML: {e}") from None
+        return _load_sweep(path)
+    except RecursionError:        # a value nested deeply enough for tomllib, too deep for a copy
+        raise SweepError(f"{path}: a value is nested too deeply (lists of lists of ...): "
+                         "at most a few hundred levels") from None
+
+
+def _load_sweep(path: Path) -> Sweep:
+    if not path.exists() and not path.is_symlink():
+        raise SweepError(f"{path}: no such sweep file")
+    raw = _read_toml(path, "sweep file", str(path))
     where = str(path)
     for k in raw:
         if k not in TOP_KEYS:
@@ -328,18 +402,15 @@ def load_sweep(path: str | Path) -> Sweep:
     if mode not in MODES:
         raise _err(f"{where}: [sweep]", "mode", mode, SWEEP_KEYS["mode"])
     coupling = sw.get("coupling")
-    if coupling is not None and coupling not in COUPLINGS:
-        raise _err(f"{where}: [sweep]", "coupling", coupling, SWEEP_KEYS["coupling"])
+    if coupling is not None and coupling not in run_case.couplings():
+        raise _err(f"{where}: [sweep]", "coupling", coupling, f"one of {list(run_case.couplings())}")
     on_invalid = sw.get("on_invalid", "error")
     if on_invalid not in ("error", "record"):
         raise _err(f"{where}: [sweep]", "on_invalid", on_invalid, SWEEP_KEYS["on_invalid"])
     if "description" in sw and not isinstance(sw["description"], str):
         raise _err(f"{where}: [sweep]", "description", sw["description"], "a string")
     ScenarioError = run_case.scenario_error_class()
-    try:
-        base = tomllib.loads(base_path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise SweepError(f"{where}: base scenario {base_path}: {e}") from None
+    base = _read_toml(base_path, "base scenario", where)
     try:
         base_sc = run_case.check_case(copy.deepcopy(base), str(base_path))
     except ScenarioError as e:
@@ -353,17 +424,19 @@ def load_sweep(path: str | Path) -> Sweep:
         if not _is_value(v):
             raise _err(f"{where}: [set]", k, v, "a number, string, boolean or list")
 
-    blocks = []
+    blocks = []                  # (kind, paths, number of rows, what makes the rows)
     if "grid" in raw:
-        blocks.append(("grid",) + _block_grid(where, raw["grid"]))
+        paths, values = _block_grid(where, raw["grid"])
+        blocks.append(("grid", paths, math.prod(len(v) for v in values), values))
     if "cases" in raw:
-        blocks.append(("cases",) + _block_cases(where, raw["cases"]))
+        paths, rows = _block_cases(where, raw["cases"])
+        blocks.append(("cases", paths, len(rows), rows))
     if "sample" in raw:
         blocks.append(("sample",) + _block_sample(where, raw["sample"]))
     if not blocks:
         raise SweepError(f"{where}: nothing to vary: add a [grid], [[cases]] or [sample] table")
     varied, owner = [], {}
-    for kind, paths, _ in blocks:
+    for kind, paths, _, _ in blocks:
         for p in paths:
             if p in owner or p in fixed:
                 raise SweepError(f"{where}: '{p}' is varied in [{kind}] and also "
@@ -373,10 +446,13 @@ def load_sweep(path: str | Path) -> Sweep:
     if coupling is not None and mode == "monolithic":
         raise SweepError(f"{where}: [sweep] coupling = {coupling!r} applies to mode = \"cosim\" only")
 
+    _count_cases(where, blocks)  # before a single case is generated
+    rows_of = {"grid": lambda values: itertools.product(*values), "cases": lambda rows: rows,
+               "sample": lambda draw: draw()}
     cases, seen, dups = [], set(), 0
-    for combo in itertools.product(*(rows for _, _, rows in blocks)):
+    for combo in itertools.product(*(rows_of[kind](make) for kind, _, _, make in blocks)):
         inputs = {}
-        for (_, paths, _), row in zip(blocks, combo):
+        for (_, paths, _, _), row in zip(blocks, combo):
             inputs.update({p: v for p, v in zip(paths, row) if v is not _UNSET})
         index = len(cases) + dups + 1
         label = ", ".join(f"{p} = {_fmt(v)}" for p, v in inputs.items())
@@ -404,7 +480,7 @@ def load_sweep(path: str | Path) -> Sweep:
         seen.add(cid)
         cases.append(Case(index, cid, inputs, data, source, invalid, sclass))
     grid_shape = dict(zip(blocks[0][1], [sorted(set(map(_hashable, col)), key=_sortkey)
-                                         for col in zip(*blocks[0][2])])) \
+                                         for col in blocks[0][3]])) \
         if len(blocks) == 1 and blocks[0][0] == "grid" else {}
     return Sweep(path, base_path, base, mode, coupling, on_invalid, dict(fixed), varied, cases,
                  grid_shape, dups, run_case.speed_class(base_sc))
