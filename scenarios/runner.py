@@ -1,6 +1,11 @@
 """The scenario runner: what ``catenary-cosim run`` does with a checked scenario — run it
 (``simulation.run``) with a progress bar, summarise it, and write summary.json,
-timeseries.csv and the plots into the output folder whole or not at all."""
+timeseries.csv and the plots into the output folder whole or not at all.
+
+The output folder is checked before any work (``check_result_dir``): new, empty, or a result
+folder of ours, replaced whole (``numerics.folders``); anything else is refused in one line.
+A run that did not finish (``run_failure``) or whose results are not finite (``not_finite``)
+is one line and exit code 1, and nothing is written."""
 from __future__ import annotations
 
 import json
