@@ -122,6 +122,17 @@ class CatenaryDesign:
     steady_arms: Optional[tuple[SteadyArm, ...]] = None
     stitch_wire: Optional[StitchWire] = None
 
+    def __post_init__(self):
+        # a per-support list that no longer fits the spans (e.g. a design cut into fewer spans
+        # with dataclasses.replace) would silently misplace heights and arms
+        n = len(self.span_lengths)
+        if self.support_encumbrance is not None and len(self.support_encumbrance) != n + 1:
+            raise ValueError(f"support_encumbrance has {len(self.support_encumbrance)} values for {n} spans "
+                             f"(one per support: {n + 1})")
+        if self.steady_arms is not None and len(self.steady_arms) != n - 1:
+            raise ValueError(f"steady_arms has {len(self.steady_arms)} arms for {n} spans "
+                             f"(one per interior support: {n - 1})")
+
     @property
     def n_spans(self) -> int:
         return len(self.span_lengths)

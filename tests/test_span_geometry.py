@@ -201,3 +201,13 @@ def test_span_by_span_stitched_section_runs_the_same_in_both_modes(tmp_path):
     for k in ("mean_force_N", "std_force_N", "max_force_N", "min_force_N"):
         assert abs(a[k] - b[k]) <= 1e-6, (k, a[k], b[k])
     assert abs(out["monolithic"]["max_uplift_at_support_mm"] - out["cosim"]["max_uplift_at_support_mm"]) <= 1e-6
+
+
+def test_a_design_cut_to_fewer_spans_keeps_no_stale_per_support_list():
+    d = _five()
+    lists = replace(d, support_encumbrance=(1.2,) * 6)
+    with pytest.raises(ValueError, match="support_encumbrance has 6 values for 3 spans"):
+        replace(lists, span_lengths=d.span_lengths[:3], dropper_positions=d.dropper_positions[:3],
+                contact_presag=d.contact_presag[:3])
+    with pytest.raises(ValueError, match="steady_arms has 2 arms for 5 spans"):
+        replace(d, steady_arms=(d.steady_arm,) * 2)
