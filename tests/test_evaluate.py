@@ -141,3 +141,45 @@ def test_unreadable_mat_and_missing_file(small, tmp_path, capsys):
     assert rc == 2 and len(err.strip().splitlines()) == 1 and str(bad) in err
     rc, _, err = _evaluate([str(tmp_path / "none.csv"), "--scenario", str(small)], capsys)
     assert rc == 2 and "no such file" in err
+
+
+@pytest.mark.parametrize("block", [997, 1 << 22])
+def test_chunked_reading_gives_our_summary_back_exactly(ours, small, tmp_path, capsys, monkeypatch, block):
+    """The CSV is read in chunks (scenarios.evaluate.BLOCK_BYTES; 997 bytes: lines cut across
+    reads, ~200 chunks), through numpy's parser or, for a chunk it does not take, the csv module:
+    every variant of our file gives our summary back exactly — CRLF line ends, quoted numbers,
+    blank lines, a text column the evaluation does not use."""
+    from scenarios import evaluate as E
+    monkeypatch.setattr(E, "BLOCK_BYTES", block)
+    original = json.loads((ours / "summary.json").read_text())
+    lines = (ours / "timeseries.csv").read_text().splitlines()
+    variants = {
+        "crlf": "\r\n".join(lines) + "\r\n",
+        "quoted": "\n".join(",".join(f'"{c}"' for c in ln.split(",")) for ln in lines) + "\n",
+        "blank_lines": "\n".join(ln + ("\n" if i % 97 == 5 else "") for i, ln in enumerate(lines)) + "\n\n",
+        "text_column": "\n".join(ln + (",note" if i == 0 else f",row {i}; ok") for i, ln in enumerate(lines)),
+        "semicolons_no_final_newline": "\n".join(ln.replace(",", ";") for ln in lines),
+    }
+    for name, text in variants.items():
+        f = tmp_path / f"{name}.csv"
+        f.write_bytes(text.encode())
+        rc, stdout, err = _evaluate([str(f), "--scenario", str(small), "--json"], capsys)
+        assert rc == 0, (name, err)
+        got = json.loads(stdout)
+        for k in STAT_KEYS:
+            assert got[k] == original[k], (name, k)
+
+
+def test_line_numbers_count_blank_lines(small, ours, tmp_path, capsys, monkeypatch):
+    from scenarios import evaluate as E
+    monkeypatch.setattr(E, "BLOCK_BYTES", 1500)
+    lines = (ours / "timeseries.csv").read_text().splitlines()
+    j = lines[0].split(",").index("pantograph_contact_force_N")
+    row = lines[400].split(",")
+    row[j] = "nan"
+    lines[400] = ",".join(row)                      # file line 401 before the blank lines
+    text = "\n".join(ln + ("\n\n" if i in (3, 200) else "") for i, ln in enumerate(lines)) + "\n"
+    f = tmp_path / "blank.csv"
+    f.write_text(text)
+    rc, _, err = _evaluate([str(f), "--scenario", str(small)], capsys)
+    assert rc == 2 and "1 sample not finite, the first at line 405 (nan)" in err, err   # 4 blank lines before it
