@@ -440,35 +440,39 @@ def check_statics_exist(design, path) -> None:
 
 
 def _design_marker(kind: str, design, code=("statics.py", "mesh.py", "wires.py", "design.py")) -> Path:
-    """A file in the cache folder named by the design and the code that decides about it."""
+    """A file in the cache folder named by the design and the code that decides about it (and
+    the markers' format: 2, with a checksum — a marker of the format before is not looked at)."""
     import hashlib
     from numerics.defaults import cache_folder
     here = Path(__file__).resolve().parents[1] / "catenary_model"
-    h = hashlib.sha256(repr(design).encode())
+    h = hashlib.sha256(b"marker format 2\0" + repr(design).encode())
     for name in code:
         h.update((here / name).read_bytes())
     return cache_folder() / kind / h.hexdigest()[:32]
 
 
 def _read_marker(marker: Path) -> str | None:
-    """A marker's text, verified against the checksum written with it (numerics.files); None
-    when absent, unreadable or damaged (reported: it is made again)."""
+    """A marker's text, verified against the SHA-256 on its second line (one file a marker);
+    None when absent or unreadable, and when damaged (reported: it is made again)."""
+    import hashlib
     from numerics.defaults import report_damaged
-    from numerics.files import DamagedFile, read_checked
     try:
-        data = read_checked(marker)
-    except DamagedFile as e:
-        report_damaged(f"{marker.parent.name} marker", marker, e.reason)
-        return None
+        data = marker.read_bytes()
     except OSError:
         return None
-    return None if data is None else data.decode("ascii", errors="replace")
+    text, _, check = data.decode("ascii", errors="replace").partition("\n")
+    if check.strip() != "sha256 " + hashlib.sha256(text.encode("ascii", errors="replace")).hexdigest():
+        report_damaged(f"{marker.parent.name} marker", marker, "its SHA-256 differs from the one written with it")
+        return None
+    return text
 
 
 def _write_marker(marker: Path, text: str) -> None:
-    from numerics.files import write_checked
+    """The marker ``text`` and its SHA-256, written whole or not at all."""
+    import hashlib
+    from numerics.files import atomic_write
     try:
-        write_checked(marker, text.encode("ascii"))
+        atomic_write(marker, f"{text}\nsha256 {hashlib.sha256(text.encode('ascii')).hexdigest()}\n")
     except OSError:
         pass                 # a read-only cache only costs the check next time
 

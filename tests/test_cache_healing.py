@@ -66,8 +66,8 @@ def one(cache: Path, pattern: str) -> Path:
 
 
 def marker(cache: Path, kind: str) -> Path:
-    """The one marker of this kind (its checksum file beside it is ``<name>.sha256``)."""
-    (found,) = [p for p in (cache / kind).iterdir() if "." not in p.name]
+    """The one marker of this kind (its text, then its SHA-256 on a second line)."""
+    (found,) = (cache / kind).iterdir()
     return found
 
 
@@ -187,8 +187,9 @@ def test_damaged_kernel_is_computed_again(tmp_path, monkeypatch, capfd):
 def test_damaged_statics_and_omega_markers_are_checked_again(cache, built):
     marker(cache, "statics-ok").write_text("garbage")
     omega = marker(cache, "omega-max")
-    kind, name, w = omega.read_text().split(" ")
-    omega.write_text(f"{kind} {name} {float(w) * 10!r}")     # a stability limit 10x too high, well-formed
+    text, check = omega.read_text().splitlines()
+    kind, name, w = text.split(" ")
+    omega.write_text(f"{kind} {name} {float(w) * 10!r}\n{check}\n")   # a limit 10x too high, well-formed
     proc = healed(cache, built, "marker", expected_lines=2)
     assert {"statics-ok" in line for line in damage_lines(proc)} == {True, False}
 
