@@ -42,6 +42,13 @@ def work_limits():
     return budget
 
 
+def read_toml(path: Path, what: str, limit: int) -> dict:
+    """The TOML data of a file, read as scenario files are (``scenarios.scenario.read_input``
+    and ``parse_toml``: bounded, regular files only); raises ``ScenarioError``."""
+    from scenarios.scenario import parse_toml, read_input
+    return parse_toml(path, read_input(path, what, limit))
+
+
 def couplings() -> tuple[str, ...]:
     """The values of the scenario's ``cosim.coupling`` (the schema's own list)."""
     from simulation.schema import SCHEMA

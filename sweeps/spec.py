@@ -34,7 +34,6 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -253,6 +252,9 @@ def _block_cases(where, cases) -> tuple[list[str], list[list]]:
                     paths.append(k)
     else:
         raise _err(where, "cases", cases, "[[cases]] tables, or a [cases] table of equal-length lists")
+    if len(rows) > MAX_SWEEP_CASES:                  # before a row is checked or copied
+        raise SweepError(f"{where}: the number of cases = {len(rows)} ([cases]) is not allowed: "
+                         + check_sweep_cases(len(rows)))
     out = []
     for j, c in enumerate(rows):
         for k, v in c.items():
@@ -333,41 +335,18 @@ def _count_cases(where, blocks) -> int:
 
 
 def _read_toml(path: Path, what: str, where: str) -> dict:
-    """A TOML file's table, read with a bound (simulation.budget.MAX_SWEEP_FILE_BYTES); every
-    way it can be wrong (missing, a folder, unreadable, binary, too large, bad syntax, nested
-    too deeply) is a SweepError naming the file."""
-    def bad(value, allowed):
-        file = where if str(path) == where else f"{where}: {what} {path}"
-        return SweepError(f"{file}: '(file)' = {value} is not allowed: {allowed}")
+    """A TOML file's table, through the scenario files' own reader (scenarios.scenario:
+    a regular file of at most simulation.budget.MAX_SWEEP_FILE_BYTES, refused before reading
+    otherwise; encoding, syntax, nesting too deep): every way it can be wrong is one SweepError
+    naming the file."""
     try:
-        if path.is_dir():
-            raise bad("a folder", f"a {what} (TOML text file)")
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_SWEEP_FILE_BYTES + 1)
-    except SweepError:
-        raise
-    except FileNotFoundError:
-        raise bad("missing", f"an existing {what}") from None
-    except PermissionError:
-        raise bad("unreadable (permission denied)", f"a readable {what}") from None
-    except OSError as e:
-        raise bad(f"unreadable ({e.strerror or type(e).__name__})", f"a readable {what}") from None
-    if len(data) > MAX_SWEEP_FILE_BYTES:
-        raise bad(f"more than {MAX_SWEEP_FILE_BYTES >> 20} MiB", f"a {what} of at most "
-                  f"{MAX_SWEEP_FILE_BYTES >> 20} MiB (simulation.budget.MAX_SWEEP_FILE_BYTES)")
-    try:
-        text = data.decode("utf-8")
-        if "\0" in text:
-            raise UnicodeDecodeError("utf-8", data, text.index("\0"), text.index("\0") + 1, "NUL byte")
-    except UnicodeDecodeError as e:
-        raise bad(f"binary (byte {e.start})", "a UTF-8 text file (TOML)") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SweepError(f"{where}: {what} {path}: not valid TOML: {e}") from None
-    except RecursionError:
-        raise bad("nested too deeply", "TOML whose arrays and tables are nested at most a few "
-                  "hundred levels deep") from None
+        return run_case.read_toml(path, what, MAX_SWEEP_FILE_BYTES)
+    except run_case.scenario_error_class() as e:
+        if e.allowed == "valid TOML":          # the parser's own message says what is wrong
+            msg = f"{path}: not valid TOML: {e.value}"
+        else:
+            msg = str(e)
+        raise SweepError(msg if str(path) == where else f"{where}: {what}: {msg}") from None
 
 
 def load_sweep(path: str | Path) -> Sweep:

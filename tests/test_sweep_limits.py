@@ -182,9 +182,11 @@ BAD_FILES = {
     "nested_scenario": lambda d, base: (d / "s.toml", f'[sweep]\nscenario = "deep.toml"\n'
                                         '[grid]\n"run.speed_kmh" = [250.0]\n'),
 }
-EXPECT = {"folder": "'(file)' = a folder is not allowed", "dev_zero": "'(file)' = more than 16 MiB",
-          "nested_spec": "nested too deeply", "binary_scenario": "'(file)' = binary",
-          "nested_scenario": "deep.toml: '(file)' = nested too deeply"}
+EXPECT = {"folder": "field '(file)' = ", "dev_zero": "a regular sweep file (not a device",
+          "nested_spec": "field '(syntax)' = 'arrays or tables nested too deeply'",
+          "binary_scenario": "base scenario: ", "nested_scenario": "deep.toml: field '(syntax)' = 'arrays or tables nested too deeply'"}
+EXPECT2 = {"folder": "a sweep file, not a folder", "dev_zero": "/dev/zero", "nested_spec": "s.toml",
+           "binary_scenario": "field '(encoding)'", "nested_scenario": "base scenario"}
 
 
 @pytest.mark.parametrize("kind", sorted(BAD_FILES))
@@ -197,7 +199,7 @@ def test_bad_files_one_line(tmp_path, base, kind):
         f.write_text(text)
     out = tmp_path / "out"
     rc, _, err, dt = run_cli(SWEEP + [f, "--out", out])
-    assert_refused(rc, err, dt, EXPECT[kind])
+    assert_refused(rc, err, dt, EXPECT[kind], EXPECT2[kind])
     assert "Traceback" not in err and not out.exists()
 
 
