@@ -67,9 +67,9 @@ MIN_SAMPLES = 10                 # as contact_statistics: fewer window samples g
 BLOCK_BYTES = 4 << 20            # CSV text parsed per chunk
 MAX_LINE_BYTES = 16 << 20        # one CSV line; a header of ~500 000 variable names fits
 # memory per sample and pantograph beyond the columns read (8 B each), for the check before
-# reading: the zero-phase filter's Python floats (evaluation.filters, ≈ 74 B), the filtered
-# force, the masks.  Measured: 10⁷ rows of 3 columns peak at 1.14 GB = 24 B of columns + ≈ 90 B
-# per sample (docs/using-the-fmus.md); 112 B leaves a fifth more
+# reading: the zero-phase filter's Python floats (evaluation.filters, ≈ 56 B), the filtered
+# force, its input, the masks.  Measured: 10⁷ rows of 3 columns peak at 1.10 GB = 64 MB of
+# imports + 24 B of columns + ≈ 80 B per sample (docs/using-the-fmus.md); 112 B leaves 40 % more
 WORK_BYTES_PER_SAMPLE = 112
 
 

@@ -314,3 +314,44 @@ def test_modelica_mat_v5_and_v4_agree(small, tmp_path):
         assert p.returncode == 0, p.stderr
         got.append(json.loads(p.stdout)["pantographs"])
     assert got[0] == got[1] and got[0][0]["mean_force_N"] == pytest.approx(120.0, rel=1e-9)
+
+
+# ============================================================================ evaluate: memory
+
+_PEAK = ("import resource, subprocess, sys; p = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
+         "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.stderr.write(p.stderr)")
+
+
+def _peak_rss_mb(args, timeout):
+    """Peak RSS [MB] of one child process (measured by a wrapper whose only child it is)."""
+    p = subprocess.run([sys.executable, "-c", _PEAK, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=timeout)
+    rc, kb = p.stdout.split()
+    assert rc == "0", p.stderr
+    return int(kb) / 1024
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss in kB is Linux's")
+def test_a_million_row_csv_is_evaluated_in_bounded_memory(tmp_path):
+    """10⁶ rows × 3 columns (55 MB of text; 24 MB as float64) of the en50318_300 passage
+    sampled at 7.2 µs, every sample on the wire and filtered.  The former reader (every line,
+    every cell a Python object) peaked at 744 MB; now ≈ 170 MB, of which ≈ 63 MB are the
+    imports (the same child without the file): ≈ 105 MB of work.  Bound on the work: the
+    columns and the pre-check's 112 B per sample (136 MB) + 48 MB for the 4 MiB chunks being
+    parsed = 184 MB, a margin of ≈ 1.75 over the measured work (and 3.7× below the former)."""
+    import numpy as np
+    n = 10 ** 6
+    t = np.arange(n) * (7.2 / (n - 1))
+    force = np.round(120.0 + 30.0 * np.sin(2 * np.pi * 5.0 * t) + np.random.default_rng(1).normal(0.0, 5.0, n), 4)
+    x = V * t
+    f = tmp_path / "million.csv"
+    with open(f, "w") as fh:
+        fh.write("time_s,pantograph_contact_force_N,pantograph_x_m\n")
+        fh.write("\n".join(map(",".join, zip(map(repr, t.tolist()), map(repr, force.tolist()), map(repr, x.tolist())))))
+        fh.write("\n")
+    base = _peak_rss_mb([sys.executable, "-c", "import scenarios.cli, scenarios.evaluate, simulation.summary, "
+                         "catenary_model.discretise, evaluation.filters, scipy.io"], timeout=60)
+    peak = _peak_rss_mb([sys.executable, "-m", "scenarios", "evaluate", f, "--scenario", "en50318_300", "--json"],
+                        timeout=300)
+    work = peak - base
+    assert work < 184.0, (peak, base)
