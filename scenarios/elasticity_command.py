@@ -102,7 +102,7 @@ def _command(args) -> int:
 
     from . import runner
     from .scenario import load_scenario, scenario_path
-    out = runner.check_output_dir(Path(args.out)) if args.out else None
+    out = runner.check_result_dir(Path(args.out)) if args.out else None
     force = _number(args.force, "--force", float, "a force in N, a number > 0 and at most 1e5",
                     lambda v: math.isfinite(v) and 0.0 < v <= 1e5)
     step = None if args.step is None else _number(args.step, "--step", float, "a distance in m, > 0 and at most 1000",
@@ -130,8 +130,8 @@ def _command(args) -> int:
     print(json.dumps(summary, indent=2) if args.json else _table(summary, dropper_x), flush=True)
     if out is not None:
         try:
-            runner.write_folder(out, lambda d: _write(d, summary, dropper_x))
-        except OSError as e:
+            runner.write_folder(out, lambda d: _write(d, summary, dropper_x), "catenary-cosim elasticity")
+        except (OSError, runner.OutputError) as e:
             print(f"error: writing the results to --out {str(out)!r} failed ({e}); its previous content is "
                   "unchanged", file=sys.stderr)
             return 1

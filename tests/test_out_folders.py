@@ -265,6 +265,21 @@ def test_study_out_the_same_rules(ours, tmp_path):
     assert rc == 2 and "--workers" in one_error_line(err)
 
 
+def test_elasticity_out_the_same_rules(small, tmp_path):
+    d = foreign_folder(tmp_path / "D")
+    before = snapshot(d)
+    rc, _, err, secs = cli("elasticity", small, "--out", d)
+    line = one_error_line(err)
+    assert rc == 2 and secs < REFUSAL_S and f"--out '{d}'" in line and "'thesis.txt'" in line
+    assert snapshot(d) == before
+    e = tmp_path / "E"
+    for _ in range(2):                             # new, then ours: replaced
+        rc, _, err, _ = cli("elasticity", small, "--out", e)
+        assert rc == 0, err
+    assert json.loads((e / MARKER).read_text())["written_by"] == "catenary-cosim elasticity"
+    assert (e / "elasticity.json").is_file() and hidden_beside(e) == []
+
+
 SWEEP = '[sweep]\nscenario = "{base}"\nmode = "monolithic"\non_invalid = "record"\n[grid]\n"catenary.droppers.kappa" = [0.0, {k}]\n'
 
 
