@@ -558,7 +558,6 @@ def evaluate(path: str | Path, sc, time_col: str | None = None, force_cols=None,
 
 
 def _evaluate(table, path, sc, time_col, force_cols, position_cols, speed):
-    from catenary_model.discretise import discretise
     from numerics.kinematics import on_line
     from numerics.run_result import RunResult
     from simulation.budget import _human, default_budget
@@ -608,8 +607,8 @@ def _evaluate(table, path, sc, time_col, force_cols, position_cols, speed):
             for c in position_cols:
                 scale[c] = _check_name(path, names_in_file, c, "position")
 
-    system = discretise(sc.catenary)
-    S = len(system.support_x)
+    support_x, (lo, hi) = _line_extent(sc)
+    S = len(support_x)
     up_cols = []
     for k in range(1, S + 1):
         exact = f"uplift_support_{k}_m"
@@ -691,7 +690,6 @@ def _evaluate(table, path, sc, time_col, force_cols, position_cols, speed):
                 x[J] = np.fromiter((m.position(float(ti)) for ti in t), float, n)
         notes.append("positions: the scenario's kinematics (no position column)")
 
-    lo, hi = float(system.wire_x[0]), float(system.wire_x[-1])
     force = rows(force_cols)
     for J, c in enumerate(force_cols):
         on = on_line(x[J], lo, hi)
@@ -745,7 +743,7 @@ def _evaluate(table, path, sc, time_col, force_cols, position_cols, speed):
         del on
 
     r = RunResult(mode="evaluate", t=t, x=x, force=force, z_head=z["z_head_m"], z_wire=z["z_wire_m"],
-                  uplift=uplift, support_x=system.support_x, iterations=np.broadcast_to(np.int64(0), (n,)),
+                  uplift=uplift, support_x=support_x, iterations=np.broadcast_to(np.int64(0), (n,)),
                   wall_time=0.0, details={"source": str(path)}, uplift_max=uplift_max)
     try:
         summary = summarize(sc, r)
@@ -759,6 +757,19 @@ def _evaluate(table, path, sc, time_col, force_cols, position_cols, speed):
     summary["columns"] = {"time": tname, "force": list(force_cols),
                           "position": list(position_cols) if position_cols else None}
     return sc, r, summary, notes
+
+
+def _line_extent(sc):
+    """(interior supports, [start, end) of the contact wire) as the run has them: a section's
+    discretised wire, or for a line of sections (issue 12) the whole line in line coordinates
+    (catenary_model.window.simulate_line: on the line while 0 ≤ x < length)."""
+    from simulation.case import is_line, line_design
+    if is_line(sc):
+        line = line_design(sc)
+        return line.support_positions_array[1:-1].copy(), (0.0, float(line.length))
+    from catenary_model.discretise import discretise
+    system = discretise(sc.catenary)
+    return system.support_x, (float(system.wire_x[0]), float(system.wire_x[-1]))
 
 
 def _window(sc):

@@ -183,3 +183,22 @@ def test_line_numbers_count_blank_lines(small, ours, tmp_path, capsys, monkeypat
     f.write_text(text)
     rc, _, err = _evaluate([str(f), "--scenario", str(small)], capsys)
     assert rc == 2 and "1 sample not finite, the first at line 405 (nan)" in err, err   # 4 blank lines before it
+
+
+def test_a_line_of_sections_gives_its_summary_back_exactly(small, tmp_path, capsys):
+    """A line of two sections (issue 12): the wire is the whole line [0, length) and the masts are
+    the line's, as the run has them — the per-section statistics and σ along the line come back
+    exactly (before, the force beyond the first section was dropped as off the wire)."""
+    text = small.read_text().replace('local_deflection = "moving-load"', "local_deflection = true")
+    line = tmp_path / "line2.toml"
+    line.write_text(text + "\n[line]\nsections = 2\n")
+    out = tmp_path / "run"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli.main(["run", str(line), "--mode", "monolithic", "--out", str(out)]) == 0
+    original = json.loads((out / "summary.json").read_text())
+    rc, stdout, err = _evaluate([str(out / "timeseries.csv"), "--scenario", str(line), "--json"], capsys)
+    assert rc == 0, err
+    got = json.loads(stdout)
+    for k in (*STAT_KEYS, "line"):
+        assert got[k] == original[k], k
+    assert len(got["line"]["per_section"]) == 2 and got["line"]["per_section"][1]["pantographs"][0] is not None
