@@ -202,3 +202,27 @@ def test_a_line_of_sections_gives_its_summary_back_exactly(small, tmp_path, caps
     for k in (*STAT_KEYS, "line"):
         assert got[k] == original[k], k
     assert len(got["line"]["per_section"]) == 2 and got["line"]["per_section"][1]["pantographs"][0] is not None
+
+
+def test_two_pantographs_give_their_summary_back_exactly(small, tmp_path, capsys):
+    """Two pantographs 60 m apart (the trailing one starts off the wire: NaN forces there, ours
+    and accepted): both columns of each kind read into (2, n) arrays — the same statistics."""
+    text = small.read_text()
+    i = text.index("[[pantographs]]")
+    pan = text[i:text.index("\n[", i + 1)]            # the pantograph's table, up to the next one
+    second = pan.replace('name = "pantograph"', 'name = "trailing"').replace("start_position = 0.0",
+                                                                             "start_position = -60.0")
+    assert second.count("trailing") == 1 and "-60.0" in second
+    text = text.replace(pan, pan + "\n\n" + second)
+    dual = tmp_path / "dual3.toml"
+    dual.write_text(text)
+    out = tmp_path / "run"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli.main(["run", str(dual), "--mode", "monolithic", "--out", str(out)]) == 0
+    original = json.loads((out / "summary.json").read_text())
+    rc, stdout, err = _evaluate([str(out / "timeseries.csv"), "--scenario", str(dual), "--json"], capsys)
+    assert rc == 0, err
+    got = json.loads(stdout)
+    for k in STAT_KEYS:
+        assert got[k] == original[k], k
+    assert [p["name"] for p in got["pantographs"]] == ["pantograph", "trailing"]
