@@ -97,10 +97,27 @@ def _names(entries: list[str], limit: int = 3) -> str:
     return shown + (f" and {len(entries) - limit} more" if len(entries) > limit else "")
 
 
-def _read_marker(folder: Path) -> dict | None:
+_MAX_MARKER = 64 << 20          # ours lists a few files: a marker larger than this is not ours
+
+
+def _marker_bytes(folder: Path) -> bytes | None:
+    """The marker's bytes: a regular file of bounded size (never a link, a device, a FIFO), or None."""
+    p = Path(folder) / MARKER
     try:
-        doc = json.loads((folder / MARKER).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        st = p.lstat()
+        if not stat.S_ISREG(st.st_mode) or st.st_size > _MAX_MARKER:
+            return None
+        with open(p, "rb") as fh:
+            return fh.read(_MAX_MARKER + 1)
+    except OSError:
+        return None
+
+
+def _read_marker(folder: Path) -> dict | None:
+    data = _marker_bytes(folder)
+    try:
+        doc = json.loads(data.decode("utf-8")) if data is not None else None
+    except (ValueError, RecursionError):
         return None
     return doc if isinstance(doc, dict) else None
 
@@ -139,16 +156,11 @@ def result_folder_state(path) -> str:
                 raise
             last = e
             continue
+        except OSError as e:                   # an unreadable folder: not one to replace
+            raise FolderError(f"cannot be read ({e.strerror or e}: {e.filename})") from None
         if _marker_bytes(path) == before:
             return state
     raise last if isinstance(last, FolderError) else FolderError(f"kept changing while it was read ({last})")
-
-
-def _marker_bytes(path: Path) -> bytes | None:
-    try:
-        return (path / MARKER).read_bytes()
-    except OSError:
-        return None
 
 
 def _result_state(path: Path) -> str:
@@ -336,7 +348,15 @@ def _temporary_of(name: str, allowed: set[str]) -> bool:
 def sweep_folder_state(path) -> str:
     """``"absent"``, ``"empty"`` or ``"ours"`` (only what a sweep writes: results.csv/json,
     cases/<id>/…, plots/*.png); raises FolderError saying what is in the way otherwise."""
-    path = Path(path)
+    try:
+        return _sweep_state(Path(path))
+    except FolderError:
+        raise
+    except OSError as e:                       # an unreadable folder: not one to write into
+        raise FolderError(f"cannot be read ({e.strerror or e}: {e.filename})") from None
+
+
+def _sweep_state(path: Path) -> str:
     if not path.exists() and not path.is_symlink():
         return "absent"
     if not path.is_dir():

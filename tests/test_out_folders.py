@@ -131,6 +131,9 @@ def test_empty_folder_is_used(small, tmp_path):
     (lambda d: (d / "plots").mkdir(), ["'plots/'", "did not write there"]),
     (lambda d: (d / "summary.json").write_text((d / "summary.json").read_text() + " "), ["'summary.json' changed"]),
     (lambda d: (d / "scenario.toml").symlink_to(SCEN / "en50318_300.toml"), ["'scenario.toml'"]),
+    (lambda d: ((d / MARKER).unlink(), (d / MARKER).symlink_to("/dev/zero")),     # never read without bound
+     ["'summary.json'", f"no {MARKER} of ours"]),
+    (lambda d: (d / MARKER).write_text("{"), [f"no {MARKER} of ours"]),
 ])
 def test_folder_of_ours_changed_by_someone_is_refused(small, ours, tmp_path, change, words):
     d = copy_of(ours, tmp_path / "D", keep_times=False)  # copied without its times: the content decides
