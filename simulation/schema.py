@@ -63,6 +63,41 @@ SPAN = (0.0, 1000.0, True, False, "m; catenary spans are tens of metres")
 GAMMA_RANGE = (0.5, 1.0, False, False, "below 1/2 the Newmark scheme amplifies every mode at any step")
 BETA_RANGE = (0.0, 0.5, True, False, "beta >= gamma/2: unconditionally stable; below: stable up to a "
               "step the gate checks")
+
+
+def _physical(hi: float, why: str, zero: bool = False) -> tuple:
+    """(0, hi] (or [0, hi] with ``zero``): a physical quantity bounded with a margin of 10x or more
+    over any built overhead line or pantograph (the reason is said in the error).  Beyond such
+    bounds the values are no design but overflow the statics and the eigen-solver of the stable-step
+    check (1e300 N/m droppers: an ARPACK error; an encumbrance of 1e300 m: overflow)."""
+    bound = (0.0, hi, not zero, False, why)
+    PHYSICAL.append(bound)
+    return bound
+
+
+PHYSICAL: list[tuple] = []       # the bounds made by _physical (tests: a margin over the bundled values)
+
+
+ENCUMBRANCE = _physical(20.0, "m; system heights are 0.3-2 m")
+GRAVITY = _physical(100.0, "m/s^2; 9.81 on Earth")
+WIRE_MASS = _physical(100.0, "kg/m; contact and messenger wires weigh 0.5-2 kg/m")
+TENSION = _physical(1e6, "N; wire tensions are 10-40 kN")
+AXIAL = _physical(1e10, "N; EA of a wire is 10-20 MN", zero=True)
+BENDING = _physical(1e6, "N m^2; EI of a contact wire is 100-200 N m^2", zero=True)
+SPRING = _physical(1e9, "N/m; droppers are 1e5 N/m (EN 50318), registrations stiffer but finite")
+SPRING0 = _physical(1e9, "N/m; droppers are 1e5 N/m (EN 50318), registrations stiffer but finite", zero=True)
+SUPPORT = _physical(1e12, "N/m; leave it out for a rigid support")
+PART_MASS = _physical(1000.0, "kg; dropper clamps, arms and pantograph parts weigh 0.1-20 kg", zero=True)
+PAN_MASS = _physical(1000.0, "kg; pantograph heads and frames weigh 5-20 kg")
+PAN_SPRING = _physical(1e8, "N/m; pantograph springs are 50-10^4 N/m", zero=True)
+DAMPER = _physical(1e6, "N s/m; pantograph dampers are 10-100 N s/m", zero=True)
+CONTACT = _physical(1e9, "N/m; a contact stiffness of 5e4 (EN 50318) to 1e6 N/m", zero=False)
+UPLIFT = _physical(1e4, "N; static uplift forces are 70-250 N (EN 50367)")
+AERO = _physical(1.0, "N s^2/m^2; aerodynamic coefficients are about 0.002", zero=True)
+BAND = _physical(1e4, "Hz; the Rayleigh fit band, the evaluation's is 0-20 Hz")
+# a Butterworth low-pass designed at cutoff/fs >= 1e-5 holds a constant signal to 6e-8 of it; at
+# 2e-9 (1e-6 Hz at 500 Hz) the mean comes out 300 % off and at 1e-300 Hz the design is singular
+MIN_CUTOFF_RATIO = 1e-5
 MAX_PANTOGRAPH_MASSES = 10   # plain-float elimination per step (pantograph_model.model): O(n^3);
                              # EN 50318/50367 models have 1-3 masses (the FMU takes at most 3)
 
@@ -72,38 +107,48 @@ SCHEMA: dict[str, list[tuple]] = {
         ("n_spans", "int", (1, 10000, False, False), None),
         ("span_length", "float", SPAN, None),
         ("span_lengths", "floats", SPAN, None),
-        ("encumbrance", "float", POS, MISSING),
+        ("encumbrance", "float", ENCUMBRANCE, MISSING),
         ("dropper_positions", "floatss", POS, MISSING),
         ("contact_presag", "floatss", (-1.0, 1.0, False, False), None),
         ("element_length", "float", (0.01, 10.0, False, False), 0.25),
-        ("gravity", "float", POS, 9.81),
+        ("gravity", "float", GRAVITY, 9.81),
         ("messenger_ea_coupling", "bool", None, True),
         ("local_deflection", "bool|str", (D.MOVING_LOAD,), True),
         ("consistent_mass_fraction", "float", UNIT, 0.5),
     ],
-    "catenary.messenger": [("linear_mass", "float", POS, MISSING), ("tension", "float", POS, MISSING),
-                           ("axial_stiffness", "float", NONNEG, 0.0)],
-    "catenary.contact_wire": [("linear_mass", "float", POS, MISSING), ("tension", "float", POS, MISSING),
-                              ("axial_stiffness", "float", NONNEG, 0.0),
-                              ("bending_stiffness", "float", NONNEG, 0.0)],
-    "catenary.droppers": [("stiffness", "float", POS, MISSING), ("kappa", "float", UNIT, D.KAPPA),
+    "catenary.messenger": [("linear_mass", "float", WIRE_MASS, MISSING), ("tension", "float", TENSION, MISSING),
+                           ("axial_stiffness", "float", AXIAL, 0.0)],
+    "catenary.contact_wire": [("linear_mass", "float", WIRE_MASS, MISSING), ("tension", "float", TENSION, MISSING),
+                              ("axial_stiffness", "float", AXIAL, 0.0),
+                              ("bending_stiffness", "float", BENDING, 0.0)],
+    "catenary.droppers": [("stiffness", "float", SPRING, MISSING), ("kappa", "float", UNIT, D.KAPPA),
                           ("law", "str", D.DROPPER_LAWS, D.DROPPER_LAW),
-                          ("mass", "float", NONNEG, 0.0),
-                          ("clamp_mass_messenger", "float", NONNEG, 0.0),
-                          ("clamp_mass_contact", "float", NONNEG, 0.0)],
-    "catenary.steady_arm": [("mass", "float", NONNEG, MISSING), ("stiffness", "float", NONNEG, MISSING),
+                          ("mass", "float", PART_MASS, 0.0),
+                          ("clamp_mass_messenger", "float", PART_MASS, 0.0),
+                          ("clamp_mass_contact", "float", PART_MASS, 0.0)],
+    "catenary.steady_arm": [("mass", "float", PART_MASS, MISSING), ("stiffness", "float", SPRING0, MISSING),
                             ("holds_design_height", "bool", None, False)],
-    "catenary.messenger_support": [("stiffness", "float", POS, None)],
+    "catenary.messenger_support": [("stiffness", "float", SUPPORT, None)],
     # a stitch wire at every interior support (issue 22; simulation.span_geometry)
-    "catenary.stitch_wire": [("length", "float", POS, MISSING), ("tension", "float", POS, MISSING),
-                             ("linear_mass", "float", POS, MISSING), ("clamp_mass", "float", NONNEG, 0.0)],
+    "catenary.stitch_wire": [("length", "float", POS, MISSING), ("tension", "float", TENSION, MISSING),
+                             ("linear_mass", "float", WIRE_MASS, MISSING), ("clamp_mass", "float", PART_MASS, 0.0)],
+    # the contact wire's built deviation from its design height (issue 22 item 5;
+    # simulation.irregularity_check): a measured profile, or a PSD and a seed
+    "catenary.irregularity": [("profile", "text", 4096, None),
+                              ("wavelength_min", "float", (0.01, 1e4, False, False), None),
+                              ("wavelength_max", "float", (0.01, 1e5, False, False), None),
+                              ("rms", "float", (0.0, 0.5, False, False), None),
+                              ("level", "float", (0.0, 1.0, False, False), None),
+                              ("slope", "float", (0.0, 10.0, False, False), 2.0),
+                              ("seed", "int", (0, 2 ** 63 - 1, False, False), 0),
+                              ("n_waves", "int", (1, 100000, False, False), 2048)],
     "catenary.damping": [("messenger_ratio", "float", (0.0, 0.5, False, False), 0.005),
                          ("contact_ratio", "float", (0.0, 0.5, False, False), 0.005),
-                         ("band_hz", "floats", POS, [1.0, 20.0])],
-    "pantographs": [("name", "name", 64, MISSING), ("masses", "floats", POS, MISSING),
-                    ("stiffnesses", "floats", NONNEG, MISSING), ("dampings", "floats", NONNEG, MISSING),
-                    ("static_force", "float", POS, MISSING), ("aero_coefficient", "float", NONNEG, 0.0),
-                    ("contact_stiffness", "float", POS, 50e3), ("contact_damping", "float", NONNEG, 0.0),
+                         ("band_hz", "floats", BAND, [1.0, 20.0])],
+    "pantographs": [("name", "name", 64, MISSING), ("masses", "floats", PAN_MASS, MISSING),
+                    ("stiffnesses", "floats", PAN_SPRING, MISSING), ("dampings", "floats", DAMPER, MISSING),
+                    ("static_force", "float", UPLIFT, MISSING), ("aero_coefficient", "float", AERO, 0.0),
+                    ("contact_stiffness", "float", CONTACT, 50e3), ("contact_damping", "float", DAMPER, 0.0),
                     ("start_position", "float", (-1e6, 1e6, False, False), 0.0)],
     "run": [("speed_kmh", "float", (0.0, 1000.0, True, False), MISSING),
             ("speed_profile_kmh", "floatss", (0.0, 1e6, False, False), None),
@@ -355,6 +400,8 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
         messenger_ea_coupling=cat["messenger_ea_coupling"], local_deflection=cat["local_deflection"],
         consistent_mass_fraction=cat["consistent_mass_fraction"])
     design = span_geometry.with_span_by_span(path, design, cat_raw, per_support, raw)
+    from .irregularity_check import with_irregularity     # [catenary.irregularity] (issue 22)
+    design = with_irregularity(path, design, cat_raw, raw)
 
     pans_raw = raw.get("pantographs")
     if not isinstance(pans_raw, list) or not pans_raw:
@@ -417,8 +464,15 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
     check_pantograph_step(scenario, path)
     from . import budget
     budget.check(scenario, path, mode, max_memory, **({"memory_origin": memory_origin} if memory_origin else {}))
-    check_statics_exist(design, path)
-    check_stable_step(scenario, path)
+    try:
+        check_statics_exist(design, path)
+        check_stable_step(scenario, path)
+    except ScenarioError:
+        raise
+    except (ArithmeticError, ValueError, RuntimeError) as e:   # overflow, a singular matrix, ARPACK
+        raise ScenarioError(path, "catenary", "(design)", "a design whose statics and highest frequency can be "
+                            f"computed ({type(e).__name__}: {str(e)[:120]}): masses and stiffnesses of "
+                            "physical sizes and ratios") from None
     return scenario
 
 
@@ -544,6 +598,10 @@ def check_mode(sc: Scenario, path, mode: str | None) -> None:
         raise ScenarioError(path, "evaluation.cutoff_hz", ev.cutoff_hz,
                             f"below half the sampling rate, < {0.5 * fs:g} Hz: {mode} mode samples at "
                             f"1/{step_field} = {fs:g} Hz (or a shorter {step_field})")
+    if ev.filter.startswith("butter") and not ev.cutoff_hz >= MIN_CUTOFF_RATIO * fs:
+        raise ScenarioError(path, "evaluation.cutoff_hz", ev.cutoff_hz,
+                            f"at least {MIN_CUTOFF_RATIO:g} of the sampling rate, >= {MIN_CUTOFF_RATIO * fs:.4g} Hz "
+                            f"({mode} mode samples at {fs:g} Hz): a Butterworth design below it is not accurate")
     vmax = max([sc.run.speed] + [v for _, v in sc.run.speed_profile or ()])
     need = max(MIN_WINDOW_SAMPLES, FILTER_PAD_SAMPLES.get(ev.filter, 0) + 1)
     win = evaluation_window(sc)
@@ -668,6 +726,8 @@ def scenario_data(sc: Scenario) -> dict:
                        "band_hz": list(c.damping.band_hz)}}
     from .span_geometry import span_by_span_data
     cat.update(span_by_span_data(c))
+    from .irregularity_check import irregularity_data
+    cat.update(irregularity_data(c))
     pans = []
     for p in sc.pantographs:
         d = p.design

@@ -58,7 +58,7 @@ CASES = [
      ["[0.5, 1]", "amplifies every mode"]),
     ("head mass 1e-30 kg", _edit("masses = [7.2, 15.0]", "masses = [1e-30, 15.0]"), ["--mode", "monolithic"],
      "pantographs[0].masses", ["omega h <= 2.449", "beta >= gamma/2"]),
-    ("contact stiffness 1e12", _edit("contact_stiffness = 50.0e3", "contact_stiffness = 1.0e12"), [],
+    ("contact stiffness 5e8", _edit("contact_stiffness = 50.0e3", "contact_stiffness = 5.0e8"), [],
      "pantographs[0].contact_stiffness", ["run.time_step <="]),
     ("two pantographs of one name", _more_pantographs(["pantograph"]), ["--mode", "monolithic"],
      "pantographs[1].name", ["no other pantograph"]),
@@ -86,6 +86,12 @@ CASES = [
      [], "pantographs", ["at most 4 in co-simulation", "--mode monolithic"]),
     ("a span of 1e307 m", _edit("span_length = 60.0", "span_length = 1e307"), [], "catenary.span_length",
      ["(0, 1000]"]),
+    ("droppers of 1e300 N/m (an ARPACK traceback before)", _edit("stiffness = 100.0e3", "stiffness = 1e300"), [],
+     "catenary.droppers.stiffness", ["(0, 1e+09]", "N/m"]),
+    ("an encumbrance of 1e300 m (overflow before)", _edit("encumbrance = 1.2 ", "encumbrance = 1e300 "), [],
+     "catenary.encumbrance", ["(0, 20]"]),
+    ("a cut-off of 1e-6 Hz (the mean 300 % off before)", _edit("cutoff_hz = 20.0", "cutoff_hz = 1e-6"), [],
+     "evaluation.cutoff_hz", [">= 0.005 Hz"]),
     ("an unknown key with a 1 MB value", _edit("[run]\n", f'[run]\ncolour = "{"x" * 1_000_000}"\n'), [],
      "run.colour", ["… (1000002 characters)"]),
     ("a 3000-deep array", TEXT + "\n[line]\nsections = " + "[" * 3000 + "]" * 3000 + "\n", [], "(syntax)",
@@ -266,6 +272,40 @@ def test_window_and_cutoff_follow_the_mode_sampling():
     scenario_from_data(data, "x", mode="monolithic")
     scenario_from_data(_data(evaluation={"filter": "none"}, cosim={"communication_step": 0.03},
                              catenary={"local_deflection": True}), "x", mode="cosim")   # no low-pass: no bound
+
+
+def test_a_design_the_eigen_solver_fails_on_is_one_scenario_error(monkeypatch, tmp_path):
+    """Whatever the statics or ARPACK raise inside the bounds (overflow, a singular matrix, no
+    convergence) is a ScenarioError naming the design, not a traceback."""
+    import catenary_model.solver as solver
+    from scipy.sparse.linalg import ArpackNoConvergence
+    monkeypatch.setenv("CATENARY_COSIM_CACHE", str(tmp_path / "cache"))     # no remembered omega_max
+
+    def fails(*a, **k):
+        raise ArpackNoConvergence("ARPACK error -1: No convergence", [], [])
+    monkeypatch.setattr(solver, "largest_frequency", fails)
+    with pytest.raises(ScenarioError, match=r"field 'catenary' = '\(design\)'.*ArpackNoConvergence"):
+        scenario_from_data(copy.deepcopy(BASE), "x", mode="cosim")
+
+
+def test_the_physical_bounds_hold_the_bundled_values_with_a_margin():
+    """Every bound is at least 10x beyond the value the bundled scenarios use."""
+    from simulation.schema import PHYSICAL, SCHEMA
+    checked = 0
+    for name in BUNDLED:
+        d = tomllib.loads((SCEN / f"{name}.toml").read_text())
+        for table, fields in SCHEMA.items():
+            node = d["pantographs"][0] if table == "pantographs" else d
+            for part in ([] if table == "pantographs" else table.split(".")):
+                node = node.get(part, {}) if isinstance(node, dict) else {}
+            for fname, kind, allowed, _ in fields:
+                if fname not in node or not any(allowed is b for b in PHYSICAL):
+                    continue
+                values = node[fname] if isinstance(node[fname], list) else [node[fname]]
+                for v in values:
+                    assert abs(v) * 10 <= allowed[1], (name, table, fname, v, allowed)
+                    checked += 1
+    assert checked > 100
 
 
 def test_names_allowed():

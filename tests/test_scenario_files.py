@@ -41,7 +41,7 @@ BAD = [
      "catenary.messenger.colour", 3, "a known field of [catenary.messenger]"),
     ("unknown table", BASE + "\n[foo]\nx = 1\n", "foo", {"x": 1}, "one of the tables"),
     ("negative tension", _edit("tension = 16000.0", "tension = -16000.0"),
-     "catenary.messenger.tension", -16000.0, "a number in (0, inf)"),
+     "catenary.messenger.tension", -16000.0, "a number in (0, 1e+06] (N; wire tensions are 10-40 kN)"),
     ("kappa 1.5", _edit("kappa = 0.01 ", "kappa = 1.5 "), "catenary.droppers.kappa", 1.5,
      "a number in [0, 1]"),
     ("kappa as text", _edit("kappa = 0.01 ", 'kappa = "1%" '), "catenary.droppers.kappa", "1%",
