@@ -70,6 +70,13 @@ def main(argv=None) -> int:
     ap.add_argument("--ssp", default=None, help="where to write the SSP package (default: a temporary file)")
     ap.add_argument("--out", default=None, help="folder for summary.json, timeseries.csv and plots of the master run")
     args = ap.parse_args(argv)
+    if args.out:        # checked before any work: a folder of someone else's is refused, not emptied
+        from scenarios.runner import OutputError, check_result_dir
+        try:
+            check_result_dir(Path(args.out))
+        except OutputError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
 
     sc = load_scenario(scenario_path(args.scenario))
     sines = tuple(tuple(s) for s in args.sine) if args.sine else ((0.01, 333.0, 0.0), (0.002, 20.0, 1.0))
