@@ -60,14 +60,12 @@ def cache(built, tmp_path):
     return Path(shutil.copytree(built[0], tmp_path / "cache", symlinks=True))
 
 
-def one(cache: Path, pattern: str) -> Path:
-    (found,) = cache.glob(pattern)
-    return found
-
-
-def marker(cache: Path, kind: str) -> Path:
-    """The one marker of this kind (its text, then its SHA-256 on a second line)."""
-    (found,) = (cache / kind).iterdir()
+def every(cache: Path, pattern: str) -> list[Path]:
+    """The entries of the cache matching ``pattern``: one, or more when the code an entry's key
+    holds (other work in this tree) changed between the fixture's runs — the damage goes to each,
+    the run reads the current one."""
+    found = sorted(cache.glob(pattern))
+    assert found, pattern
     return found
 
 
@@ -100,38 +98,39 @@ def garble(path: Path) -> None:
 # ------------------------------------------------------------------ the FMU, its binary, its resource
 
 def test_garbled_catenary_binary_is_unzipped_again(cache, built):
-    so = one(cache, "fmi2-*/catenary.unzipped/binaries/*/catenary.*")
-    garble(so)
+    for so in every(cache, "fmi2-*/catenary.unzipped/binaries/*/catenary.*"):
+        garble(so)
     proc = healed(cache, built, "unzipped FMU", again=True)
     assert "catenary.unzipped" in damage_lines(proc)[0] and "SHA-256" in damage_lines(proc)[0]
 
 
 def test_half_truncated_catenary_binary_is_unzipped_again(cache, built):
-    so = one(cache, "fmi2-*/catenary.unzipped/binaries/*/catenary.*")
-    size = so.stat().st_size
-    with open(so, "r+b") as fh:
-        fh.truncate(size // 2)
+    for so in every(cache, "fmi2-*/catenary.unzipped/binaries/*/catenary.*"):
+        size = so.stat().st_size
+        with open(so, "r+b") as fh:
+            fh.truncate(size // 2)
     proc = healed(cache, built, "unzipped FMU")
     assert f"{size // 2} bytes where the manifest says {size}" in damage_lines(proc)[0]
 
 
 def test_missing_catenary_binary_is_unzipped_again(cache, built):
-    so = one(cache, "fmi2-*/catenary.unzipped/binaries/*/catenary.*")
-    so.unlink()
+    for so in every(cache, "fmi2-*/catenary.unzipped/binaries/*/catenary.*"):
+        so.unlink()
     proc = healed(cache, built, "unzipped FMU")
     assert "is missing" in damage_lines(proc)[0]
 
 
 def test_garbled_resource_is_unzipped_again(cache, built):
-    garble(one(cache, "fmi2-*/catenary.unzipped/resources/catenary_system.txt"))
+    for resource in every(cache, "fmi2-*/catenary.unzipped/resources/catenary_system.txt"):
+        garble(resource)
     proc = healed(cache, built, "unzipped FMU")
     assert "resources/catenary_system.txt" in damage_lines(proc)[0]
 
 
 def test_truncated_fmu_is_built_again(cache, built):
-    fmu = one(cache, "fmi2-*/catenary.fmu")
-    with open(fmu, "r+b") as fh:
-        fh.truncate(fmu.stat().st_size // 2)
+    for fmu in every(cache, "fmi2-*/catenary.fmu"):
+        with open(fmu, "r+b") as fh:
+            fh.truncate(fmu.stat().st_size // 2)
     proc = healed(cache, built, "FMU build", again=True)
     assert "catenary.fmu" in damage_lines(proc)[0]
 
@@ -139,7 +138,8 @@ def test_truncated_fmu_is_built_again(cache, built):
 def test_unfinished_build_is_not_trusted(cache, built):
     """A build folder without its manifest (the process building it was killed before the
     rename, or a copy of a cache taken half-way) is built again, never used."""
-    (one(cache, "fmi2-*") / "manifest.json").unlink()
+    for build in every(cache, "fmi2-*"):
+        (build / "manifest.json").unlink()
     proc = healed(cache, built, "FMU build")
     assert "no manifest" in damage_lines(proc)[0]
 
@@ -149,10 +149,10 @@ def test_unfinished_build_is_not_trusted(cache, built):
 def test_changed_filter_coefficient_is_designed_again(cache, built):
     """One coefficient of the cached Butterworth design changed (the file still valid JSON) moved
     the mean force from 116.4 to 188.7 N, with no message: now it is designed again."""
-    path = one(cache, "filters/*.json")
-    data = json.loads(path.read_text())
-    data["sos"][0][0] *= 1.5
-    path.write_text(json.dumps(data))
+    for path in every(cache, "filters/*.json"):
+        data = json.loads(path.read_text())
+        data["sos"][0][0] *= 1.5
+        path.write_text(json.dumps(data))
     healed(cache, built, "filter design")
 
 
@@ -171,7 +171,7 @@ def test_damaged_kernel_is_computed_again(tmp_path, monkeypatch, capfd):
     monkeypatch.setattr(mc, "contact_kernel", counted)
     wire = mc.UniformWire(20000.0, 1.35, 0.1, 1e-4, 0.5)
     good = mc.cached_contact_kernel(wire, 80.0, 0.5, 2e-3, cache_root=tmp_path)
-    path = one(tmp_path, "contact_kernels/*.npy")
+    (path,) = every(tmp_path, "contact_kernels/*.npy")
     data = bytearray(path.read_bytes())
     data[-8:] = np.float64(1e-3).tobytes()            # the last tap changed: still a valid .npy
     path.write_bytes(bytes(data))
@@ -185,20 +185,21 @@ def test_damaged_kernel_is_computed_again(tmp_path, monkeypatch, capfd):
 
 
 def test_damaged_statics_and_omega_markers_are_checked_again(cache, built):
-    marker(cache, "statics-ok").write_text("garbage")
-    omega = marker(cache, "omega-max")
-    text, check = omega.read_text().splitlines()
-    kind, name, w = text.split(" ")
-    omega.write_text(f"{kind} {name} {float(w) * 10!r}\n{check}\n")   # a limit 10x too high, well-formed
+    for statics in every(cache, "statics-ok/*"):
+        statics.write_text("garbage")
+    for omega in every(cache, "omega-max/*"):
+        text, check = omega.read_text().splitlines()
+        kind, name, w = text.split(" ")
+        omega.write_text(f"{kind} {name} {float(w) * 10!r}\n{check}\n")   # a limit 10x too high, well-formed
     proc = healed(cache, built, "marker", expected_lines=2)
     assert {"statics-ok" in line for line in damage_lines(proc)} == {True, False}
 
 
 def test_damaged_index_is_built_again(cache, built):
-    index = one(cache, "designs/*.json")
-    meta = json.loads(index.read_text())
-    meta["support_x"][0] += 1.0                              # a support moved by 1 m: another line
-    index.write_text(json.dumps(meta))
+    for index in every(cache, "designs/*.json"):
+        meta = json.loads(index.read_text())
+        meta["support_x"][0] += 1.0                          # a support moved by 1 m: another line
+        index.write_text(json.dumps(meta))
     healed(cache, built, "FMU index")
 
 
@@ -217,7 +218,8 @@ def test_damaged_compiled_object_is_compiled_again(tmp_path, capfd):
     good = (tmp_path / "a.o").read_bytes()
     assert compile_object(*args, tmp_path / "b.o", tmp_path, "test", compile_it, cache_root=cache)
     capfd.readouterr()
-    garble(one(cache, "objects/*.o"))
+    (obj,) = every(cache, "objects/*.o")
+    garble(obj)
     assert not compile_object(*args, tmp_path / "c.o", tmp_path, "test", compile_it, cache_root=cache)
     assert (tmp_path / "c.o").read_bytes() == good
     err = capfd.readouterr().err
