@@ -328,7 +328,7 @@ class _MatTable:
         magic512 = fh.read(8)
         fh.seek(0)
         try:
-            listed = whosmat(fh)
+            listed = whosmat(fh, chars_as_strings=False)      # a char matrix's full shape (its size)
         except NotImplementedError:             # scipy: "Please use HDF reader for matlab v7.3 files"
             listed = None
         except Exception as e:                  # scipy raises ValueError, IndexError, OSError... on a damaged file
@@ -399,7 +399,7 @@ class _MatTable:
                                                            "variable) and data_2 (a numeric matrix)")
         for k, cls_ok in (("name", {"char"}), ("dataInfo", _NUMERIC_CLASSES), ("data_2", _NUMERIC_CLASSES)):
             shape, cls = self.listed[k]
-            if cls not in cls_ok or len(shape) != (1 if cls == "char" else 2):    # whosmat: a char matrix's rows
+            if cls not in cls_ok or len(shape) != 2:
                 raise bad(f"{k!r} is a {'×'.join(map(str, shape))} {cls}")
         if "Aclass" in self.listed and self.listed["Aclass"][1] != "char":
             raise bad(f"'Aclass' is a {self.listed['Aclass'][1]}")
