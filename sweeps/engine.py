@@ -73,12 +73,12 @@ def check_scheduler_address(address: str) -> str | None:
     except ImportError:
         return None                 # the engine's own ConnectionError says what to install
     schemes = sorted(registry.backends)
-    if not isinstance(address, str) or "://" not in address:
+    if not isinstance(address, str) or not address.strip():
         return allowed.format(", ".join(schemes))
     try:
-        scheme, loc = parse_address(address, strict=True)
+        scheme, loc = parse_address(address, strict=False)      # host:port alone is tcp, as for dask
         registry.get_backend(scheme)
-        if scheme in ("tcp", "tls", "ws", "wss"):
+        if scheme in ("tcp", "tls", "ws", "wss", "ucx"):
             host, port = parse_host_port(loc)
             if not host or not 0 < int(port) < 65536:
                 raise ValueError("no host or port")

@@ -213,6 +213,15 @@ def test_bad_scheduler_address(tmp_path, base, address):
     assert not out.exists()
 
 
+def test_good_scheduler_addresses_pass_the_check():
+    """The check is of the form only (host:port alone is tcp, as dask reads it)."""
+    from sweeps.engine import check_scheduler_address
+    for a in ("tcp://127.0.0.1:8786", "127.0.0.1:8786", "tcp://[::1]:8786", "tls://scheduler.example:8786"):
+        assert check_scheduler_address(a) is None, a
+    for a in ("", "tcp://h", "tcp://h:0", "tcp://h:99999", "garbage://::"):
+        assert check_scheduler_address(a) is not None, a
+
+
 def test_coupling_compliance_accepted(tmp_path, base):
     """[sweep] coupling = "compliance" (the default coupling) is a coupling like the others."""
     f = tmp_path / "s.toml"
