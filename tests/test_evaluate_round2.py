@@ -52,6 +52,9 @@ def one_error_line(p, code=2) -> str:
     (["run", "en50318_300", "--kappa", "lots"], "error: option --kappa = 'lots' is not allowed: a number"),
     (["run", "en50318_300", "--fmi", "two"], "error: option --fmi = 'two' is not allowed: an integer"),
     (["export-ssp", "en50318_300", "--t-end", "soon"], "error: option --t-end = 'soon' is not allowed: a number"),
+    (["sweep", "s.toml", "--out", "o", "--workers", "many"], "error: argument --workers: 'many' is not an integer"),
+    (["sweep", "s.toml", "--out", "o", "--frobnicate"], "error: catenary-cosim: unrecognized arguments: --frobnicate"),
+    (["study", "kappa", "--workers"], "error: argument --workers: expected one argument"),
 ])
 def test_argparse_errors_are_one_line(args, expected):
     line = one_error_line(cli(*args, timeout=30))
