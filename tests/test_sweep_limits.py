@@ -315,6 +315,28 @@ def test_ctrl_c_to_the_process_group(tmp_path, base):
     assert_interrupted(rc, err, elapsed, left, signal.SIGINT)
 
 
+def test_sigterm_while_the_cases_are_checked(tmp_path, base):
+    """20 000 cases take ≈ 50 s to generate and check: a SIGTERM meanwhile is one line, at once."""
+    f = tmp_path / "many.toml"
+    f.write_text(f'[sweep]\nscenario = "{base}"\n[grid]\n"run.speed_kmh" = {values(200, 200.0, 0.5)}\n'
+                 f'"pantographs[0].static_force" = {values(100, 100.0, 0.1)}\n')
+    out = tmp_path / "out"
+    p = subprocess.Popen(SWEEP + [str(f), "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=ENV, cwd=ROOT, start_new_session=True)
+    try:
+        time.sleep(4.0)
+        assert p.poll() is None, p.communicate()
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        kill_group(p)
+    assert p.returncode == 143, err
+    assert err == "interrupted by SIGTERM before any case ran: nothing was written\n", err
+    assert elapsed < 5.0 and not out.exists()
+
+
 # ---------------------------------------------------------------- resume with damaged files
 def test_resume_reruns_damaged_cases(tmp_path, base):
     f = tmp_path / "s.toml"
