@@ -98,6 +98,9 @@ BAND = _physical(1e4, "Hz; the Rayleigh fit band, the evaluation's is 0-20 Hz")
 # a Butterworth low-pass designed at cutoff/fs >= 1e-5 holds a constant signal to 6e-8 of it; at
 # 2e-9 (1e-6 Hz at 500 Hz) the mean comes out 300 % off and at 1e-300 Hz the design is singular
 MIN_CUTOFF_RATIO = 1e-5
+# the pantograph FMU's chain: fmu_builder.pantograph_fmu.MAX_MASSES, stated here because importing that
+# module builds its variables (10 ms of every co-simulation's start); tests/test_gate_round2.py holds them equal
+FMU_MAX_MASSES = 3
 MAX_PANTOGRAPH_MASSES = 10   # plain-float elimination per step (pantograph_model.model): O(n^3);
                              # EN 50318/50367 models have 1-3 masses (the FMU takes at most 3)
 
@@ -579,8 +582,8 @@ def check_mode(sc: Scenario, path, mode: str | None) -> None:
     if mode is None:
         return
     if mode == "cosim":
-        from fmu_builder.catenary_fmu import MAX_PANTOGRAPHS
-        from fmu_builder.pantograph_fmu import MAX_MASSES
+        from fmu_builder.catenary_fmu import MAX_PANTOGRAPHS      # (imported by the run anyway)
+        MAX_MASSES = FMU_MAX_MASSES
         if len(sc.pantographs) > MAX_PANTOGRAPHS:
             raise ScenarioError(path, "pantographs", f"{len(sc.pantographs)} pantographs",
                                 f"at most {MAX_PANTOGRAPHS} in co-simulation (the catenary FMU couples up to "

@@ -244,6 +244,9 @@ def test_newmark_parameters(gamma, beta, ok):
 def test_pantograph_counts_and_masses_by_mode():
     """The catenary FMU couples at most 4 pantographs and the pantograph FMU's chain has at most
     3 masses: refused in co-simulation, accepted in monolithic mode (and with no mode: no run)."""
+    from fmu_builder.pantograph_fmu import MAX_MASSES
+    from simulation.schema import FMU_MAX_MASSES
+    assert FMU_MAX_MASSES == MAX_MASSES
     five = _data(catenary={"local_deflection": True})
     five["pantographs"] += [dict(BASE["pantographs"][0], name=f"p{i}", start_position=-20.0 * i) for i in range(1, 5)]
     scenario_from_data(five, "x", mode="monolithic")
