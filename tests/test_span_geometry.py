@@ -144,7 +144,7 @@ def _spans(c, spans, positions=None):
 
 @pytest.mark.parametrize("edit, words", [
     (lambda c: c.update(encumbrance=[1.2, 1.3, 1.2]), ("catenary.encumbrance", "one per support (6")),
-    (lambda c: c.update(encumbrance=[1.2, 1.3, 0.0, 1.2, 1.2, 1.2]), ("catenary.encumbrance[2]", "(0, inf)")),
+    (lambda c: c.update(encumbrance=[1.2, 1.3, 0.0, 1.2, 1.2, 1.2]), ("catenary.encumbrance[2]", "(0, 20]")),
     (lambda c: c["steady_arm"].update(mass=[1.0, 1.0]), ("catenary.steady_arm.mass", "one per interior support (4")),
     (lambda c: c["steady_arm"].update(stiffness=[1.0] * 6), ("catenary.steady_arm.stiffness", "(4 for 5 spans)")),
     (lambda c: _spans(c, [55.0, 55.0, 45.0, 55.0, 55.0]), ("catenary.span_lengths[2]", "45", "droppers need")),
