@@ -29,6 +29,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -61,8 +62,9 @@ def _compiler_identity(tool: tuple[str, ...]) -> str:
             stamp += f" {tool[2]} {package_version(tool[2])}"
         except Exception:                   # not an installed distribution: the rest must tell
             pass
-    try:
-        out = subprocess.run([*tool, "--version"], capture_output=True, text=True, timeout=60)
+    try:   # in a scratch folder: zig cc -target ...-macos --version writes an empty a.o into its cwd
+        with tempfile.TemporaryDirectory(prefix="cc_version_") as scratch:
+            out = subprocess.run([*tool, "--version"], capture_output=True, text=True, timeout=60, cwd=scratch)
         version = out.stdout + out.stderr
     except (OSError, subprocess.SubprocessError):
         version = "?"
