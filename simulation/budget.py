@@ -6,15 +6,20 @@ against it; benchmarks/README.md, "Memory"):
 
 * the interpreter with numpy, scipy, fmpy and matplotlib imported and a figure drawn
   (``BASE_BYTES``);
-* the systems: per DOF of every system the run holds (the section or the line; a moving
-  window holds one integrator per window placement it meets, ``window_systems``) the
-  matrices, factorisations and the factorisation cache, and per DOF and dropper the
-  dropper-space columns (``BYTES_PER_DOF``, ``BYTES_PER_DOF_DROPPER`` per mode: the C
-  kernel in the catenary FMU, the Python solver with numpy/scipy);
+* the systems: per DOF of the largest system the run holds (the section or the line) the
+  matrices, the factorisations and their cache, the dropper-space columns and the state
+  (``BYTES_PER_DOF`` per mode: the C kernel in the catenary FMU with its compiled code and
+  resources, or the Python solver with numpy/scipy), and per DOF of every further window
+  integrator a moving window keeps (one per window placement it meets, ``window_systems``;
+  ``BYTES_PER_WINDOW_DOF``: they share the code and the buffers);
 * the recording and the outputs: per output step and recorded value the buffers, the
   result's arrays, the filter (plain Python floats), timeseries.csv and the plots
   (``BYTES_PER_VALUE``).  A long run (``numerics.run_result.streaming``) keeps one chunk
-  of steps in memory and the rest on disk: its recording term is a chunk, not the run.
+  of steps in memory and the rest on disk: its recording term is a chunk, not the run, and
+  its plots are an envelope of ``PLOT_BINS`` bins (``BYTES_PER_PLOT_POINT``);
+* a line's per-span arrays (``BYTES_PER_SPAN``);
+* co-simulation: the first run of a design also builds its FMUs — the systems in Python and
+  the C compiler (``COMPILE_BYTES``) —; the estimate is the larger of the build and the run.
 
 Every product is taken in floats and checked finite, so no field value, however large,
 overflows here: a run that does not fit is one ScenarioError line.
@@ -27,11 +32,19 @@ import re
 
 from .case import Scenario, end_time
 
-# calibrated on 14 cases (benchmarks/results/memory.json): peak ≤ estimate, estimate ≤ 3 × peak
-BASE_BYTES = {"cosim": 100 << 20, "monolithic": 110 << 20}     # interpreter, imports, a figure
-BYTES_PER_DOF = {"cosim": 8 * 400, "monolithic": 8 * 600}       # matrices, factorisations, state
-BYTES_PER_DOF_DROPPER = {"cosim": 8 * 2, "monolithic": 8 * 1}   # dropper-space columns
-BYTES_PER_VALUE = {"cosim": 8 * 12, "monolithic": 8 * 12}       # per output step and recorded value
+# Calibrated on whole processes (benchmarks/bench_memory.py, results in
+# benchmarks/results/memory.json): every case's peak within the estimate, none below 1/3 of it.
+BASE_BYTES = {"cosim": 80 << 20, "monolithic": 95 << 20}        # interpreter, imports, figures
+BYTES_PER_DOF = {"cosim": 3000, "monolithic": 6000}             # the first (or only) system: matrices,
+                                                                #   factorisations and their cache,
+                                                                #   dropper-space columns, state
+BYTES_PER_WINDOW_DOF = {"cosim": 1200, "monolithic": 600}       # each further window integrator
+BYTES_PER_VALUE = {"cosim": 96, "monolithic": 96}               # per output step and recorded value:
+                                                                #   buffers, arrays, filter, csv, plots
+COMPILE_BYTES = 75 << 20         # cc on the catenary FMU's C sources (measured: 70 MB)
+BYTES_PER_PLOT_POINT = 40        # a streamed run's plots: per point of an envelope line (matplotlib)
+BYTES_PER_SPAN = 8 * 16          # per span of a line: masts, uplift maxima, placements, window keys
+MAX_LINE_SPANS = 10 ** 6         # 60 000 km of 60 m spans: beyond, not even the masts are held
 MAX_SUBSTEPS_PER_COMMUNICATION_STEP = 10 ** 6
 MAX_OUTPUT_STEPS = 10 ** 7       # 10 000 s of simulated time at 1 ms: split longer studies into runs
 BUDGET_FRACTION = 0.5            # default: half of the machine's memory
@@ -101,7 +114,11 @@ def window_systems(sc: Scenario) -> list[tuple[float, int]]:
     line = win.line
     N, S = line.n_spans, line.spans_per_section
     keys = {}
-    for span in range(N):
+    # away from the line's ends the placements repeat section by section: a few sections at
+    # each end meet every key (a line of 10⁶ spans costs no more to count than one of 100)
+    reach = win.width + 2 * win.settings.layer_spans + 4 * S
+    spans = range(N) if N <= 2 * reach else [*range(reach), *range(N - reach, N)]
+    for span in spans:
         e0, e1, f0, f1 = win.placement(float(line.support_positions_array[span]))
         k = win.key((e0, e1, f0, f1))
         if k not in keys:
@@ -127,12 +144,16 @@ def estimate(sc: Scenario, mode: str | None = None) -> dict:
     if mode is None:
         a, b = estimate(sc, "cosim"), estimate(sc, "monolithic")
         return a if a["bytes"] >= b["bytes"] else b
-    from numerics.run_result import CHUNK_STEPS, STREAM_MIN_STEPS
+    from numerics.run_result import chunk_steps, streaming
+    from .summary import PLOT_BINS
     c = sc.catenary
     sections = getattr(sc, "line_sections", 1)
     section_nodes = 1.0 + sum(_span_nodes(c, L, len(p)) for L, p in zip(c.span_lengths, c.dropper_positions))
     section_droppers = sum(len(p) for p in c.dropper_positions)
-    if getattr(sc, "moving_window", None) is None or sections * c.n_spans <= 3:
+    n_spans = sections * c.n_spans
+    if n_spans > MAX_LINE_SPANS:         # the line's per-mast arrays alone would not fit anywhere
+        raise _Huge("the line's spans")
+    if getattr(sc, "moving_window", None) is None or n_spans <= 3:
         systems = [(_finite(2.0 * section_nodes * sections, "the mesh"), section_droppers * sections)]
     else:
         systems = window_systems(sc)
@@ -145,16 +166,34 @@ def estimate(sc: Scenario, mode: str | None = None) -> dict:
     n_out = _finite(t_end / H + 1.0, "output steps")
     P = len(sc.pantographs)
     masts = c.n_spans * sections - 1
-    S = masts if masts <= 50 or mode == "monolithic" and getattr(sc, "moving_window", None) is None else 0
+    # uplift series: every interior mast of a section or a full line; a moving window keeps
+    # them on a line of at most 50 masts only (catenary_model.window, cosim.master)
+    S = masts if masts <= 50 or getattr(sc, "moving_window", None) is None else 0
     values = 6 * P + S + 4                       # recorded per output step (cosim: + its buffers)
-    held_steps = min(n_out, CHUNK_STEPS) if n_out >= STREAM_MIN_STEPS else n_out
+    streamed = n_out < 2.0 ** 62 and streaming(int(n_out))
+    held_steps = min(n_out, chunk_steps()) if streamed else n_out
     terms = {"base": float(BASE_BYTES[mode]),
-             "systems": _finite(sum(n * BYTES_PER_DOF[mode] + n * d * BYTES_PER_DOF_DROPPER[mode]
-                                    for n, d in systems), "the systems"),
-             "recording": _finite(held_steps * values * BYTES_PER_VALUE[mode], "the recording")}
+             "systems": _finite(max(n for n, _ in systems) * BYTES_PER_DOF[mode]
+                                + (sum(n for n, _ in systems) - max(n for n, _ in systems))
+                                * BYTES_PER_WINDOW_DOF[mode], "the systems"),
+             "recording": _finite(held_steps * values * BYTES_PER_VALUE[mode], "the recording"),
+             "line": float(n_spans * BYTES_PER_SPAN),
+             # the envelope of a streamed run (simulation.summary.plot_view): per bin the first
+             # sample and each series' extremes, drawn as 3 lines per pantograph and one per support
+             "plots": float(PLOT_BINS * (1 + 6 * P + 2 * S) * (3 * P + S) * BYTES_PER_PLOT_POINT) if streamed
+             else 0.0}
     total = _finite(sum(terms.values()), "the estimate")
-    return {"n_dof": n_dof, "output_steps": n_out, "substeps_per_step": H / h, "bytes": total,
-            "terms": terms, "streamed": n_out >= STREAM_MIN_STEPS, "systems_held": len(systems)}
+    out = {"n_dof": n_dof, "output_steps": n_out, "substeps_per_step": H / h, "bytes": total,
+           "terms": terms, "streamed": streamed, "systems_held": len(systems)}
+    if mode == "cosim":
+        # the first run of a design builds its FMUs: the systems in Python (as the monolithic
+        # mode holds them) and the C compiler, a child whose peak counts with the run's; the
+        # estimate is the larger of that and the run with the FMUs cached
+        build = _finite(BASE_BYTES["monolithic"] + n_dof * BYTES_PER_DOF["monolithic"]
+                        + (sum(n for n, _ in systems) - n_dof) * BYTES_PER_WINDOW_DOF["monolithic"]
+                        + COMPILE_BYTES, "the build")
+        out.update(bytes=max(total, build), build_bytes=build)
+    return out
 
 
 def check(sc: Scenario, source, mode: str | None = None, max_memory: int | None = None,
@@ -164,7 +203,7 @@ def check(sc: Scenario, source, mode: str | None = None, max_memory: int | None 
     limit = default_budget() if max_memory is None else max_memory
     try:
         e = estimate(sc, mode)
-    except (_Huge, OverflowError, ValueError) as exc:
+    except (_Huge, OverflowError, ValueError, ZeroDivisionError) as exc:
         what = exc.what if isinstance(exc, _Huge) else "the run's size"
         raise ScenarioError(source, "(resources)", f"{what} is too large to count",
                             f"a run within at most {_human(limit)}, {memory_origin}: fewer or shorter "
