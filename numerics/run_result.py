@@ -71,6 +71,8 @@ class SeriesStore:
     def write(self, name: str, n0: int, block) -> None:
         """Steps n0 .. n0 + k − 1 of every row of the series (block: (rows, k))."""
         rows, dt = self.series[name]
+        if rows == 0:
+            return
         b = np.asarray(block, dt).reshape(rows, -1)
         for j in range(rows):
             _pwrite_all(self._fds[name], np.ascontiguousarray(b[j]).tobytes(), (j * self.nt + n0) * dt.itemsize)

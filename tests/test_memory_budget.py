@@ -50,8 +50,10 @@ def test_streamed_filter_equals_in_memory_bit_for_bit(monkeypatch, chunk, kind):
     F[1, 4000:] = np.nan           # has left
     F[1, 2000:2010] = np.nan       # a gap inside the segment: 0 as in memory
     st = SeriesStore(nt)
-    for name, rows in (("t", 1), ("force", 2), ("x", 2)):
+    for name, rows in (("t", 1), ("force", 2), ("x", 2), ("uplift", 0)):
         st.add(name, rows)
+    st.write("uplift", 0, np.zeros((0, 100)))          # a long line keeps no uplift series
+    assert st.array("uplift").shape == (0, nt) and st.row_max("uplift").shape == (0,)
     st.write("t", 0, t[None])
     st.write("force", 0, F)
     r = RunResult(mode="x", t=t, x=F, force=F, z_head=F, z_wire=F, uplift=np.zeros((0, nt)),
