@@ -98,6 +98,7 @@ class CatenaryDesign:
     (section ends included, n_spans + 1 values; None: ``encumbrance`` everywhere) and
     ``steady_arms`` one steady arm per interior support (None: ``steady_arm`` everywhere);
     ``stitch_wire`` a stitch wire at every interior support (None: none).
+    ``contact_irregularity`` the built contact wire's vertical deviation dz(x) (issue 22 item 5).
     """
     span_lengths: tuple[float, ...]
     encumbrance: float
@@ -121,6 +122,9 @@ class CatenaryDesign:
     support_encumbrance: Optional[tuple[float, ...]] = None
     steady_arms: Optional[tuple[SteadyArm, ...]] = None
     stitch_wire: Optional[StitchWire] = None
+    # the contact wire's built deviation from its design height (catenary_model.irregularity
+    # .ContactWireIrregularity; None: none, the design as drawn)
+    contact_irregularity: Optional[object] = None
 
     def __post_init__(self):
         # a per-support list that no longer fits the spans (e.g. a design cut into fewer spans

@@ -51,6 +51,10 @@ class CatenarySystem:
     # per node the stitch-wire DOF (-1 where none: outside the stitch wires and at their
     # clamps, which are messenger nodes); None without stitch wires
     stitch_dof: np.ndarray | None = None
+    # per contact-wire node the built height change from a contact-wire irregularity (statics
+    # .StaticState.contact_deviation), which the contact law adds to the wire under the head
+    # (docs/physics.md section 14); None without one
+    wire_height: np.ndarray | None = None
 
     @property
     def n_dof(self) -> int:
@@ -101,6 +105,17 @@ class CatenarySystem:
         if self.wire_dof[e + 1] < 0:
             return float(1.0 - t)
         return 1.0
+
+    def height_at(self, x: float) -> float:
+        """The built height change under a contact point at x (``wire_height`` interpolated as
+        the displacement is; 0.0 without an irregularity).  fmu_src/catenary/integrator.c
+        (cat_wire_height) computes the same."""
+        if self.wire_height is None:
+            return 0.0
+        xs = self.wire_x
+        e = self._element(x)
+        t = (x - xs[e]) / (xs[e + 1] - xs[e])
+        return float((1.0 - t) * self.wire_height[e] + t * self.wire_height[e + 1])
 
     def wire_vector(self, x: float) -> np.ndarray:
         """N(x): nodal load vector of a unit upward force at x on the contact wire."""
@@ -237,7 +252,8 @@ def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> Ca
         support_x=x[interior].copy(), support_dof_c=dof_c[interior].copy(),
         support_dof_m=dof_m[interior].copy(), messenger_dof=dof_m.copy(),
         contact_tension=cw.tension if design.local_deflection is True else 0.0,
-        stitch_dof=dof_s if design.stitch_wire is not None else None)
+        stitch_dof=dof_s if design.stitch_wire is not None else None,
+        wire_height=None if st.contact_deviation is None else st.contact_deviation.copy())
 
 
 def with_droppers(system: CatenarySystem, kappa: float | None = None, law: str | None = None) -> CatenarySystem:

@@ -135,6 +135,9 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
     zh_n = np.array([pan.z[J][0] for J in on]); vh_n = np.array([pan.v[J][0] for J in on])
     ah_n = np.array([pan.a[J][0] for J in on])
     hist = -c.a1 * (zh_n - w_n) - c.a4 * (vh_n - wv_n) - c.a5 * (ah_n - wa_n)
+    # a contact-wire irregularity: the wire under the head is higher by h(x) than its
+    # displacement from the static state (docs/physics.md section 14)
+    h_built = None if system.wire_height is None else np.array([system.height_at(x) for x in x_on])
 
     def interface(u0, A):
         w0 = Nmat.T @ u0
@@ -142,6 +145,8 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
         g0 = Fs + keff * (p - w0) + cs * hist
         if wire_offset is not None:
             g0 = g0 - keff * wire_offset
+        if h_built is not None:          # the built height change under the head (no rate: the gate
+            g0 = g0 - ks * h_built       # refuses contact damping with an irregularity)
         Kw = keff[:, None] * (np.diag(wp + cb) + G)
         return _contact_lcp(g0, Kw)
 
@@ -236,6 +241,8 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
             b["z_wire"][J, k] = float(system.wire_vector(xs[J]) @ cat.q) + (
                 local.after(J, forces[i], system.kernel_weight(xs[J])) if local is not None
                 else system.local_compliance(xs[J]) * forces[i])
+            if system.wire_height is not None:
+                b["z_wire"][J, k] += system.height_at(xs[J])
         b["uplift"][:, k] = cat.support_uplift()
         b["slack_count"][0, k] = int(cat.slack.sum())
         b["iterations"][0, k] = iterations

@@ -42,6 +42,10 @@ class StaticState:
     stitch_x: tuple = ()                # node abscissae of each stitch wire, clamp to clamp
     stitch_height: tuple = ()           # [m] its heights there (the clamps: the messenger's)
     stitch_sag: np.ndarray | None = None  # [m] largest sag of each below its clamps' chord
+    # with a contact-wire irregularity (catenary_model.irregularity): per node the change of the
+    # static contact-wire height it makes (dz at every held point, the wire's own statics
+    # between them), which the contact law sees under the head; None without one
+    contact_deviation: np.ndarray | None = None
 
 
 def _node_matrix(n, rows, cols, vals):
@@ -141,6 +145,14 @@ def form_find(design: CatenaryDesign, mesh: Mesh | None = None) -> StaticState:
     wc[interior[~holds]] += arm_mass[~holds] * g          # a hinged arm's weight hangs on the wire
     fixed_c = np.concatenate([held, mesh.dropper_nodes])
     yfix_c = np.concatenate([np.zeros(len(held)), -presag])
+    deviation = None
+    if design.contact_irregularity is not None:
+        # as built: every point that holds the wire (ends, held arms, dropper clamps) at design
+        # height + dz there — the droppers are cut to it; between them the wire's own statics
+        # (a string: straight between held points, plus its sag, which is the design's)
+        dz_fixed = design.contact_irregularity.heights(x[fixed_c])
+        yfix_c = yfix_c + dz_fixed
+        deviation, _ = _constrained_string(Kc, np.zeros(n), fixed_c, dz_fixed)
     yc, reac_c = _constrained_string(Kc, wc, fixed_c, yfix_c)
     nh = len(held)
     R0 = reac_c[nh:]
@@ -150,7 +162,9 @@ def form_find(design: CatenaryDesign, mesh: Mesh | None = None) -> StaticState:
         raise ValueError(
             f"dropper {j + 1} (span {mesh.dropper_span[j] + 1}) at x = {x[mesh.dropper_nodes[j]]:.3f} m "
             f"would be in compression in the "
-            f"design state (R0 = {R0[j]:.3g} N): the pre-sag profile cannot be hung from droppers")
+            f"design state (R0 = {R0[j]:.3g} N): the pre-sag profile "
+            + ("with the contact-wire deviation " if design.contact_irregularity is not None else "")
+            + "cannot be hung from droppers")
     steady_arm_force = np.zeros(len(interior))
     steady_arm_force[holds] = reac_c[1:nh - 1] + arm_mass[holds] * g
     contact_anchor_force = reac_c[[0, nh - 1]]
@@ -206,7 +220,7 @@ def form_find(design: CatenaryDesign, mesh: Mesh | None = None) -> StaticState:
                        dropper_x=x[mesh.dropper_nodes], dropper_force=R0,
                        dropper_length=lengths, steady_arm_force=steady_arm_force,
                        messenger_support_force=reac_m, contact_anchor_force=contact_anchor_force,
-                       messenger_sag=sag, total_weight=total, **extra)
+                       messenger_sag=sag, total_weight=total, contact_deviation=deviation, **extra)
 
 
 def total_weight(design: CatenaryDesign) -> float:

@@ -85,6 +85,8 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
         rec("contact_kernel", int(g.shape[0]), int(g.shape[1]), system.contact_kernel_step)
         for row in g:
             rec("kernel_taps", *row)
+    if system.wire_height is not None:      # a contact-wire irregularity (catenary_model.irregularity):
+        rec("wire_height", *system.wire_height)   # per wire node; absent: the file as before, byte for byte
     rec("n_supports", len(system.support_x))
     for x, dc, dm in zip(system.support_x, system.support_dof_c, system.support_dof_m):
         rec("support", x, int(dc), int(dm))

@@ -240,6 +240,13 @@ def _command(args) -> int:
             plots.plot_sweep(out, sweep, records)
         except Exception as e:             # a plot must not lose the results
             _err(f"warning: plots not written: {type(e).__name__}: {e}")
+    try:                                   # a [sample] block: its distribution (sweeps.distribution)
+        from .distribution import write_distribution
+        write_distribution(out, sweep, records, plots=not args.no_plots)
+    except OSError as e:
+        return _write_failed(out, e, records, sweep)
+    except Exception as e:                 # (a plot) must not lose the results
+        _err(f"warning: distribution not written: {type(e).__name__}: {e}")
     n_failed = sum(1 for c in sweep.cases if records.get(c.id, {}).get("status") == "failed")
     n_ok = sum(1 for c in sweep.cases if records.get(c.id, {}).get("status") == "ok")
     msg = f"{n_ok} of {len(sweep.cases)} cases ok"

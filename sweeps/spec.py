@@ -390,6 +390,11 @@ def _load_sweep(path: Path) -> Sweep:
         raise _err(f"{where}: [sweep]", "description", sw["description"], "a string")
     ScenarioError = run_case.scenario_error_class()
     base = _read_toml(base_path, "base scenario", where)
+    # a measured contact-wire profile is named relative to its scenario file (issue 22): the
+    # cases are checked under the sweep's name, so it is made absolute here
+    irr = base.get("catenary", {}).get("irregularity") if isinstance(base.get("catenary"), dict) else None
+    if isinstance(irr, dict) and isinstance(irr.get("profile"), str) and not Path(irr["profile"]).is_absolute():
+        irr["profile"] = str((base_path.parent / irr["profile"]).resolve())
     try:
         base_sc = run_case.check_case(copy.deepcopy(base), str(base_path))
     except ScenarioError as e:

@@ -620,6 +620,13 @@ int cat_lookahead(cat_integrator *I, const double *F, const double *x, double *z
         if (!same_doubles(F, L->F, L->n_loads) && (rc = trial_correct(I, L, F)) != 0) return rc;
     } else if ((rc = trial_new(I, L, F, x)) != 0) return rc;
     if (z) memcpy(z, L->z, (size_t)L->n_loads * sizeof *z);
+    if (z && I->sys->wire_height)          /* the built height change under each load, as
+                                            * cat_load_displacement adds it */
+        for (J = 0; J < L->n_loads; J++) {
+            int e;
+            double t;
+            if (cat_locate(I->sys, x[J], &e, &t)) z[J] += cat_wire_height(I->sys, e, t);
+        }
     if (v) memcpy(v, L->v, (size_t)L->n_loads * sizeof *v);
     if (dz_dF) memcpy(dz_dF, L->cz, (size_t)L->n_loads * L->n_loads * sizeof *dz_dF);
     if (dv_dF) memcpy(dv_dF, L->cv, (size_t)L->n_loads * L->n_loads * sizeof *dv_dF);

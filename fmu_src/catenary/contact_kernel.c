@@ -135,5 +135,11 @@ int cat_load_displacement(cat_integrator *I, int J, double x, double F, double *
         cat_locate(I->sys, x, &e, &t);      /* x is on the wire: checked by cat_wire_displacement */
         *z += cat_kernel_after(I, J, cat_kernel_weight(I->sys, e, t), F);
     }
+    if (z && I->sys->wire_height) {        /* the built height change under the load */
+        int e;
+        double t;
+        cat_locate(I->sys, x, &e, &t);
+        *z += cat_wire_height(I->sys, e, t);
+    }
     return CAT_OK;
 }

@@ -237,6 +237,11 @@ void cat_reset(cat_integrator *I, double t0)
     I->err[0] = '\0';
 }
 
+double cat_wire_height(const cat_system *S, int e, double t)
+{
+    return S->wire_height ? (1.0 - t) * S->wire_height[e] + t * S->wire_height[e + 1] : 0.0;
+}
+
 int cat_wire_displacement(cat_integrator *I, double x, double F, double *z, double *v)
 {
     const cat_system *S = I->sys;

@@ -51,6 +51,9 @@ struct cat_system {
     int kernel_loads, kernel_taps;   /* the moving-load local deflection z_J = sum_k g_Jk F_J,n-k */
     double kernel_h;             /* (contact_kernel.c): taps per load, sampled at steps of kernel_h; */
     double *kernel_g;            /* kernel_loads rows of kernel_taps; NULL / 0 = none */
+    double *wire_height;         /* per wire node the built height change of a contact-wire
+                                  * irregularity, added to the wire under a load (cat_wire_height);
+                                  * NULL = none (record `wire_height`, docs/physics.md section 14) */
     int n_supports;
     double *support_x;
     int *support_dof_c, *support_dof_m;   /* -1: fixed */
@@ -289,6 +292,9 @@ int cat_seterr(cat_integrator *I, int code, const char *fmt, ...)
 newmark_coef cat_newmark_coef(double h, double beta, double gamma);
 /* Contact-wire element e and local coordinate t of x (0 if x is off the wire or NaN). */
 int cat_locate(const cat_system *S, double x, int *e, double *t);
+/* the built height change at (element e, t) of cat_locate: wire_height interpolated as the
+ * displacement is, (1 - t) h_e + t h_e+1 (CatenarySystem.height_at); 0 without one */
+double cat_wire_height(const cat_system *S, int e, double t);
 
 /* factor_cache.c */
 /* The factorisation for (a0, a1, slack set), built on a miss (NULL and *rc on failure). */

@@ -321,6 +321,7 @@ void cat_system_free(cat_system *s)
     cat_mem_free(&a, s->support_x); cat_mem_free(&a, s->support_dof_c); cat_mem_free(&a, s->support_dof_m);
     cat_mem_free(&a, s->ea_multi_c); cat_mem_free(&a, s->ea_multi_g);
     cat_mem_free(&a, s->kernel_g);
+    cat_mem_free(&a, s->wire_height);
     cat_mem_free(&a, s);
 }
 
@@ -537,6 +538,22 @@ int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat
                 TRY(read_real(&P, "kernel tap", &s->kernel_g[(size_t)J * s->kernel_taps + k], 0));
             TRY(expect_eol(&P, "the kernel_taps record"));
         }
+    }
+
+    /* optional: a contact-wire irregularity, `wire_height h_0 .. h_{n_wire_nodes-1}` [m], the
+     * built height change at each wire node (catenary_model.irregularity) */
+    if (peek_line(&P, "wire_height")) {
+        TRY(expect_line(&P, "wire_height"));
+        NEW(s->wire_height, s->n_wire_nodes);
+        for (i = 0; i < s->n_wire_nodes; i++) {
+            TRY(read_real(&P, "wire_height value", &s->wire_height[i], 0));
+            if (!(fabs(s->wire_height[i]) <= 1.0)) {
+                snprintf(msg, sizeof msg, "wire_height value %d = %.17g m: a deviation of at most 1 m", i,
+                         s->wire_height[i]);
+                TRY(fail(&P, msg));
+            }
+        }
+        TRY(expect_eol(&P, "the wire_height record (one value per wire node)"));
     }
 
     TRY(expect_line(&P, "n_supports"));
