@@ -18,6 +18,23 @@ from .scenario import ScenarioError, load_scenario, scenario_path
 
 HERE = Path(__file__).resolve().parent
 
+# what `catenary-cosim --help` says (the module docstring above is for readers of the code)
+DESCRIPTION = """\
+Pantograph-catenary interaction: run a scenario through the catenary and pantograph FMUs
+(co-simulation) or the monolithic reference solver, and evaluate it as EN 50318 does.
+`catenary-cosim COMMAND --help` explains each command.  Every input is checked before any
+work: a bad value ends with exit code 2 and one line naming the option or the file's field,
+the value and what is allowed; a run that fails (not converged, non-finite) ends with exit 1."""
+
+
+def _scenario_help() -> str:
+    """The positional SCENARIO's help: the bundled names, read from the scenarios folder."""
+    from .scenario import BUNDLED
+    return "a scenario file (TOML) or the name of a bundled scenario: " + ", ".join(BUNDLED)
+
+
+SCENARIO_HELP = _scenario_help()
+
 # command-line option → scenario field it overrides (checked by the same rules as the file)
 RUN_OVERRIDES = {"kappa": "catenary.droppers.kappa", "law": "catenary.droppers.law",
                  "algorithm": "run.algorithm", "time_step": "run.time_step",
@@ -229,51 +246,89 @@ class _VersionAction(argparse.Action):
         parser.exit()
 
 
-def main(argv=None) -> int:
-    ap = OneLineParser(prog="catenary-cosim", description=__doc__)
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser, every subcommand's options (built without running anything:
+    tests/test_cli_abuse.py walks it so that no option enters without its bad-input tests)."""
+    ap = OneLineParser(prog="catenary-cosim", description=DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     r = sub.add_parser("run", help="run a scenario and print the EN 50318 statistics")
-    r.add_argument("scenario")
-    r.add_argument("--mode", choices=D.MODES, default="cosim")
-    r.add_argument("--out", help="directory for summary.json, timeseries.csv and plots")
+    r.add_argument("scenario", help=SCENARIO_HELP)
+    r.add_argument("--mode", choices=D.MODES, default="cosim",
+                   help="cosim: through the catenary and pantograph FMUs (compiled and cached on first "
+                        "use); monolithic: the Python reference solver, no FMUs (default: %(default)s)")
+    r.add_argument("--out", metavar="DIR",
+                   help="folder for summary.json, timeseries.csv and the PNG plots, written whole or not at "
+                        "all (default: none, only the table is printed)")
     r.add_argument("--json", action="store_true", help="print summary.json instead of the table")
-    r.add_argument("--fmi", type=int, choices=D.FMI_VERSIONS, default=None)
-    r.add_argument("--coupling", choices=D.COUPLINGS, default=None)
-    r.add_argument("--communication-step", type=float, default=None)
-    r.add_argument("--kappa", type=float, default=None, help="override the dropper κ (0..1)")
-    r.add_argument("--law", choices=D.DROPPER_LAWS, default=None)
-    r.add_argument("--algorithm", choices=D.ALGORITHMS, default=None)
-    r.add_argument("--time-step", type=float, default=None)
+    r.add_argument("--fmi", type=int, choices=D.FMI_VERSIONS, default=None,
+                   help="FMI version of the FMUs, cosim only (default: the scenario's [cosim] fmi_version, "
+                        f"else {D.FMI_VERSION})")
+    r.add_argument("--coupling", choices=D.COUPLINGS, default=None,
+                   help="co-simulation coupling scheme, docs/coupling.md (default: the scenario's [cosim] "
+                        f"coupling, else {D.COUPLING})")
+    r.add_argument("--communication-step", type=float, default=None, metavar="H",
+                   help="co-simulation communication step [s] (default: the scenario's [cosim] "
+                        "communication_step; 0.001–0.002 s in the bundled ones)")
+    r.add_argument("--kappa", type=float, default=None, metavar="K",
+                   help="dropper residual compressive stiffness κ, a fraction of the tensile stiffness, "
+                        "0..1 [-] (default: the scenario's [catenary.droppers] kappa; 0.01 in the bundled ones)")
+    r.add_argument("--law", choices=D.DROPPER_LAWS, default=None,
+                   help="dropper law, docs/physics.md (default: the scenario's [catenary.droppers] law; "
+                        "continuous in the bundled ones)")
+    r.add_argument("--algorithm", choices=D.ALGORITHMS, default=None,
+                   help="dropper non-linearity solver: MK stiffness correction, MI iterated forces (default: "
+                        "the scenario's [run] algorithm; MK in the bundled ones)")
+    r.add_argument("--time-step", type=float, default=None, metavar="h",
+                   help="Newmark time step of the catenary [s] (default: the scenario's [run] time_step; "
+                        "0.001–0.002 s in the bundled ones)")
     r.add_argument("--max-memory", default=None, metavar="SIZE",
-                   help="refuse runs estimated above SIZE (e.g. 8G; default: half of the machine's memory)")
+                   help="refuse runs estimated above SIZE, in bytes or with a unit K, M, G, T (binary: 8G = 8 GiB; "
+                        "default: half of the machine's memory)")
     r.set_defaults(func=_run)
     v = sub.add_parser("validate", help="EN 50318 validation at 250 and 300 km/h")
-    v.add_argument("model", choices=["en50318"])
-    v.add_argument("--mode", choices=D.MODES, default="monolithic")
-    v.add_argument("--law", choices=D.DROPPER_LAWS, default=None)
-    v.add_argument("--no-kappa0", action="store_true", help="skip the κ = 0 comparison column")
+    v.add_argument("model", choices=["en50318"],
+                   help="the reference model to validate against (only en50318: the bundled en50318_250 "
+                        "and en50318_300 scenarios)")
+    v.add_argument("--mode", choices=D.MODES, default="monolithic",
+                   help="monolithic: the Python reference solver; cosim: through the FMUs "
+                        "(default: %(default)s)")
+    v.add_argument("--law", choices=D.DROPPER_LAWS, default=None,
+                   help="dropper law, docs/physics.md (default: the scenarios' own, continuous)")
+    v.add_argument("--no-kappa0", action="store_true",
+                   help="skip the κ = 0 comparison column (halves the run time)")
     v.add_argument("--json", action="store_true", help="print the rows as JSON (full precision)")
-    v.add_argument("--max-memory", default=None, metavar="SIZE", help="as for run")
+    v.add_argument("--max-memory", default=None, metavar="SIZE",
+                   help="refuse runs estimated above SIZE, in bytes or with a unit K, M, G, T (binary: 8G = 8 GiB; "
+                        "default: half of the machine's memory)")
     v.set_defaults(func=_validate)
     s = sub.add_parser("schedule", help="print the dropper schedule from the form-finding")
-    s.add_argument("scenario")
+    s.add_argument("scenario", help=SCENARIO_HELP)
     s.set_defaults(func=_schedule)
     b = sub.add_parser("build-fmus", help="compile catenary.fmu and pantograph.fmu")
-    b.add_argument("--scenario", default="en50318_300")
-    b.add_argument("--fmi", type=int, choices=D.FMI_VERSIONS, default=None)
-    b.add_argument("--out", default="build/fmus")
+    b.add_argument("--scenario", default="en50318_300", metavar="SCENARIO",
+                   help="the scenario whose catenary design catenary.fmu carries (file or bundled name; "
+                        "default: %(default)s)")
+    b.add_argument("--fmi", type=int, choices=D.FMI_VERSIONS, default=None,
+                   help="build only this FMI version into DIR (default: both, into DIR/fmi2 and DIR/fmi3)")
+    b.add_argument("--out", default="build/fmus", metavar="DIR",
+                   help="folder for the FMUs (default: %(default)s)")
     b.add_argument("--platforms", default=None, metavar="LIST",
                    help="binaries to include: 'host' (default), 'all', or a comma-separated list of "
                         "x86_64-linux, aarch64-linux, x86_64-windows, x86_64-darwin, aarch64-darwin "
                         "(docs/platforms.md)")
     b.set_defaults(func=_build)
     e = sub.add_parser("export-ssp", help="write the scenario's co-simulation system as an SSP 1.0 package")
-    e.add_argument("scenario")
-    e.add_argument("-o", "--output", default="system.ssp", help="package to write (default: system.ssp)")
+    e.add_argument("scenario", help=SCENARIO_HELP)
+    e.add_argument("-o", "--output", default="system.ssp", metavar="FILE",
+                   help="package to write (default: %(default)s)")
     e.add_argument("--fmi", type=int, choices=D.FMI_VERSIONS, default=2,
                    help="FMI version of the packaged FMUs (default 2; libcosim runs FMI 2 only)")
-    e.add_argument("--t-end", type=float, default=None, help="stop time of the default experiment [s]")
-    e.add_argument("--communication-step", type=float, default=None, help="fixed communication step [s]")
+    e.add_argument("--t-end", type=float, default=None, metavar="T",
+                   help="stop time of the package's default experiment [s] (default: when the last pantograph "
+                        "reaches the end of the line, plus the scenario's [run] extra_time)")
+    e.add_argument("--communication-step", type=float, default=None, metavar="H",
+                   help="fixed communication step [s] (default: the scenario's [cosim] communication_step)")
     e.set_defaults(func=_export_ssp)
     from . import study_commands
     study_commands.add_parsers(sub)
@@ -284,7 +339,11 @@ def main(argv=None) -> int:
     from sweeps.cli import add_parser as add_sweep_parser
     add_sweep_parser(sub)
     ap.add_argument("--version", action=_VersionAction)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
     from .runner import OutputError
     previous = _on_sigterm()
     try:

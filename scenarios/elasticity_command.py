@@ -138,13 +138,27 @@ def _command(args) -> int:
     return 0
 
 
+# what `catenary-cosim elasticity --help` says (the module docstring is for readers of the code)
+DESCRIPTION = """\
+The static elasticity of the scenario's catenary section along one span: the uplift per
+unit upward force [mm/N] at every element node of the span (or every --step m), its maximum,
+minimum and the non-uniformity (e_max - e_min)/(e_max + e_min) in %, with the droppers
+allowed to slacken at the test force (docs/physics.md section 13).  On a [line] the section
+of [catenary] is the one assessed.  With --out: elasticity.json, elasticity.csv and
+elasticity.png, written whole or not at all.  A bad option or scenario: exit code 2 and one
+line, before any work; a static solve that fails: exit code 1 and one line."""
+
+
 def add_parser(subparsers) -> None:
     e = subparsers.add_parser("elasticity", help="static elasticity along a span (mm/N), its non-uniformity and a plot",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    e.add_argument("scenario", help="scenario file or bundled name")
+                              description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from .cli import SCENARIO_HELP
+    e.add_argument("scenario", help=SCENARIO_HELP)
     e.add_argument("--span", default=None, metavar="K", help="span of the section, 1-based (default: the middle one)")
-    e.add_argument("--force", default="100", metavar="F", help="static upward test force [N] (default 100)")
+    e.add_argument("--force", default="100", metavar="F", help="static upward test force [N] (default: %(default)s)")
     e.add_argument("--step", default=None, metavar="S", help="point spacing [m] (default: every element node)")
-    e.add_argument("--json", action="store_true", help="print the result as JSON")
-    e.add_argument("--out", default=None, help="folder for elasticity.json, elasticity.csv and elasticity.png")
+    e.add_argument("--json", action="store_true", help="print the result as JSON (lengths in m, elasticities in mm/N) instead of the table")
+    e.add_argument("--out", default=None, metavar="DIR",
+                   help="folder for elasticity.json, elasticity.csv and elasticity.png (default: none, only "
+                        "the table is printed)")
     e.set_defaults(func=_command)

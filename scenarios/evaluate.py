@@ -806,19 +806,53 @@ def _command(args) -> int:
     return runner.save_run(out, sc, r, summary, "catenary-cosim evaluate") if out is not None else 0
 
 
+# what `catenary-cosim evaluate --help` says (the module docstring is for readers of the code)
+DESCRIPTION = """\
+Evaluate a contact-force time series from any tool (fmusim, OpenModelica, Dymola, a
+spreadsheet, our own timeseries.csv) as `catenary-cosim run` does: the same 20 Hz filter,
+evaluation window and EN 50318 statistics, the table (or --json), and with --out the
+summary.json, timeseries.csv and plots.
+
+Files: .csv (a header row of column names, then one row per sample; delimiter , ; or tab)
+or .mat (the Modelica result format of Dymola and OpenModelica, or plain MATLAB vectors;
+not MATLAB v7.3 - save with -v7).
+
+Columns are found by name unless given: time time_s, time, Time or t; force
+<pantograph>_contact_force_N (one pantograph: any name ending in F_contact); position
+<pantograph>_x_m, else --speed, else the scenario's own motion; the uplift at the supports
+from uplift_support_K_m when all are there.  A unit may follow a name as "name [unit]",
+"name (unit)" or "_unit": s, ms, N, kN, m, mm, km; without one, SI.
+
+Refused, with exit code 2 and one line naming the file, the column and the first bad
+sample: non-finite samples (a force only where the pantograph is on the wire), times that do
+not increase or are not equally spaced, a sampling too coarse for the filter, too few
+samples, a window the positions do not cover.
+
+Example:
+  catenary-cosim evaluate out/timeseries.csv --scenario en50318_300
+"""
+
+
 def add_parser(subparsers) -> None:
     e = subparsers.add_parser("evaluate", help="EN 50318 statistics of a contact-force time series from any "
                                                "tool (CSV, .mat)",
-                              description=__doc__, formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
-    e.add_argument("results", help="the result file (.csv, .mat)")
-    e.add_argument("--scenario", required=True, help="the scenario the series was simulated for (file or bundled name)")
-    e.add_argument("--time", default=None, metavar="COL", help="time column (default: time_s, time, Time or t)")
+                              description=DESCRIPTION, formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+    e.add_argument("results", metavar="RESULTS", help="the result file (.csv, or .mat)")
+    e.add_argument("--scenario", required=True, metavar="SCENARIO",
+                   help="the scenario the series was simulated for: its pantographs, line, evaluation window "
+                        "and filter (a file or a bundled name; required)")
+    e.add_argument("--time", default=None, metavar="COL", help="time column (default: the first of time_s, time, Time, t)")
     e.add_argument("--force", action="append", default=None, metavar="COL",
-                   help="contact-force column, once per pantograph in the scenario's order")
+                   help="contact-force column, once per pantograph in the scenario's order (default: "
+                        "<name>_contact_force_N, or for one pantograph a name ending in F_contact)")
     e.add_argument("--position", action="append", default=None, metavar="COL",
-                   help="position column, once per pantograph (or --speed)")
+                   help="position column, once per pantograph (default: <name>_x_m, else --speed, else the "
+                        "scenario's own motion)")
     e.add_argument("--speed", default=None, metavar="V",
-                   help="constant speed instead of positions: km/h, or 300km/h, 83.3m/s")
-    e.add_argument("--out", help="folder for summary.json, timeseries.csv and plots")
+                   help="constant speed instead of positions, x = start + V t: a number in km/h, or with its "
+                        "unit, 300km/h or 83.3m/s (default: none)")
+    e.add_argument("--out", metavar="DIR",
+                   help="folder for summary.json, timeseries.csv and plots, written whole or not at all "
+                        "(default: none, only the table is printed)")
     e.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     e.set_defaults(func=_command)

@@ -17,16 +17,24 @@ from .scenario import load_scenario, scenario_path
 
 
 def _common(p, name: str):
-    p.add_argument("--out", default=f"out/study-{name}", help="output directory (default: %(default)s)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes of the local dask cluster (default: %(default)s)")
+    p.add_argument("--out", default=f"out/study-{name}", metavar="DIR",
+                   help="folder for tables.md, results.json and the figures, replaced whole "
+                        "(default: %(default)s)")
+    p.add_argument("--workers", type=int, default=2, metavar="N",
+                   help="worker processes of the local dask cluster (default: %(default)s)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the cases on an existing dask cluster (tcp://host:8786) instead")
-    p.add_argument("--scenario", default=None, help="scenario name or file (default: paper_5span_300)")
+                   help="run the cases on an existing dask cluster (tcp://host:8786) instead of a local "
+                        "one (default: a local cluster of --workers processes)")
+    p.add_argument("--scenario", default=None, metavar="SCENARIO",
+                   help="scenario file or bundled name (default: paper_5span_300, the paper's Table 1 model)")
     p.add_argument("--law", action="append", choices=LAWS, default=None,
-                   help="dropper law (repeatable; default: both)")
-    p.add_argument("--spans", type=int, default=None, help="fewer spans, for a quick look")
-    p.add_argument("--element-length", type=float, default=None, help="mesh size [m]")
-    p.add_argument("--extra-time", type=float, default=None, help="free vibration after exit [s]")
+                   help="dropper law, docs/physics.md (repeatable; default: both)")
+    p.add_argument("--spans", type=int, default=None, metavar="N",
+                   help="number of spans, fewer for a quick look (default: the scenario's; paper_5span_300: 5)")
+    p.add_argument("--element-length", type=float, default=None, metavar="L",
+                   help="finite-element length of the cables [m] (default: the scenario's)")
+    p.add_argument("--extra-time", type=float, default=None, metavar="T",
+                   help="free vibration after the pantograph leaves the line [s] (default: the scenario's)")
 
 
 def _kappas(values):
@@ -34,19 +42,30 @@ def _kappas(values):
 
 
 def add_parsers(sub) -> None:
-    st = sub.add_parser("study", help="reproduce the droppers paper's studies (Figs. 3-7)")
-    ss = st.add_subparsers(dest="study", required=True)
+    st = sub.add_parser("study", help="reproduce the droppers paper's studies (Figs. 3-7)",
+                        description="Reproduce the droppers paper's studies (docs/paper-reproduction.md): "
+                                    "run the cases in parallel, print the tables, write tables.md, "
+                                    "results.json and the figures to --out. Exit code 1 if any run failed.")
+    ss = st.add_subparsers(dest="study", required=True, metavar="STUDY",
+                           help="kappa, algorithms or only-wire (each has its own --help)")
     k = ss.add_parser("kappa", help="κ from 100 %% to 0 (Figs. 3, 4)")
     _common(k, "kappa")
-    k.add_argument("--kappas", type=float, nargs="+", default=None, help="κ values in %%")
-    k.add_argument("--algorithm", choices=ALGORITHMS, default="MI", help="default MI, as in the paper")
-    k.add_argument("--time-step", type=float, default=1e-3)
+    k.add_argument("--kappas", type=float, nargs="+", default=None, metavar="PERCENT",
+                   help="dropper κ values [%%] (default: the paper's 100 80 60 40 20 10 1 0.1 0.01 0)")
+    k.add_argument("--algorithm", choices=ALGORITHMS, default="MI",
+                   help="dropper non-linearity solver (default: %(default)s, as in the paper)")
+    k.add_argument("--time-step", type=float, default=1e-3, metavar="h",
+                   help="Newmark time step [s] (default: %(default)s, as in the paper)")
     k.set_defaults(func=_kappa)
     a = ss.add_parser("algorithms", help="MI 1 ms / MI 0.1 ms / MK 1 ms (Figs. 5, 6)")
     _common(a, "algorithms")
-    a.add_argument("--kappas", type=float, nargs="+", default=None, help="κ values in %%")
-    a.add_argument("--max-iterations", type=int, default=500)
-    a.add_argument("--time-step", type=float, default=1e-3, help="h; MI is also run at h/10")
+    a.add_argument("--kappas", type=float, nargs="+", default=None, metavar="PERCENT",
+                   help="dropper κ values [%%] (default: 1 0.1 0.01 0)")
+    a.add_argument("--max-iterations", type=int, default=500, metavar="N",
+                   help="most MI/MK iterations per time step before a run counts as not converged "
+                        "(default: %(default)s)")
+    a.add_argument("--time-step", type=float, default=1e-3, metavar="h",
+                   help="Newmark time step h [s]; MI is also run at h/10 (default: %(default)s)")
     a.set_defaults(func=_algorithms)
     o = ss.add_parser("only-wire", help="the contact wire alone vs κ = 0 (Fig. 7)")
     _common(o, "only-wire")
