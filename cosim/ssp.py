@@ -21,13 +21,23 @@ The package (a zip, written with pyssp-standard) holds
   ``ParameterBinding``: the scenario's solver and pantograph parameters, and the start
   values of the inputs no connection drives (the pantograph's running ``speed``).  The
   vehicle inputs ``z_base`` / ``v_base`` stay unconnected at their start value 0: a
-  vehicle model connects to them (docs/using-the-fmus.md).
+  vehicle model connects to them (docs/using-the-fmus.md).  Every component's set has the
+  one name `PARAMETER_SET` (``"scenario"``): importers that merge the sets of one name
+  across components into a system configuration (libcosim, Ecos) see one configuration.
+* the FMUs carry the same values as their own defaults (`fmu_with_defaults`: the component's
+  FMU rebuilt with the parameter values as its start values, ``resources/<component>.fmu``).
+  Why: importers differ in which parameter sets they apply.  libcosim applies, by default,
+  each component's first set; Ecos (ecospy 0.7) applies a set only when ``init`` is given
+  its name and none otherwise — it would run the FMUs' built-in defaults (the pantograph at
+  speed 0, its internal step 1 ms instead of the scenario's).  With the values in the FMUs
+  the package runs the scenario in every importer, whether or not it applies the sets.
 
 Every XML file is checked against the SSP 1.0 schemas shipped with pyssp-standard
 (`validate_ssp`); the export refuses to write an invalid package.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import tempfile
@@ -37,11 +47,13 @@ from pathlib import Path
 
 from numerics.files import atomic_path
 
-__all__ = ["SspComponent", "SspSystem", "OSP_NAMESPACE", "write_ssp", "validate_ssp", "read_parameter_sets"]
+__all__ = ["SspComponent", "SspSystem", "OSP_NAMESPACE", "PARAMETER_SET", "write_ssp", "validate_ssp",
+           "read_parameter_sets", "fmu_with_defaults"]
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_ANNOTATION = "com.opensimulationplatform"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+PARAMETER_SET = "scenario"      # the name of every component's parameter set (see the module docstring)
 _SSP_TYPES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
               "Boolean": "Boolean", "String": "String"}
 
@@ -120,8 +132,60 @@ def _unit_base(unit: str) -> dict:
     return dict(UNITS.get(unit, {}))
 
 
-def write_ssp(system: SspSystem, path: str | Path) -> Path:
-    """Write `system` as an SSP 1.0 package at `path` (schema-checked; replaced if it exists)."""
+def _start_value(typ: str, value):
+    if typ in ("Integer", "Int32"):
+        return int(value)
+    if typ == "Boolean":
+        return bool(value)
+    if typ in ("Real", "Float64"):
+        return float(value)
+    return str(value)
+
+
+def fmu_with_defaults(fmu: str | Path, values: dict, out_dir: str | Path, file_name: str | None = None,
+                      cache_root=None) -> Path:
+    """``fmu`` (one of ours: catenary, pantograph, carbody) rebuilt with ``values`` (variable →
+    value, parameters and inputs) as its start values — in its modelDescription.xml and in the
+    binary, which starts from them — with the same resources and platforms; copied to
+    ``out_dir/file_name`` (default: the FMU's file name).  The build is cached (keyed by the
+    FMU's bytes, the values and the builder's sources)."""
+    import hashlib
+    import json
+    from fmu_builder.build import build_fmu, model_spec
+    from fmu_builder.cache import _cached_build, _source_digest, cache_folder
+    from fmu_builder.platforms import PLATFORMS
+
+    fmu, out_dir = Path(fmu), Path(out_dir)
+    md, variables = _fmu_variables(fmu)
+    version = int(md.fmiVersion.split(".")[0])
+    with zipfile.ZipFile(fmu) as zf:
+        resources = {n[len("resources/"):]: zf.read(n) for n in zf.namelist()
+                     if n.startswith("resources/") and not n.endswith("/")}
+        folders = {n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/") and n.count("/") >= 2}
+    platforms = [t for t, p in PLATFORMS.items() if p.folder(version) in folders]
+    spec = model_spec(md.modelName)
+    table = spec.variables(dict(resources)) if callable(spec.variables) else list(spec.variables)
+    unknown = sorted(set(values) - {v.name for v in table})
+    if unknown:
+        raise ValueError(f"{fmu.name}: no variable {unknown[0]!r}")
+    table = [dataclasses.replace(v, start=_start_value(v.type, values[v.name])) if v.name in values else v
+             for v in table]
+    name = file_name or fmu.name
+    key = hashlib.sha256(b"\0".join([_source_digest().encode(), fmu.read_bytes(),
+                                      json.dumps(sorted((k, repr(v)) for k, v in values.items())).encode()]))
+    built = _cached_build(cache_folder(cache_root), f"defaults-{md.modelName}-fmi{version}-{key.hexdigest()[:20]}",
+                          (name,), lambda tmp: build_fmu(spec, tmp, version, resources=resources,
+                                                         model_description_vars=table, file_name=name,
+                                                         platforms=platforms))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(built / name, out_dir / name)
+    return out_dir / name
+
+
+def write_ssp(system: SspSystem, path: str | Path, fmu_defaults: bool = True) -> Path:
+    """Write `system` as an SSP 1.0 package at `path` (schema-checked; replaced if it exists).
+    fmu_defaults: put each component's FMU in rebuilt with its parameter values as defaults
+    (`fmu_with_defaults`, ``resources/<component>.fmu``); False: the FMUs as given."""
     from lxml import etree as ET
     from pyssp_standard import SSP, SSV
     from pyssp_standard.common_content_ssc import Annotation, TypeBoolean, TypeInteger, TypeReal, TypeString
@@ -168,12 +232,21 @@ def write_ssp(system: SspSystem, path: str | Path) -> Path:
     with tempfile.TemporaryDirectory(prefix="ssp_export_") as tmp:
         tmp = Path(tmp)
         package = tmp / "package.ssp"
+        if fmu_defaults:      # the values in the FMUs too: importers that apply no set run the scenario
+            components = []
+            for c in system.components:
+                if c.parameters:
+                    source = c.source or f"resources/{c.name}.fmu"
+                    fmu = fmu_with_defaults(c.fmu, c.parameters, tmp / "fmus" / c.name, Path(source).name)
+                    c = SspComponent(c.name, fmu, c.parameters, source)
+                components.append(c)
+            system = dataclasses.replace(system, components=components)
         ssv_files = {}
         for c in system.components:
             variables = infos[c.name][1]
             ssv_path = tmp / f"{c.name}.ssv"
             with SSV(ssv_path, mode="w") as ssv:
-                ssv.ssv_elem.name = f"{c.name}_parameters"   # (pyssp's property setter does not set it)
+                ssv.ssv_elem.name = PARAMETER_SET   # one name for all (pyssp's property setter does not set it)
                 units = set()
                 for n, value in c.parameters.items():
                     typ = _SSP_TYPES[variables[n].type]

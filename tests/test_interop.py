@@ -5,6 +5,9 @@
 * libcosim (libcosimpy) loads the exported SSP (FMI 2.0) and runs it; its contact-force
   history equals our master's ``jacobi`` run (libcosim's transfer order, initialisation and
   integer-nanosecond clock) at every step;
+* Ecos (ecospy) runs the same package as it comes (``init()`` without a parameter-set name,
+  which applies no set: the values are the package FMUs' defaults) and equals our master's
+  ``jacobi`` run; named, the one parameter set reaches every component;
 * fmu-manipulation-toolbox builds an FMU container of the same system, fmpy's
   ``simulate_fmu`` runs it, and it equals our master's ``jacobi`` run;
 * FMI 3.0 FMUs give the same histories as FMI 2.0 ones in our master, for every coupling;
@@ -15,7 +18,9 @@ The agreement measured is printed (``pytest -s``); docs/using-the-fmus.md record
 """
 from __future__ import annotations
 
+import io
 import math
+import re
 import time
 import zipfile
 from pathlib import Path
@@ -35,7 +40,8 @@ from cosim.master import PantographSpec, run_cosim_fmus
 from simulation.case import section_system, solver_options
 from scenarios.scenario import load_scenario
 from cosim.container import build_container_fmu
-from cosim.ssp import OSP_NAMESPACE, SspComponent, SspSystem, read_parameter_sets, validate_ssp, write_ssp
+from cosim.ssp import (OSP_NAMESPACE, PARAMETER_SET, SspComponent, SspSystem, read_parameter_sets, validate_ssp,
+                       write_ssp)
 from simulation.case import end_time
 from simulation.ssp_export import export_ssp
 
@@ -78,6 +84,40 @@ def libcosim_run(ssp: Path, t_end: float, observe: dict[str, list[str]], before_
                 out[(c, v)][k] = x
     del ex
     return out, time.perf_counter() - t0
+
+
+def ecos_simulation(ssp: Path):
+    """ecospy's EcosSimulation of the package (FMI 2.0, fixed step H).  The wheel's
+    libecosc.so needs libtbb.so.12, which the ``interop`` extra installs from PyPI (``tbb``)
+    into the environment's lib/ — not on the loader's path, so it is loaded first."""
+    import ctypes
+    import os
+    import sys
+    tbb = Path(sys.prefix) / "lib" / "libtbb.so.12"
+    if sys.platform.startswith("linux") and tbb.is_file():
+        ctypes.CDLL(str(tbb), mode=os.RTLD_GLOBAL)
+    try:
+        from ecospy import EcosSimulation
+    except (ImportError, OSError) as e:
+        raise AssertionError(f"Ecos is not usable ({e}): pip install -e '.[interop]' (ecospy, tbb)") from e
+    return EcosSimulation(ssp_path=str(ssp), step_size=H)
+
+
+def ecos_run(ssp: Path, t_end: float, observe: list[str], parameter_set: str | None = None):
+    """Run the package in Ecos step by step; {"component::variable": values after steps 1..n}."""
+    sim = ecos_simulation(ssp)
+    try:
+        sim.init(parameter_set=parameter_set)
+        n = int(round(t_end / H))
+        out = {v: np.empty(n) for v in observe}
+        for k in range(n):
+            sim.step()
+            for v in observe:
+                out[v][k] = sim.get_real(v)
+        sim.terminate()
+    finally:
+        sim.free()
+    return out
 
 
 def _max_abs_diff(a, b) -> float:
@@ -190,7 +230,11 @@ def test_ssp_says_what_the_scenario_says(ssp2, sc, fmus, t_end):
     with zipfile.ZipFile(ssp2) as zf:
         ssd_text = zf.read("SystemStructure.ssd").decode()
         assert f'xmlns:osp="{OSP_NAMESPACE}"' in ssd_text and 'baseStepSize="0.002"' in ssd_text
-        assert zf.read("resources/catenary.fmu") == fmus[2][0].read_bytes()
+        # the catenary design of the package's FMU (rebuilt with the set's values as its
+        # defaults, test_package_fmus_start_at_the_parameter_sets) is the scenario's
+        with zipfile.ZipFile(io.BytesIO(zf.read("resources/catenary.fmu"))) as packaged, \
+                zipfile.ZipFile(fmus[2][0]) as cached:
+            assert packaged.read("resources/catenary_system.txt") == cached.read("resources/catenary_system.txt")
     params = read_parameter_sets(ssp2)
     expect_pan = {**pantograph_parameters(sc, sc.pantographs[0]), "speed": sc.run.speed}
     assert {k: float(v) for k, (t, v) in params["pantograph"].items()} == expect_pan
@@ -273,14 +317,113 @@ def test_libcosim_refuses_the_fmi3_package(ssp3):
     assert "REFUSED" in p.stdout and "Unsupported FMI version" in p.stdout, p.stdout
 
 
-def test_libcosim_parameter_sets_reach_the_fmus(ssp2):
-    """The .ssv values are applied (speed is an input held at its start value)."""
-    out, _ = libcosim_run(ssp2, 0.01, {"pantograph": ["speed", "x", "static_force"],
-                                      "catenary": ["kappa", "internal_step"]})
+@pytest.fixture(scope="module")
+def ssp2_sets_only(sc, fmus, tmp_path_factory):
+    """The package with the FMUs as built (their own defaults: speed 0, internal step 1 ms):
+    the scenario's values only in the parameter sets."""
+    from simulation.case import motions
+    from simulation.ssp_export import scenario_system
+    system = scenario_system(sc, *fmus[2])
+    assert motions(sc)[0].speed_at(0.0) != 0.0
+    return write_ssp(system, tmp_path_factory.mktemp("ssp_sets") / "sets_only.ssp", fmu_defaults=False)
+
+
+def _package_defaults(ssp: Path) -> dict[str, dict[str, str]]:
+    """component → {variable: start value} of the FMUs inside the package."""
+    from lxml import etree as ET
+    from pyssp_standard.standard import ModelicaStandard
+    out = {}
+    with zipfile.ZipFile(ssp) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+        for comp in root.iterfind(".//ssd:Component", ModelicaStandard.namespaces):
+            with zipfile.ZipFile(io.BytesIO(zf.read(comp.get("source")))) as fmu:
+                md = ET.fromstring(fmu.read("modelDescription.xml"))
+            out[comp.get("name")] = {v.get("name"): v[0].get("start") for v in md.iter("ScalarVariable")}
+    return out
+
+
+def test_package_fmus_start_at_the_parameter_sets(ssp2):
+    """Every value of every .ssv is the start value of that variable in the package's FMU
+    (so an importer that applies no parameter set runs the scenario), and every set has the
+    one name PARAMETER_SET."""
+    params = read_parameter_sets(ssp2)
+    defaults = _package_defaults(ssp2)
+    assert set(params) == {"catenary", "pantograph"}
+    for comp, values in params.items():
+        for name, (typ, text) in values.items():
+            have = defaults[comp][name]
+            assert (float(have) == float(text)) if typ == "Real" else (have == text), (comp, name, have, text)
+    assert float(defaults["pantograph"]["speed"]) == 300 / 3.6
+    with zipfile.ZipFile(ssp2) as zf:
+        names = {re.search(rb' name="([^"]*)"', zf.read(f"resources/{c}.ssv")).group(1)
+                 for c in params}
+    assert names == {PARAMETER_SET.encode()}
+
+
+@pytest.mark.parametrize("package", ["ssp2", "ssp2_sets_only"])
+def test_libcosim_parameter_sets_reach_the_fmus(package, request):
+    """The .ssv values are applied (speed is an input held at its start value) — also where
+    the FMUs' own defaults differ (the package with the FMUs as built)."""
+    out, _ = libcosim_run(request.getfixturevalue(package), 0.01,
+                          {"pantograph": ["speed", "x", "static_force", "internal_step"],
+                           "catenary": ["kappa", "internal_step"]})
     assert np.all(out[("pantograph", "speed")] == 300 / 3.6)
     assert out[("pantograph", "x")][-1] == pytest.approx(0.01 * 300 / 3.6, rel=1e-12)
     assert np.all(out[("pantograph", "static_force")] == 120.0)
+    assert np.all(out[("pantograph", "internal_step")] == 2e-3)
     assert np.all(out[("catenary", "kappa")] == 0.01)
+
+
+# ============================================================================ Ecos
+
+_ECOS_OBSERVED = ["pantograph::F_contact", "pantograph::x", "pantograph::z_head", "catenary::uplift_support_5"]
+
+
+def _ecos_against_master(out, r):
+    dF = _max_abs_diff(out["pantograph::F_contact"], r.force[0, 1:])
+    dx = _max_abs_diff(out["pantograph::x"], r.x[0, 1:])
+    dzh = _max_abs_diff(out["pantograph::z_head"], r.z_head[0, 1:])
+    dup = _max_abs_diff(out["catenary::uplift_support_5"], r.uplift[4, 1:])
+    return dF, dx, dzh, dup
+
+
+@pytest.fixture(scope="module")
+def master_ecos_like(sc, system, fmus, t_end):
+    """Our master as Ecos runs the SSP: Jacobi, one propagation round per simulator at init
+    (as libcosim), x_J from the pantograph FMU, Ecos's clock t += H (our float grid)."""
+    return master(sc, system, fmus[2], t_end, initial_equilibrium=False, positions="pantograph", init_rounds=2)
+
+
+def test_ecos_runs_the_exported_ssp_as_it_comes(ssp2, master_ecos_like, t_end):
+    """Ecos (ecospy), ``init()`` with no parameter-set name — which applies no set — on the
+    exported package: the whole passage equals our master's jacobi run.  (Not compared: the
+    catenary's z_wire_1 — Ecos reads its outputs again after setting the next step's inputs,
+    and z_wire_1 has direct feed-through from F_contact_1 and x_1.)"""
+    t0 = time.perf_counter()
+    out = ecos_run(ssp2, t_end, _ECOS_OBSERVED)
+    wall = time.perf_counter() - t0
+    dF, dx, dzh, dup = _ecos_against_master(out, master_ecos_like)
+    print(f"\nEcos (no parameter set named) vs master jacobi, {len(out['pantograph::x'])} steps: |dF| <= {dF:.3g} N, "
+          f"|dx| <= {dx:.3g} m, |dz_head| <= {dzh:.3g} m, |duplift| <= {dup:.3g} m; wall {wall:.1f} s")
+    # measured 0 (the same operations in the same order); 1e-9 N as for libcosim
+    assert dF <= 1e-9 and dx <= 1e-12 and dzh <= 1e-12 and dup <= 1e-12
+    assert out["pantograph::x"][-1] == pytest.approx(t_end * 300 / 3.6, rel=1e-9)
+    assert np.nanstd(out["pantograph::F_contact"]) > 10.0
+
+
+def test_ecos_applies_the_one_named_set_to_every_component(ssp2_sets_only, master_ecos_like):
+    """On the package whose FMUs keep their own defaults, Ecos with no name runs those
+    defaults (speed 0: x stays 0 — why the export puts the values in the FMUs); named
+    PARAMETER_SET, the sets of both components are applied and the run equals our master."""
+    t = 1.0
+    n = int(round(t / H))
+    bare = ecos_run(ssp2_sets_only, t, ["pantograph::x"])
+    assert np.all(bare["pantograph::x"] == 0.0)
+    out = ecos_run(ssp2_sets_only, t, _ECOS_OBSERVED, parameter_set=PARAMETER_SET)
+    r = master_ecos_like
+    dF = float(np.max(np.abs(out["pantograph::F_contact"] - r.force[0, 1:n + 1])))
+    dx = float(np.max(np.abs(out["pantograph::x"] - r.x[0, 1:n + 1])))
+    assert dF <= 1e-9 and dx <= 1e-12
 
 
 # ============================================================================ FMU container
