@@ -113,6 +113,47 @@ def test_carbody_refuses_bad_parameters(carbody):
         assert any("wavelength_3 = 0: a wavelength must be > 0 m" in m for _, _, m in inst.messages)
 
 
+FOX_GOODWIN = {"beta": 1.0 / 12.0, "gamma": 0.5, "internal_step": 2e-3}
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_carbody_refuses_a_stiffness_its_step_cannot_integrate(carbody, version):
+    """Fox–Goodwin (beta = 1/12) is stable for k h²/m <= 6: at 2 ms and 30 t that is
+    k <= 4.5e10 N/m.  Above it the FMU refuses at initialisation with the reason (before, it
+    diverged to z_base = -inf with status OK); just below it, it runs and stays finite."""
+    from fmpy.fmi1 import FMICallException
+    m, h = 30000.0, FOX_GOODWIN["internal_step"]
+    limit = 6.0 * m / h ** 2
+    with FmuInstance(carbody[version]) as inst:
+        with pytest.raises(FMICallException):
+            inst.initialize(parameters={**FOX_GOODWIN, "mass": m, "stiffness": 1.01 * limit})
+        assert any("unstable" in msg and "stiffness <= 4.5e+10 N/m" in msg for _, _, msg in inst.messages), \
+            inst.messages
+    with FmuInstance(carbody[version]) as inst:
+        inst.initialize(parameters={**FOX_GOODWIN, "mass": m, "stiffness": 0.99 * limit, "amplitude_1": 0.01})
+        for k in range(2000):
+            inst.do_step(k * h, h)
+            z, v = inst.get("z_base", "v_base")
+            assert math.isfinite(z) and math.isfinite(v)
+        assert abs(z) < 0.1
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_carbody_never_returns_a_non_finite_output_with_ok(carbody, version):
+    """A roof force at the edge of the doubles (1e308 N) overflows the state: the step that
+    makes it non-finite fails with the reason; every step before returned finite outputs."""
+    from fmpy.fmi1 import FMICallException
+    h = 1e-3
+    with FmuInstance(carbody[version]) as inst:
+        inst.initialize()
+        inst.set({"F_base": 1e308})
+        with pytest.raises(FMICallException):
+            for k in range(100):
+                inst.do_step(k * h, h)
+                assert all(math.isfinite(x) for x in inst.get("z_base", "v_base", "a_base"))
+        assert any("no longer finite" in msg for _, _, msg in inst.messages), inst.messages
+
+
 # ============================================================================ with the catenary
 
 @pytest.mark.parametrize("coupling, t", [("jacobi", None), ("iterative", None), ("gauss-seidel", 1.0)])

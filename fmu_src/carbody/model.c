@@ -71,6 +71,22 @@ static Status validate_parameters(ModelInstance *comp, const CarbodyData *d)
     if (!(d->internal_step > 0.0)) REJECT(VR_internal_step, d->internal_step, "must be > 0 s");
     if (!(d->beta > 0.0 && d->beta <= 0.5)) REJECT(VR_beta, d->beta, "Newmark beta must be in (0, 0.5]");
     if (!(d->gamma >= 0.0 && d->gamma <= 1.0)) REJECT(VR_gamma, d->gamma, "Newmark gamma must be in [0, 1]");
+    if (!d->rigid && d->gamma / 2.0 - d->beta > 0.0) {
+        /* Newmark is only conditionally stable for beta < gamma/2: omega h <= 1/sqrt(gamma/2 - beta)
+         * (Fox-Goodwin, beta = 1/12, gamma = 1/2: k <= 6 m / h^2).  The undamped limit; damping only
+         * widens it for gamma > 1/2.  Beyond it the body diverges (z_base -> inf within a run). */
+        const double limit = 1.0 / (d->gamma / 2.0 - d->beta);
+        const double omega2_h2 = d->stiffness / d->mass * d->internal_step * d->internal_step;
+        if (!(omega2_h2 <= limit)) {
+            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                    "stiffness = %.17g N/m: Newmark (beta = %.17g, gamma = %.17g) at internal_step = %.17g s is "
+                    "unstable for this body: k h^2 / m = %.6g exceeds 1/(gamma/2 - beta) = %.6g; allowed is "
+                    "stiffness <= %.6g N/m at this mass and step (or a smaller internal_step, or beta >= gamma/2)",
+                    d->stiffness, d->beta, d->gamma, d->internal_step, omega2_h2, limit,
+                    limit * d->mass / (d->internal_step * d->internal_step));
+            return StatusError;
+        }
+    }
     if (d->n_profile != 0 && (d->n_profile < 2 || d->n_profile > MAX_PROFILE)) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "n_profile = %d: must be 0 (constant train_speed) or 2 .. %d",
                 d->n_profile, MAX_PROFILE);
@@ -340,6 +356,13 @@ Status model_do_step(ModelInstance *comp, double dt)
         }
     }
     d->x = d->n_profile > 0 ? position_at(d, comp->time + dt) : x_start + d->train_speed * dt;
+    if (!isfinite(d->z) || !isfinite(d->v) || !isfinite(d->a) || !isfinite(d->x)) {
+        /* never a non-finite output with OK (inputs out of any physical range, e.g. F_base) */
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                "doStep at t = %.17g s: the body's state is no longer finite (z_base = %g m, v_base = %g m/s, "
+                "a_base = %g m/s2, x = %g m; F_base = %g N)", comp->time, d->z, d->v, d->a, d->x, d->F_base);
+        return StatusError;
+    }
     return StatusOK;
 }
 
