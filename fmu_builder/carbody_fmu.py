@@ -46,7 +46,9 @@ def variables() -> list[Variable]:
     out = [
         Variable("mass", "Real", "parameter", "fixed", "Car-body mass carried by the secondary suspension",
                  start=30000.0, unit="kg", min=0.0),
-        Variable("stiffness", "Real", "parameter", "fixed", "Secondary suspension stiffness",
+        Variable("stiffness", "Real", "parameter", "fixed",
+                 "Secondary suspension stiffness; with beta < gamma/2 at most mass/internal_step^2/(gamma/2 - beta) "
+                 "(Fox-Goodwin: 6 mass/h^2), the limit of Newmark's stability (refused above it)",
                  start=1.2e6, unit="N/m", min=0.0),
         Variable("damping", "Real", "parameter", "fixed", "Secondary suspension damping",
                  start=6.0e4, unit="N.s/m", min=0.0),
