@@ -31,7 +31,9 @@ def add_parser(subparsers):
                     "computes only the missing cases (docs/sweeps.md).")
     p.add_argument("spec", help="sweep file (TOML)")
     p.add_argument("--out", required=True, help="results folder (results.csv, results.json, cases/, plots/)")
-    p.add_argument("--scheduler", default=None, help="address of an existing dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--scheduler", default=None,
+                   help="address of an existing dask scheduler, e.g. tcp://host:8786 (default: an embedded "
+                        "LocalCluster of --workers processes)")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help="worker processes of the embedded LocalCluster (default: one per core; at most "
                         "one per core without --oversubscribe)")
@@ -94,14 +96,23 @@ def command(args) -> int:
         _err(bad)
         return 2
     restore = install_signal_handlers()
+    _PHASE["ran"] = False
     try:
         return _command(args)
-    except Interrupted as e:
+    except Interrupted as e:            # outside the run itself: the checks, or the final tables
         said()
-        _err(f"interrupted by {signal.Signals(e.signum).name} before any case ran: nothing was written")
+        name = signal.Signals(e.signum).name
+        if _PHASE["ran"]:
+            _err(f"interrupted by {name} after the cases ran: they are kept in {args.out}; rerun the same "
+                 f"command to write results.csv, results.json and the plots")
+        else:
+            _err(f"interrupted by {name} before any case ran: nothing was written")
         return 128 + e.signum
     finally:
         restore()
+
+
+_PHASE = {"ran": False}                 # past the start of the run (for an interrupt's one line)
 
 
 def _command(args) -> int:
@@ -150,6 +161,7 @@ def _command(args) -> int:
     bar = None
     engine = Engine(args.scheduler, args.workers)
     restore = install_signal_handlers()
+    _PHASE["ran"] = True
     info, lost, t0 = {}, [], time.perf_counter()
     try:
         if to_run:
