@@ -244,10 +244,13 @@ def dropper_schedule(state: StaticState) -> str:
     """The dropper schedule a catenary designer uses: position, length, static force (and,
     with stitch wires, which wire each dropper hangs from, and each stitch wire's sag)."""
     stitched = state.dropper_hanger is not None
+    deviated = state.contact_deviation is not None      # lengths as built, and the deviation there
     lines = [f"{'#':>3} {'span':>4} {'x [m]':>9} {'length [m]':>11} {'R0 [N]':>9}"
-             + (f" {'hangs from':>12}" if stitched else "")]
+             + (f" {'dz [mm]':>8}" if deviated else "") + (f" {'hangs from':>12}" if stitched else "")]
     for j, (xj, lj, rj) in enumerate(zip(state.dropper_x, state.dropper_length, state.dropper_force)):
         row = f"{j + 1:>3} {int(state.mesh.dropper_span[j]) + 1:>4} {xj:9.3f} {lj:11.4f} {rj:9.2f}"
+        if deviated:
+            row += f" {1e3 * state.contact_deviation[state.mesh.dropper_nodes[j]]:8.2f}"
         if stitched:
             h = int(state.dropper_hanger[j])
             row += f" {'stitch ' + str(h + 2) if h >= 0 else 'messenger':>12}"

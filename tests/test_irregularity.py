@@ -315,3 +315,37 @@ def test_monte_carlo_over_seeds_on_the_sweep_engine(tmp_path):
         for k in ("max_force_N", "min_force_N"):
             assert k in g["pantographs"][0]
     assert (out / "plots" / "distribution.png").stat().st_size > 1000
+
+
+# ----------------------------------------------------------------------------- the other commands
+
+def test_export_ssp_evaluate_and_schedule_take_a_deviated_section(tmp_path):
+    import zipfile
+    p = _file(tmp_path, _raw(irregularity=PSD, edit=lambda r: r["catenary"].update(local_deflection=True)))
+    ssp = tmp_path / "irr.ssp"
+    r = subprocess.run([sys.executable, "-m", "scenarios", "export-ssp", str(p), "-o", str(ssp)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(z.open("resources/catenary.fmu")) as fmu:
+        text = fmu.read("resources/catenary_system.txt").decode()
+    def height_record(t):
+        return next(ln for ln in t.splitlines() if ln.startswith("wire_height "))
+    # the deviation in the FMU it ships
+    assert height_record(text) == height_record(system_text(discretise(load_scenario(p).catenary)))
+    # evaluate: the run's own time series gives the run's statistics
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "scenarios", "run", str(p), "--mode", "monolithic", "--out", str(out),
+                        "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    e = subprocess.run([sys.executable, "-m", "scenarios", "evaluate", "--scenario", str(p),
+                        str(out / "timeseries.csv"), "--json"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert e.returncode == 0, e.stderr
+    a, b = json.loads(r.stdout)["pantographs"][0], json.loads(e.stdout)["pantographs"][0]
+    assert a["std_force_N"] == b["std_force_N"] and a["max_force_N"] == b["max_force_N"]
+    # the schedule: lengths as built and the deviation at each dropper
+    s = subprocess.run([sys.executable, "-m", "scenarios", "schedule", str(p)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert s.returncode == 0 and "dz [mm]" in s.stdout, s.stderr
+    st = form_find(load_scenario(p).catenary)
+    row = next(ln for ln in s.stdout.splitlines() if ln.strip().startswith("1 "))
+    assert float(row.split()[5]) == pytest.approx(1e3 * st.contact_deviation[st.mesh.dropper_nodes[0]], abs=0.006)
