@@ -144,12 +144,20 @@ def build_fmus(system: "CatenarySystem", options: "SolverOptions", out_dir, fmi_
     return cat, pan
 
 
+def first_use(what: str, root: Path) -> None:
+    """One line on stderr before a first-use build, terminal or not (a cold run was silent for
+    ≈ 28 s: 17 s compiling, 10 s the moving-load kernel, measured on a shared 2-core machine)."""
+    import sys
+    print(f"catenary-cosim: {what} (first use; typically 5–40 s, cached in {root})", file=sys.stderr, flush=True)
+
+
 def _cached_build(root: Path, name: str, files: tuple[str, ...], build, what: str = "FMU build",
-                  source: dict | None = None) -> Path:
+                  source: dict | None = None, notice: str | None = None) -> Path:
     """``root/name`` holding ``files``: found and verified against its manifest, or made by
     ``build(folder)`` in a temporary folder whose manifest is written last and that is then
     renamed into place (atomic: a concurrent builder either wins or finds it).  A damaged entry
-    is reported on stderr, removed and built again — never used."""
+    is reported on stderr, removed and built again — never used.  ``notice``: what a first
+    build does, said on stderr (first_use) before it starts."""
     d = root / name
     reason = _damage(d, files, source)
     if reason is None:
@@ -157,6 +165,8 @@ def _cached_build(root: Path, name: str, files: tuple[str, ...], build, what: st
     if reason != _ABSENT:
         report_damaged(what, d, reason)
         _discard(d)
+    elif notice:
+        first_use(notice, root)
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="build-", dir=root))
     try:
@@ -177,13 +187,16 @@ def _cached_build(root: Path, name: str, files: tuple[str, ...], build, what: st
 
 
 def cached_fmus(system: "CatenarySystem", options: "SolverOptions", fmi_version: int = 2,
-                cache_root=None) -> tuple[Path, Path]:
+                cache_root=None, notice: bool = True) -> tuple[Path, Path]:
     """The FMUs for this system, built on first use and rebuilt whenever the C sources, the
-    variable tables or the catenary design (its exported system) change."""
+    variable tables or the catenary design (its exported system) change.  ``notice``: say on
+    stderr that a first build compiles (False where the caller has said so already)."""
     root = cache_folder(cache_root)
     key = hashlib.sha256((_source_digest() + system_text(system, options)).encode()).hexdigest()[:20]
     d = _cached_build(root, f"fmi{fmi_version}-{key}", FMU_PAIR,
-                      lambda tmp: build_fmus(system, options, tmp, fmi_version))
+                      lambda tmp: build_fmus(system, options, tmp, fmi_version),
+                      notice=f"compiling catenary.fmu and pantograph.fmu (FMI {fmi_version}) for this catenary "
+                             "design" if notice else None)
     return d / "catenary.fmu", d / "pantograph.fmu"
 
 
@@ -191,12 +204,14 @@ def _indexed_fmus(root: Path, index: Path, build) -> tuple[Path, Path, dict]:
     """(catenary.fmu, pantograph.fmu, meta) found through the small JSON ``index`` (meta's
     "folder" names the build under ``root``; the index carries a checksum, the build its
     manifest), or ``build()`` -> meta, written to the index and returned.  A damaged index
-    is reported and built again; a damaged build is rebuilt by ``build()`` (_cached_build)."""
+    is reported and built again; a damaged build is rebuilt by ``build()`` (_cached_build).
+    ``build(first)``: first is True when there was no index (a first use, not a repair)."""
+    first = True
     try:
         data = read_checked(index)
     except DamagedFile as e:
         report_damaged("FMU index", index, e.reason)
-        data = None
+        data, first = None, False
     if data is not None:
         try:
             meta = json.loads(data)
@@ -205,7 +220,7 @@ def _indexed_fmus(root: Path, index: Path, build) -> tuple[Path, Path, dict]:
                 return folder / "catenary.fmu", folder / "pantograph.fmu", meta
         except (ValueError, KeyError, TypeError):
             pass                            # whole, but not an index of this version: built again
-    meta = build()
+    meta = build(first)
     try:
         write_checked(index, json.dumps(meta).encode())
     except OSError:
@@ -228,13 +243,16 @@ def cached_fmus_for_design(design, options: "SolverOptions", fmi_version: int = 
         extra = f"\0kernel{KERNEL_FORMAT}{[float(v) for v in kernel_speeds]!r}"
     key = hashlib.sha256(f"{_source_digest()}\0{design!r}\0{options!r}\0fmi{fmi_version}{extra}".encode()).hexdigest()[:24]
 
-    def build() -> dict:
+    def build(first: bool) -> dict:
         from catenary_model.discretise import discretise
         from catenary_model.moving_contact import with_contact_kernel
+        if first and kernel_speeds is not None:   # the kernel comes first (≈ 10 s of a cold run): said before it
+            first_use(f"computing the moving-load kernel and compiling catenary.fmu and pantograph.fmu "
+                      f"(FMI {fmi_version}) for this catenary design", root)
         system = discretise(design)
         if kernel_speeds is not None:
             system = with_contact_kernel(system, kernel_speeds, options.h, root)
-        cat, _ = cached_fmus(system, options, fmi_version, root)
+        cat, _ = cached_fmus(system, options, fmi_version, root, notice=not (first and kernel_speeds is not None))
         return {"folder": cat.parent.name, "section": [float(system.wire_x[0]), float(system.wire_x[-1])],
                 "support_x": [float(x) for x in system.support_x]}
     return _indexed_fmus(root, root / "designs" / f"{key}.json", build)
@@ -246,7 +264,8 @@ def cached_model_fmu(model: str, fmi_version: int = 2, cache_root=None) -> Path:
     root = cache_folder(cache_root)
     key = hashlib.sha256((_source_digest() + model).encode()).hexdigest()[:20]
     d = _cached_build(root, f"{model}-fmi{fmi_version}-{key}", (f"{model}.fmu",),
-                      lambda tmp: build_fmu(model, tmp, fmi_version, file_name=f"{model}.fmu"))
+                      lambda tmp: build_fmu(model, tmp, fmi_version, file_name=f"{model}.fmu"),
+                      notice=f"compiling {model}.fmu (FMI {fmi_version})")
     return d / f"{model}.fmu"
 
 
@@ -306,10 +325,12 @@ def cached_line_fmus(window, options: "SolverOptions", fmi_version: int = 2,
              f"\0fmi{fmi_version}\0line")
     key = hashlib.sha256(ident.encode()).hexdigest()[:20]
 
-    def build() -> dict:
+    def build(first: bool) -> dict:          # (first use is said by _cached_build)
         from .resource import window_placements
         d = _cached_build(root, f"line-fmi{fmi_version}-{key}", FMU_PAIR,
-                          lambda tmp: build_line_fmus(window, options, tmp, fmi_version))
+                          lambda tmp: build_line_fmus(window, options, tmp, fmi_version),
+                          notice=f"forming the line's moving-window systems and compiling catenary.fmu and "
+                                 f"pantograph.fmu (FMI {fmi_version}) for this line")
         rows, reps = window_placements(window)
         sup = window.line.support_positions_array
         return {"folder": d.name, "section": [0.0, float(window.line.length)],
