@@ -14,6 +14,35 @@ def _plt():
     return plt
 
 
+MAX_NAMED_SUPPORTS = 12      # the uplift plot names each support up to this many (legend + peak labels)
+
+
+def mark_clipped(ax, x, series: dict) -> list[str]:
+    """Mark each series' extreme that lies beyond the axis' y-range: an arrow at the edge, with
+    the value and the position (a spike cut off silently would hide it).  Returns the texts."""
+    lo, hi = ax.get_ylim()
+    texts = []
+    for label, y in series.items():
+        y = np.asarray(y, dtype=float)
+        ok = np.isfinite(y)
+        if not ok.any():
+            continue
+        for pick, edge, beyond, word in ((np.nanargmax, hi, np.nanmax(y) > hi, "max"),
+                                         (np.nanargmin, lo, np.nanmin(y) < lo, "min")):
+            if not beyond:
+                continue
+            i = int(pick(np.where(ok, y, np.nan)))
+            text = f"{label} {word} {y[i]:.0f} N at x = {x[i]:.1f} m (off the axis)"
+            up = edge == hi          # the text in the axes' empty band beside that edge, an arrow to the point
+            row = sum(1 for t in texts if (" max " in t) == up)
+            ax.annotate(text, xy=(x[i], edge), xycoords="data",
+                        xytext=(0.93, 0.95 - 0.08 * row if up else 0.05 + 0.08 * row), textcoords="axes fraction",
+                        ha="right", va="top" if up else "bottom", fontsize=8, color="C3",
+                        arrowprops={"arrowstyle": "->", "color": "C3", "lw": 0.8}, annotation_clip=False)
+            texts.append(text)
+    return texts
+
+
 def plot_run(out_dir: Path, sc, r) -> list[Path]:
     """The PNGs of run ``r`` of scenario ``sc`` into ``out_dir``; returns their paths."""
     from evaluation.statistics import filtered_force
@@ -42,9 +71,11 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
                 else filtered_force(t, force[J], cutoff_hz, sc.evaluation.filter))[seg]
         ax[0].plot(x[J][seg], filt, lw=1.2, label=f"low-pass {cutoff_hz:g} Hz")
         ax[0].set_ylabel("contact force [N]")
-        # the head running into the anchored end makes a spike that would flatten the plot
+        # the head running into the anchored end makes a spike that would flatten the plot: the
+        # axis shows the bulk of the filtered force and every series beyond it is marked
         lo_f, hi_f = np.percentile(filt, [0.2, 99.8])
         ax[0].set_ylim(min(0.0, lo_f) - 20.0, hi_f + 0.3 * (hi_f - lo_f))
+        mark_clipped(ax[0], x[J][seg], {"raw": force[J][seg], f"low-pass {cutoff_hz:g} Hz": filt})
         ax[1].plot(x[J][seg], 1e3 * z_head[J][seg], lw=1.0)
         ax[1].set_ylabel("head displacement [mm]")
         ax[1].set_xlabel("pantograph position [m]")
@@ -53,19 +84,35 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
             if span_edges is not None:
                 a.set_xticks(span_edges, minor=False)
             a.grid(True, alpha=0.5)
-        ax[0].legend(loc="upper right", fontsize=8)
+        ax[0].legend(loc="upper left", fontsize=8)
         ax[0].set_title(f"{name}: {n}")
         fig.tight_layout()
         f = out_dir / f"contact_force_{n}.png"
         fig.savefig(f, dpi=110); plt.close(fig); files.append(f)
     fig, ax = plt.subplots(figsize=(11, 4))
-    for k in range(uplift.shape[0]):
-        lab = f"support {k + 1} (x = {support_x[k]:g} m)"
+    n_sup = uplift.shape[0]
+    named = n_sup <= MAX_NAMED_SUPPORTS          # else too many to name: coloured by position, a colour bar
+    cmap = plt.get_cmap("viridis")
+    span_x = (min(support_x), max(support_x)) if n_sup else (0.0, 1.0)
+    for k in range(n_sup):
         inwin = window[0] - 1e-9 <= support_x[k] <= window[1] + 1e-9
-        ax.plot(t, 1e3 * uplift[k], lw=1.6 if inwin else 0.7, label=lab if inwin else None)
+        u = 1e3 * np.asarray(uplift[k])
+        colour = f"C{k % 10}" if named else cmap((support_x[k] - span_x[0]) / max(span_x[1] - span_x[0], 1e-12))
+        ax.plot(t, u, lw=1.6 if inwin else 0.7, color=colour,
+                label=f"support {k + 1} (x = {support_x[k]:g} m)" if named else None)
+        if named and np.isfinite(u).any():       # the curve's number at its peak: which curve is which
+            i = int(np.nanargmax(u))
+            ax.annotate(str(k + 1), (t[i], u[i]), textcoords="offset points", xytext=(0, 3), ha="center",
+                        fontsize=8, color=colour, fontweight="bold" if inwin else "normal")
     ax.set_xlabel("time [s]"); ax.set_ylabel("contact-wire uplift at steady arm [mm]")
-    ax.set_title(f"{name}: uplift at the supports (bold: inside the window)")
-    ax.grid(True, alpha=0.5); ax.legend(fontsize=8)
+    ax.set_title(f"{name}: uplift at the {n_sup} supports (bold: inside the evaluation window)")
+    ax.grid(True, alpha=0.5)
+    if named:
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
+        ax.margins(y=0.08)                       # room for the peak labels
+    elif n_sup:
+        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(*span_x))
+        fig.colorbar(sm, ax=ax, pad=0.01).set_label("support position [m]")
     fig.tight_layout()
     f = out_dir / "uplift_at_supports.png"
     fig.savefig(f, dpi=110); plt.close(fig); files.append(f)
