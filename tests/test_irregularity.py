@@ -178,17 +178,35 @@ def test_catenary_fmu_equals_monolithic_with_a_deviation_profile(deviated, P, fm
     assert np.max(np.abs(co.uplift - mono.uplift)) <= 1e-9
 
 
-def test_the_deviation_is_what_the_pantograph_sees(deviated):
+@pytest.fixture(scope="module")
+def flat(deviated):
+    """The same run on the design without the deviation."""
+    sc, _system, _mono = deviated[1]
+    system = discretise(replace(sc.catenary, contact_irregularity=None))
+    return system, run_monolithic(replace(sc, catenary=system.design), system=system)
+
+
+def test_the_deviation_is_what_the_pantograph_sees(deviated, flat):
     # z_wire (the wire under the head from the undisturbed design height) includes h(x), and the
     # contact force changes with it: the same run without the deviation differs by far more
     # than the solvers' agreement
     sc, system, mono = deviated[1]
-    flat = discretise(replace(sc.catenary, contact_irregularity=None))
-    ref = run_monolithic(replace(sc, catenary=flat.design), system=flat)
+    _s, ref = flat
     on = np.isfinite(mono.force[0])
     h = np.array([system.height_at(x) for x in mono.x[0, on]])
     assert np.max(np.abs(h)) > 1e-3
     assert np.max(np.abs(mono.force[0, on] - ref.force[0, on])) > 5.0
+
+
+def test_the_iterative_coupling_reads_the_deviation_from_z_wire(deviated):
+    # every scheme exchanges the same z_wire_J outputs (compliance also z_wire_next_J, above):
+    # the strong iterative coupling converges to the monolithic solution
+    sc, system, mono = deviated[1]
+    co = run_cosim(sc, coupling="iterative", fmi_version=2, system=system)
+    on = np.isfinite(mono.force)
+    dF = float(np.max(np.abs(co.force[on] - mono.force[on])))
+    print(f"\ndeviation profile, iterative coupling: max |F_FMU - F_mono| = {dF:.3g} N")
+    assert dF <= 1e-6
 
 
 # ----------------------------------------------------------------------------- measured CSV, CLI
