@@ -34,7 +34,7 @@ S = ROOT / "scenarios"
 # compliance coupling (2 coupling iterations a step instead of 4: benchmarks/README.md)
 LINE20 = {"catenary.n_spans": 20, "line.sections": 3, "cosim.coupling": '"compliance"'}
 
-# name: (scenario file, field → value, mode)
+# name: (scenario file, field → value, mode[, environment])
 CASES = {
     "section_cosim": ("en50318_300.toml", {}, "cosim"),
     "section_monolithic": ("en50318_300.toml", {}, "monolithic"),
@@ -44,6 +44,9 @@ CASES = {
     "slow_10kmh_cosim": ("en50318_300.toml", {"run.speed_kmh": 10.0}, "cosim"),
     "slow_1kmh_cosim": ("en50318_300.toml", {"run.speed_kmh": 1.0}, "cosim"),
     "slow_20kmh_monolithic": ("en50318_300.toml", {"run.speed_kmh": 20.0, "catenary.n_spans": 4}, "monolithic"),
+    # the same recorded to disk (the threshold lowered: the streamed path of the Python solver)
+    "streamed_20kmh_monolithic": ("en50318_300.toml", {"run.speed_kmh": 20.0, "catenary.n_spans": 4}, "monolithic",
+                                  {"CATENARY_COSIM_STREAM_STEPS": "1000"}),
     "far_start_cosim": ("en50318_300.toml", {"pantographs.start_position": -1.0e5}, "cosim"),
     "fine_0.1m_cosim": ("en50318_300.toml", {"catenary.element_length": 0.1, "run.time_step": 5e-4,
                                              "cosim.communication_step": 5e-4}, "cosim"),
@@ -85,7 +88,7 @@ def variant(text: str, fields: dict) -> str:
 
 
 def scenario_file(name: str, folder: Path) -> Path:
-    base, fields, _ = CASES[name]
+    base, fields = CASES[name][:2]
     f = folder / f"{name}.toml"
     text = variant((S / base).read_text(), fields)
     f.write_text(re.sub(r'(?m)^name = ".*"$', f'name = "{name}"', text, count=1))
@@ -112,7 +115,9 @@ def estimate_of(scenario: Path, mode: str) -> dict:
     return estimate(load_scenario(scenario), mode)
 
 
-def measure(names, folder: Path, warm: bool = True) -> list[dict]:
+def measure(names, folder: Path, warm: bool = True, out: Path | None = None) -> list[dict]:
+    """Each case's estimate and measured peak; with ``out`` the result file is rewritten after
+    every case (a long series stopped half-way keeps what it measured)."""
     rows = []
     for name in names:
         f = scenario_file(name, folder)
@@ -120,14 +125,21 @@ def measure(names, folder: Path, warm: bool = True) -> list[dict]:
         if warm and mode == "cosim":        # the FMU build is not the run: cache it first
             subprocess.run([sys.executable, "-m", "scenarios", "run", str(f), "--mode", mode, "--json"],
                            cwd=ROOT, capture_output=True, check=False, timeout=3600)
-        e = estimate_of(f, mode)
+        env = CASES[name][3] if len(CASES[name]) > 3 else {}
+        saved = dict(os.environ)
+        os.environ.update(env)               # the estimate sees what the run sees
         try:
-            peak, wall, _ = peak_of_run(f, mode, folder / f"out_{name}")
+            e = estimate_of(f, mode)
+        finally:
+            os.environ.clear()
+            os.environ.update(saved)
+        try:
+            peak, wall, _ = peak_of_run(f, mode, folder / f"out_{name}", env={**os.environ, **env})
         except RuntimeError as exc:          # reported, and the other cases still measured
             print(f"{name}: FAILED {exc}", flush=True)
             rows.append({"case": name, "mode": mode, "error": str(exc)})
             continue
-        rows.append({"case": name, "mode": mode, "fields": {k: v for k, v in CASES[name][1].items()},
+        rows.append({"case": name, "mode": mode, "fields": dict(CASES[name][1]), "environment": env,
                      "output_steps": int(e["output_steps"]), "n_dof": int(e["n_dof"]),
                      "estimate_MiB": round(e["bytes"] / 2 ** 20, 1), "peak_MiB": round(peak / 2 ** 20, 1),
                      "peak_over_estimate": round(peak / e["bytes"], 3), "wall_s": round(wall, 1),
@@ -135,15 +147,19 @@ def measure(names, folder: Path, warm: bool = True) -> list[dict]:
         print(f"{name:<24} {mode:<10} steps {rows[-1]['output_steps']:>9}  estimate {rows[-1]['estimate_MiB']:>7.1f} MiB"
               f"  peak {rows[-1]['peak_MiB']:>7.1f} MiB  peak/estimate {rows[-1]['peak_over_estimate']:.2f}"
               f"  ({wall:.0f} s)", flush=True)
+        if out is not None:
+            write_result(out, {"command": command("bench_memory.py"), "cases": rows})
     return rows
 
 
-def line_lengths(sections: list[int], mode: str, folder: Path) -> list[dict]:
+def line_lengths(sections: list[int], mode: str, folder: Path, out: Path | None = None) -> list[dict]:
     """One moving-window line of 20-span sections per entry: peak against simulated time."""
     rows = []
     for n in sections:
         CASES[f"line_{n}x20"] = ("en50318_300_line30km.toml", {**LINE20, "line.sections": n}, mode)
         rows += measure([f"line_{n}x20"], folder)
+        if out is not None:
+            write_result(out, {"command": command("bench_memory.py"), "cases": rows})
     return rows
 
 
@@ -156,9 +172,9 @@ def main() -> int:
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-memory-") as tmp:
         if a.line_lengths:
-            rows = line_lengths([int(v) for v in a.line_lengths.split(",")], a.mode, Path(tmp))
+            rows = line_lengths([int(v) for v in a.line_lengths.split(",")], a.mode, Path(tmp), a.out)
         else:
-            rows = measure([c for c in a.cases.split(",") if c], Path(tmp))
+            rows = measure([c for c in a.cases.split(",") if c], Path(tmp), out=a.out)
     if a.out:
         write_result(a.out, {"command": command("bench_memory.py"), "cases": rows})
     return 0

@@ -418,7 +418,7 @@ def plot_view(sc: Scenario, r: RunResult) -> RunResult:
         sel = np.unique(np.minimum(np.concatenate(idx), k - 1))
         keep["t"].append(st.read("t", 0, a, b)[sel])
         for name in ("x", "force", "z_head", "z_wire", "filtered", "uplift"):
-            keep[name].append(np.array([v[sel] for v in rows[name]]).reshape(len(rows[name]), -1))
+            keep[name].append(np.array([v[sel] for v in rows[name]], float).reshape(len(rows[name]), len(sel)))
     cat = {k: np.concatenate(v, axis=-1) for k, v in keep.items()}
     view = RunResult(mode=r.mode, t=cat["t"], x=cat["x"], force=cat["force"], z_head=cat["z_head"],
                      z_wire=cat["z_wire"], uplift=cat["uplift"], support_x=r.support_x,
