@@ -59,16 +59,21 @@ def main(argv=None) -> int:
     from simulation.vehicle import CarBody, export_vehicle_ssp, run_with_vehicle
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", default="en50318_300")
+    ap.add_argument("--scenario", default="en50318_300",
+                    help="scenario file or bundled name (default: %(default)s)")
     ap.add_argument("--sine", nargs=3, type=float, action="append", metavar=("AMPLITUDE", "WAVELENGTH", "PHASE"),
                     help="a sine of track irregularity [m, m, rad] (repeatable, up to 4; "
                          "default: 10 mm over 333 m and 2 mm over 20 m)")
-    ap.add_argument("--mass", type=float, default=CarBody.mass)
-    ap.add_argument("--stiffness", type=float, default=CarBody.stiffness)
-    ap.add_argument("--damping", type=float, default=CarBody.damping)
+    ap.add_argument("--mass", type=float, default=CarBody.mass,
+                    help="mass of the car body on its secondary suspension [kg] (default: %(default)g)")
+    ap.add_argument("--stiffness", type=float, default=CarBody.stiffness,
+                    help="secondary suspension stiffness [N/m] (default: %(default)g)")
+    ap.add_argument("--damping", type=float, default=CarBody.damping,
+                    help="secondary suspension damping [N s/m] (default: %(default)g)")
     ap.add_argument("--rigid", action="store_true", help="the body follows the track (no suspension)")
     ap.add_argument("--ssp", default=None, help="where to write the SSP package (default: a temporary file)")
-    ap.add_argument("--out", default=None, help="folder for summary.json, timeseries.csv and plots of the master run")
+    ap.add_argument("--out", default=None,
+                    help="folder for summary.json, timeseries.csv and plots of the master run (default: none)")
     args = ap.parse_args(argv)
     if args.out:        # checked before any work: a folder of someone else's is refused, not emptied
         from scenarios.runner import OutputError, check_result_dir
