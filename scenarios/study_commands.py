@@ -20,8 +20,11 @@ def _common(p, name: str):
     p.add_argument("--out", default=f"out/study-{name}", metavar="DIR",
                    help="folder for tables.md, results.json and the figures, replaced whole "
                         "(default: %(default)s)")
-    p.add_argument("--workers", type=int, default=2, metavar="N",
-                   help="worker processes of the local dask cluster (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the local dask cluster, at most the machine's cores "
+                        "unless --oversubscribe (default: 2, or 1 on a one-core machine)")
+    p.add_argument("--oversubscribe", action="store_true",
+                   help="allow --workers above the number of cores (up to 8 per core, within the memory budget)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the cases on an existing dask cluster (tcp://host:8786) instead of a local "
                         "one (default: a local cluster of --workers processes)")
@@ -77,8 +80,14 @@ def _scenario(args):
     from simulation.schema import ScenarioError, check_field, check_scenario
     from .runner import check_result_dir
     check_result_dir(Path(args.out))
+    from simulation.budget import check_workers, machine_cores
+    if args.workers is None:
+        args.workers = min(2, machine_cores())
     if args.workers < 1:
         raise ScenarioError("", "--workers", args.workers, "a whole number ≥ 1")
+    why = None if args.scheduler is not None else check_workers(args.workers, args.oversubscribe)
+    if why is not None:           # as for sweep: more workers than cores only share them
+        raise ScenarioError("", "--workers", args.workers, why)
     if args.scheduler is not None:          # as for sweep: a bad address is one line before any work
         from sweeps.engine import check_scheduler_address
         why = check_scheduler_address(args.scheduler)

@@ -225,7 +225,8 @@ def test_a_sample_of_bad_fields_through_a_real_process(tmp_path, table, name, va
 # ---------------------------------------------------------------------------- registered option values
 
 # {command: {option or positional: [bad values]}}; a flag (no value): [] and its reason in FLAGS
-_STUDY = {"--out": ["/proc/x"], "--workers": ["0", "many"], "--scheduler": ["garbage://::"],
+_STUDY = {"--out": ["/proc/x"], "--workers": ["0", "many", "100000"], "--oversubscribe": [],
+          "--scheduler": ["garbage://::"],
           "--scenario": ["/dev/zero"], "--law": ["x"], "--spans": ["0", "1"], "--element-length": ["nan"],
           "--extra-time": ["-1"]}
 BAD_OPTIONS: dict[str, dict[str, list[str]]] = {
