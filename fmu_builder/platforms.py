@@ -55,10 +55,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["Platform", "PLATFORMS", "ALL", "host_platform", "resolve_platforms", "compile_binaries",
-           "zig_available", "zig_command", "fat_macho", "CROSS_FLAGS", "binary_folder"]
+           "zig_available", "zig_command", "fat_macho", "CROSS_FLAGS", "CROSS_LINK_FLAGS", "binary_folder",
+           "make_reproducible"]
 
 # Added to fmu_builder.build.CFLAGS for the zig builds (see the module docstring).
 CROSS_FLAGS = ("-ffp-contract=off",)
+# Added to the link of the zig builds: zig cc emits debug information by default, and it names
+# the scratch folders of the build (ELF DWARF, the Mach-O debug map with the objects' times):
+# no two builds would be byte-identical.  -S drops it at the link (the code is unchanged).
+CROSS_LINK_FLAGS = ("-Wl,-S",)
 
 
 @dataclass(frozen=True)
@@ -200,6 +205,124 @@ def fat_macho(slices: Sequence[Path], out: Path, align_log2: int = 14) -> Path:
     return out
 
 
+# ---------------------------------------------------------------- reproducible binaries
+# zig's PE and Mach-O linkers (0.17) write the link time (PE: COFF header, export and debug
+# directories; Mach-O: LC_ID_DYLIB) and a random Mach-O LC_UUID, and take no flag against it
+# (--no-insert-timestamp, /Brepro, -no_uuid: "unsupported linker arg").  So the fields are set
+# after linking, from the binary's own content (as lld's /Brepro does): two builds of the same
+# sources give the same bytes.  The ELF builds have no such field.  A Mach-O code signature
+# (ad-hoc, written by the linker; arm64 macOS runs nothing unsigned) hashes the pages the UUID
+# is in, so its page hashes are recomputed.
+
+def _content_stamp(data: bytes) -> bytes:
+    import hashlib
+    return hashlib.sha256(data).digest()
+
+
+def _reproducible_pe(data: bytearray) -> None:
+    pe = struct.unpack_from("<I", data, 0x3C)[0]
+    if data[pe:pe + 4] != b"PE\0\0":
+        raise _error("not a PE file")
+    coff = pe + 4
+    n_sections, = struct.unpack_from("<H", data, coff + 2)
+    opt_size, = struct.unpack_from("<H", data, coff + 16)
+    opt = coff + 20
+    magic, = struct.unpack_from("<H", data, opt)
+    dirs = opt + (112 if magic == 0x20B else 96)
+    n_dirs, = struct.unpack_from("<I", data, dirs - 4)
+    sections = [struct.unpack_from("<IIII", data, opt + opt_size + 40 * i + 8) for i in range(n_sections)]
+
+    def offset(rva: int) -> int | None:
+        for vsize, va, raw_size, raw_ptr in sections:
+            if va <= rva < va + max(vsize, raw_size):
+                return raw_ptr + rva - va
+        return None
+
+    fields, guids = [coff + 4], []                             # COFF TimeDateStamp; CodeView GUIDs
+    for index in (0, 2):                                       # export, resource directory
+        if index < n_dirs:
+            rva, size = struct.unpack_from("<II", data, dirs + 8 * index)
+            if rva and size and offset(rva) is not None:
+                fields.append(offset(rva) + 4)
+    if n_dirs > 6:                                             # debug directory: 28-byte entries
+        rva, size = struct.unpack_from("<II", data, dirs + 8 * 6)
+        if rva and size and offset(rva) is not None:
+            for i in range(size // 28):
+                entry = offset(rva) + 28 * i
+                fields.append(entry + 4)
+                kind, _, _, raw = struct.unpack_from("<IIII", data, entry + 12)
+                if kind == 2 and data[raw:raw + 4] == b"RSDS":  # CodeView: the PDB's GUID
+                    guids.append(raw + 4)
+    checksum = opt + 64
+    for f in fields:
+        data[f:f + 4] = b"\0\0\0\0"
+    for g in guids:
+        data[g:g + 16] = bytes(16)
+    data[checksum:checksum + 4] = b"\0\0\0\0"                # (not checked for DLLs; it covered the stamp)
+    stamp = _content_stamp(bytes(data))
+    for f in fields:
+        data[f:f + 4] = stamp[:4]
+    for g in guids:
+        data[g:g + 16] = stamp[4:20]
+
+
+def _reproducible_macho(data: bytearray) -> None:
+    if struct.unpack_from("<I", data)[0] != 0xFEEDFACF:
+        raise _error("not a 64-bit Mach-O file")
+    ncmds, = struct.unpack_from("<I", data, 16)
+    at, uuid, signature = 32, None, None
+    for _ in range(ncmds):
+        cmd, size = struct.unpack_from("<II", data, at)
+        if cmd == 0x1B:                                        # LC_UUID
+            uuid = at + 8
+        elif cmd == 0x0D:                                      # LC_ID_DYLIB: its timestamp
+            data[at + 12:at + 16] = struct.pack("<I", 1)
+        elif cmd == 0x1D:                                      # LC_CODE_SIGNATURE
+            signature = struct.unpack_from("<II", data, at + 8)
+        at += size
+    end = signature[0] if signature else len(data)
+    if uuid is not None:
+        data[uuid:uuid + 16] = bytes(16)
+        u = bytearray(_content_stamp(bytes(data[:end]))[:16])
+        u[6] = (u[6] & 0x0F) | 0x50                            # an RFC 4122 name-based UUID (version 5 layout)
+        u[8] = (u[8] & 0x3F) | 0x80
+        data[uuid:uuid + 16] = u
+    if signature:
+        _rehash_code_signature(data, *signature)
+
+
+def _rehash_code_signature(data: bytearray, offset: int, size: int) -> None:
+    import hashlib
+    magic, _, count = struct.unpack_from(">III", data, offset)
+    if magic != 0xFADE0CC0:                                    # embedded signature SuperBlob
+        raise _error("Mach-O code signature: not a SuperBlob")
+    for i in range(count):
+        _, blob = struct.unpack_from(">II", data, offset + 12 + 8 * i)
+        cd = offset + blob
+        if struct.unpack_from(">I", data, cd)[0] != 0xFADE0C02:   # CodeDirectory
+            continue
+        hash_offset, = struct.unpack_from(">I", data, cd + 16)
+        n_code, code_limit = struct.unpack_from(">II", data, cd + 28)
+        hash_size, hash_type, _, page_log2 = struct.unpack_from(">BBBB", data, cd + 36)
+        algorithm = {1: "sha1", 2: "sha256"}.get(hash_type)
+        if algorithm is None:
+            raise _error(f"Mach-O code signature: hash type {hash_type} not known")
+        page = 1 << page_log2
+        for k in range(n_code):
+            chunk = bytes(data[k * page:min((k + 1) * page, code_limit)])
+            slot = cd + hash_offset + k * hash_size
+            data[slot:slot + hash_size] = hashlib.new(algorithm, chunk).digest()[:hash_size]
+
+
+def make_reproducible(binary: Path, platform: "Platform") -> None:
+    """Set the link-time and random fields of a PE or Mach-O `binary` from its content."""
+    if platform.system == "linux":
+        return
+    data = bytearray(binary.read_bytes())
+    (_reproducible_pe if platform.system == "windows" else _reproducible_macho)(data)
+    binary.write_bytes(bytes(data))
+
+
 def _run(command: list[str], cwd: Path, what: str) -> None:
     try:
         result = subprocess.run(command, capture_output=True, text=True, cwd=cwd, timeout=900)
@@ -252,10 +375,12 @@ def compile_binaries(binaries_dir: Path, name: str, fmi_version: int, src_dir: P
             output = out_dir / f"{name}{p.suffix}"
             tool, tool_flags = ((shlex.split(cc or os.environ.get("CC", "cc")), common) if p == host
                                 else ([*zig_command(), "-target", p.zig_target], [*common, *CROSS_FLAGS]))
-            _compile_and_link(tool, tool_flags, p.link_flags(name), sources, libs, out_dir, output,
+            link_flags = p.link_flags(name) + ([] if p == host else list(CROSS_LINK_FLAGS))
+            _compile_and_link(tool, tool_flags, link_flags, sources, libs, out_dir, output,
                               f"{name} (FMI {fmi_version}) for {p.tuple} ({p.description})")
             if not output.is_file():
                 raise _error(f"{name} (FMI {fmi_version}) for {p.tuple}: the compiler wrote no {output.name}")
+            make_reproducible(output, p)
             built[p] = output
         # Place them: FMI 2 darwin64 holds both macOS architectures in one universal file.
         placed: dict[str, list[Path]] = {}
