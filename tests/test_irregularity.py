@@ -367,3 +367,36 @@ def test_export_ssp_evaluate_and_schedule_take_a_deviated_section(tmp_path):
     st = form_find(load_scenario(p).catenary)
     row = next(ln for ln in s.stdout.splitlines() if ln.strip().startswith("1 "))
     assert float(row.split()[5]) == pytest.approx(1e3 * st.contact_deviation[st.mesh.dropper_nodes[0]], abs=0.006)
+
+
+def test_the_c_loader_checks_the_wire_height_record(tmp_path):
+    # the kernel alone (as tests/test_catenary_kernel.py builds it): a record of the wrong length
+    # or with a deviation beyond 1 m is refused with the line that failed; the good one loads
+    import shutil
+    gcc = shutil.which("gcc") or "gcc"
+    src = [ROOT / "fmu_src/tests/catenary_kernel_driver.c"] + sorted(
+        p for p in (ROOT / "fmu_src/catenary").glob("*.c") if p.name != "model.c")
+    drv = tmp_path / "driver"
+    c = subprocess.run([gcc, "-std=c99", "-O0", "-o", str(drv), *map(str, src), "-lm"], capture_output=True,
+                       text=True, timeout=300)
+    assert c.returncode == 0, c.stderr
+    sc = load_scenario(_file(tmp_path, _raw(irregularity=PSD, edit=lambda r: r["catenary"].update(
+        local_deflection=True))))
+    text = system_text(discretise(sc.catenary))
+    (tmp_path / "loads.txt").write_text("0 120 50\n")
+
+    def load(t):
+        f = tmp_path / "sys.txt"
+        f.write_text(t)
+        return subprocess.run([str(drv), str(f), str(tmp_path / "loads.txt"), str(tmp_path / "out.txt")],
+                              capture_output=True, text=True, timeout=60)
+    assert load(text).returncode == 0
+    lines = text.splitlines(keepends=True)
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("wire_height "))
+    short = lines[i].rsplit(" ", 1)[0] + "\n"
+    r = load("".join(lines[:i] + [short] + lines[i + 1:]))
+    assert r.returncode != 0 and f"line {i + 1}" in r.stderr and "wire_height" in r.stderr, r.stderr
+    big = lines[i].split(" ")
+    big[1] = "2.5"
+    r = load("".join(lines[:i] + [" ".join(big)] + lines[i + 1:]))
+    assert r.returncode != 0 and "at most 1 m" in r.stderr, r.stderr
