@@ -374,14 +374,15 @@ def test_corrupt_serialized_state_is_rejected(fmu):
             assert info.value.status == 3, loads
             assert status_logged(inst, 3, "FMU state"), inst.messages
             inst.reset()
-        # a forged port count in the values is harmless: only the compiled ports are read
+        # a forged port count in the values (99 pantographs) is refused, with the reason: the
+        # restore checks the parameters it carries (measured: Error, "n_pantographs = 99: must be
+        # 1 .. 4 (compiled maximum)", in FMI 2 and 3)
         forged = bytearray(data)
         struct.pack_into("<i", forged, STATE_HEADER, 99)
-        try:
+        with pytest.raises(FMICallException) as info:
             inst.set_state(inst.deserialize(bytes(forged)))
-            inst.do_step(0.01, H)
-        except FMICallException as e:
-            assert e.status in (2, 3)
+        assert info.value.status == 3
+        assert status_logged(inst, 3, "n_pantographs = 99: must be 1 .. 4"), inst.messages
         inst.reset()
         inst.set_state(inst.deserialize(data))       # the genuine state still works
         assert np.array_equal(drive(inst, two_ports, [H] * 10, t0=0.01), reference)

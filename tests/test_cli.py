@@ -44,7 +44,9 @@ def test_run_writes_summary_with_documented_keys(run_json):
     assert summary["simulated_time_s"] == pytest.approx(180 / (300 / 3.6), abs=1.5e-3)
     assert summary["wall_time_s"] > 0
     assert 1.0 <= summary["mean_iterations_per_step"] <= 3.0  # MK: 1-2 solves per step
-    assert 10 < summary["max_uplift_at_support_mm"] < 200
+    # Measured: 68.368 mm here (1 m elements), 68.737 mm on 0.5 m elements (the mesh-converged
+    # value; MI and MK agree to 1e-5 mm): 1 mm is 2.7× the discretisation error of this mesh.
+    assert summary["max_uplift_at_support_mm"] == pytest.approx(68.74, abs=1.0)
 
 
 def test_run_writes_timeseries(run_json):

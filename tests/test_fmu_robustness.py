@@ -34,11 +34,8 @@ HEADER_TIME_AT = 32      # StateHeader.time
 
 @pytest.fixture(scope="module")
 def resource():
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-    from fuzz_fmus import fuzz_resource
-    return fuzz_resource()
+    from fmu_helpers import load_script
+    return load_script("fuzz_fmus").fuzz_resource()
 
 
 @pytest.fixture(scope="module")

@@ -7,23 +7,18 @@ directory) by the hash of what they are made from.
 """
 from __future__ import annotations
 
-import shutil
-import sys
-from pathlib import Path
-
 import pytest
+from fmu_helpers import load_script, require, require_libasan
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-import fuzz_fmus  # noqa: E402
-from fmu_helpers import libasan_path  # noqa: E402
+fuzz_fmus = load_script("fuzz_fmus")
 
 SEQUENCES = 480          # 60 per (model, FMI version): catenary, pantograph, catenary_line, catenary_kernel × FMI 2, 3
 
 
 @pytest.fixture(scope="module")
 def targets():
-    if shutil.which("cc") is None or libasan_path() is None:
-        pytest.skip("no C compiler with AddressSanitizer")
+    require("cc")               # the test command installs both (a missing one fails, with the hint)
+    require_libasan()
     return fuzz_fmus.build_targets(log=lambda *a: None)
 
 

@@ -7,9 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fmu_helpers import load_script
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
-import package_graph  # noqa: E402
+package_graph = load_script("package_graph")
 
 
 def test_package_graph_has_no_cycle_and_models_stay_below():

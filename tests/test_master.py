@@ -72,7 +72,10 @@ def test_explicit_schemes_are_close_but_not_exact(short_scenario):
     for coupling in ("jacobi", "gauss-seidel"):
         s = summarize(short_scenario, run_cosim(short_scenario, coupling=coupling))
         d = abs(s["pantographs"][0]["std_force_N"] - mono["pantographs"][0]["std_force_N"])
-        assert 1e-6 < d < 5.0, (coupling, d)
+        # Measured (σ = 42.98 N monolithic): Jacobi +0.186 N, Gauss–Seidel −0.301 N.  The window
+        # [0.1, 0.45] N is half the smaller and 1.5× the larger: a scheme whose delay vanished
+        # (d → 0, it would be exact) or grew to two steps (≈ 2×) fails.
+        assert 0.1 < d < 0.45, (coupling, d)
 
 
 def test_fmu_error_becomes_cosim_error_and_cleans_up(short_scenario, monkeypatch):

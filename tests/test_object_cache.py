@@ -20,6 +20,7 @@ import pytest
 from fmu_builder.build import BuildError
 from fmu_builder.objects import compile_object, object_key
 from fmu_builder.platforms import _run
+from fmu_helpers import require
 
 CC = shlex.split(os.environ.get("CC", "cc"))
 FLAGS = ["-std=c99", "-O2", "-Wall", "-Werror", "-fPIC"]
@@ -83,10 +84,8 @@ def test_any_change_that_matters_misses(tmp_path, change):
         src = project(tmp_path / "b") / "f.c"
         flags = [f if f != "-O2" else "-O1" for f in FLAGS]
     else:
-        if shutil.which("clang") is None:
-            pytest.skip("no second C compiler (clang) on this machine")
         src = project(tmp_path / "b") / "f.c"
-        tool = ["clang"]
+        tool = [require("clang")]           # the second compiler; scripts/install_tools.sh installs it
     hit, _ = build(src, cache, flags, tool)
     assert not hit
 

@@ -225,7 +225,6 @@ def test_concurrent_writers_leave_no_hidden_folders(tmp_path):
 def test_concurrent_threads_leave_no_hidden_folders(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
 
-    sys.path.insert(0, str(ROOT))
     from scenarios.runner import write_folder
     d = tmp_path / "D"
 

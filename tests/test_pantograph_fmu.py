@@ -1,12 +1,10 @@
 """The pantograph FMU (FMI 2.0 and 3.0) against the checkers and the Python model."""
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from fmu_helpers import require
+from fmu_helpers import SANITIZER_OK, assert_fmutool_compliant, require_libasan, run_python_sanitized
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
@@ -57,14 +55,7 @@ def test_validate_fmu(fmu):
 
 
 def test_fmutool_check(fmu):
-    exe = require("fmutool")
-    result = subprocess.run([exe, "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
-    output = result.stdout + result.stderr
-    # fmutool exits with 7 when -check finds errors, and logs them at level ERROR.
-    assert result.returncode == 0, output
-    assert "ERROR" not in output, output
-    assert "seems to be compliant with FMI-" in output
-    assert "No semantic error" in output
+    assert_fmutool_compliant(fmu)
 
 
 def test_model_description_content(fmus):
@@ -336,10 +327,9 @@ def test_long_passage_stays_finite(fmu):
 
 
 def test_build_with_sanitizer_runs_in_python(tmp_path):
-    """The ASan/UBSan build driven from Python (libasan preloaded in a subprocess)."""
-    libasan = subprocess.run(["cc", "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
-    if not libasan or libasan == "libasan.so":
-        pytest.skip("libasan not available")
+    """The ASan/UBSan build driven from Python (libasan preloaded in a subprocess, fmpy's FMI 2
+    host allocator pointed at the interposed calloc/free: fmu_helpers.run_python_sanitized)."""
+    require_libasan()               # before the build: a missing runtime fails with the hint
     fmu = build_fmu("pantograph", tmp_path, 2, sanitize=True)
     script = f"""
 import math
@@ -364,14 +354,6 @@ for trial in range(2):
             inst.initialize()
         except FMICallException:
             pass
-print("SANITIZED RUN OK")
+print({SANITIZER_OK!r})
 """
-    env = {"LD_PRELOAD": libasan, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
-           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1", "PATH": "/usr/bin:/bin"}
-    import os
-    env["PYTHONPATH"] = os.pathsep.join(sys.path)
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
-    output = result.stdout + result.stderr
-    assert result.returncode == 0, output
-    assert "SANITIZED RUN OK" in output
-    assert "ERROR: AddressSanitizer" not in output and "runtime error" not in output, output
+    run_python_sanitized(script, timeout=120)

@@ -12,6 +12,7 @@ from pantograph_model.model import (
     PantographIntegrator,
     base_load,
     contact_force,
+    contact_law,
     matrices,
     static_equilibrium,
     substep_partition,
@@ -243,7 +244,11 @@ def test_contact_force_output_matches_law_and_loss_of_contact():
         else:
             lost = True
             assert not p.in_contact
-            assert contact_force(d, p.z[0], p.v[0], zw, vw) == 0.0 or F == 0.0
+            # The output is exactly 0 and the unclipped penalty law at the end-of-step state
+            # pulls (< 0): the head is really off the wire, not a positive force clipped away.
+            # Measured: the law is at most -6.4 N over the 333 lost steps of this passage.
+            assert F == 0.0
+            assert contact_law(d, p.z[0], p.v[0], zw, vw) < 0.0
     assert lost  # 8 Hz, 3 cm wire motion makes this pantograph jump
 
 

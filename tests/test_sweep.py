@@ -21,7 +21,11 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("distributed")
+try:            # the test command installs it (scripts/test: the sweep extra): missing is a failure
+    import distributed  # noqa: F401
+except ImportError:
+    pytest.fail('dask.distributed is not installed: pip install -e ".[sweep]" (scripts/test installs it)',
+                pytrace=False)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
