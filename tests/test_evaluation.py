@@ -1,4 +1,6 @@
 """EN 50318 evaluation (evaluation.statistics) on synthetic signals with known answers."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -117,11 +119,61 @@ def test_uplift_only_at_supports_in_window():
         max_uplift_at_supports(support_x, up, (245.0, 290.0))
 
 
-def test_reference_tables_are_consistent():
+REFERENCE_DATA = Path(__file__).resolve().parents[1] / "docs" / "reference-data.md"
+# The reference document's row labels (§4 and §5.2) and the summary keys they are.
+DOC_LABELS = {
+    "mean contact force Fm [N]": "mean_force_N", "standard deviation σ [N]": "std_force_N",
+    "statistical maximum Fm + 3σ [N]": "stat_max_N", "statistical minimum Fm − 3σ [N]": "stat_min_N",
+    "actual maximum [N]": "max_force_N", "actual minimum [N]": "min_force_N",
+    "maximum uplift at a support [mm]": "max_uplift_at_support_mm", "loss of contact [%]": "loss_of_contact_percent",
+}
+
+
+def _doc_number(text: str) -> float:
+    return float(text.strip().replace("−", "-"))
+
+
+def _doc_range(text: str) -> tuple[float, float]:
+    """'110 to 120', '−5 to 20' or a single value ('0')."""
+    parts = text.split(" to ")
+    return (_doc_number(parts[0]), _doc_number(parts[-1]))
+
+
+def doc_table(heading: str) -> list[list[str]]:
+    """The first markdown table after `heading` in docs/reference-data.md, as rows of cells (the
+    header and the |---| line dropped)."""
+    text = REFERENCE_DATA.read_text()
+    lines = text[text.index(heading):].splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip().strip("|").split("|")])
+    return rows
+
+
+def test_en50318_ranges_are_the_reference_documents():
+    """evaluation/en50318.py's ranges equal docs/reference-data.md §4's table, read from the doc."""
+    rows = doc_table("## 4. EN 50318 acceptance ranges")
+    documented = {DOC_LABELS[label]: {250: _doc_range(r250), 300: _doc_range(r300)} for label, r250, r300 in rows}
+    assert documented == EN50318_RANGES
     for key, by_speed in EN50318_RANGES.items():
         for speed, (lo, hi) in by_speed.items():
             assert lo <= hi
-    assert set(PAPER_TABLE2) == set(EN50318_RANGES)
+
+
+def test_paper_table2_is_the_reference_documents():
+    """PAPER_TABLE2 equals the paper's results in docs/reference-data.md §5.2, whose limits are the
+    standard's 300 km/h ranges (§4), and whose 'inside?' column is what the limits say."""
+    rows = doc_table("### 5.2 Table 2: results at 300 km/h")
+    assert len(rows) == len(PAPER_TABLE2)
+    for label, result, limits, inside in rows:
+        key = DOC_LABELS[label]
+        assert PAPER_TABLE2[key] == _doc_number(result), key
+        lo, hi = _doc_range(limits.replace(" (min to max)", ""))
+        assert (lo, hi) == EN50318_RANGES[key][300], key
+        assert inside.startswith("yes") == (lo <= PAPER_TABLE2[key] <= hi), (key, inside)
     # the paper's own Table 2: Fm ± 3σ as printed (0.2 N: Fm and σ are rounded to 0.1 N, 3σ to 0.15)
     assert PAPER_TABLE2["mean_force_N"] + 3 * PAPER_TABLE2["std_force_N"] == pytest.approx(
         PAPER_TABLE2["stat_max_N"], abs=0.2)
