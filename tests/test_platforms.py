@@ -462,3 +462,73 @@ def test_cli_build_fmus_platforms(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "option --platforms" in err and "unknown platform 'sparc'" in err
     assert not (tmp_path / "bad").exists() or not list((tmp_path / "bad").glob("*.fmu"))
+
+
+# --------------------------------------------------------------------------- resource paths
+
+NON_ASCII = "Łódź é-ü"          # a space, Polish and Latin-1 letters: outside any ANSI code page's reach
+
+
+def _resource_model_spec():
+    """fmu_src/tests/resource_model: value_i = the i-th number of resources/table.txt."""
+    from fmu_builder.build import ModelSpec, Variable
+
+    def variables(resources):
+        n = len(resources["table.txt"].split())
+        table = [Variable("label", "String", "parameter", "fixed", "a name", start="none"),
+                 Variable("scale", "Integer", "parameter", "fixed", "integer factor", start=1),
+                 Variable("gain", "Real", "parameter", "tunable", "tunable factor", start=1.0),
+                 Variable("fail_step", "Boolean", "input", "discrete", "discard the next step", start=False),
+                 Variable("u", "Real", "input", "continuous", "offset", start=0.0, unit="m")]
+        table += [Variable(f"value_{i + 1}", "Real", "output", "continuous", unit="m", group="value",
+                           dependencies=("u",)) for i in range(n)]
+        table += [Variable("label_out", "String", "output", "discrete", dependencies=()),
+                  Variable("steps", "Integer", "output", "discrete", dependencies=())]
+        return table
+
+    return ModelSpec("resource_model", "test model of the FMI layer", variables,
+                     source_dir=FMU_SRC / "tests" / "resource_model")
+
+
+@needs_zig
+def test_windows_resource_paths_with_non_ascii_characters(wine_prefix, tmp_path):
+    """The Windows DLL under Wine reads its resource from a folder named "Łódź é-ü": FMI 2
+    with the URI percent-encoding the UTF-8 bytes (``file:///Z:/…/%C5%81%C3%B3d%C5%BA%20…``)
+    and with the drive colon percent-encoded too (``file:///Z%3A/…``), FMI 3 with the UTF-8
+    ``resourcePath``.  (The FMU opened it with the narrow fopen, which reads the ANSI code
+    page: every form failed; ``Z%3A`` was not recognised as a drive.)  The same driver on
+    x86_64 Linux, with the same folder, is the control."""
+    from urllib.parse import quote
+    table = b"1.25 2.5 -3\n"
+    folder = tmp_path / NON_ASCII / "resources"
+    folder.mkdir(parents=True)
+    (folder / "table.txt").write_bytes(table)
+    windows_dir = "Z:" + str(folder).replace("/", "\\")
+    cases = {2: {"percent-encoded UTF-8": "file:///Z:" + quote(folder.as_posix()),
+                 "percent-encoded drive colon": "file:///Z%3A" + quote(folder.as_posix())},
+             3: {"UTF-8 resourcePath": windows_dir + "\\"}}
+    native = {2: folder.as_uri(), 3: str(folder) + "/"}
+    for version, forms in cases.items():
+        out = tmp_path / f"fmi{version}"
+        fmu = build_fmu(_resource_model_spec(), out, version, resources={"table.txt": table},
+                        platforms=["x86_64-windows", "x86_64-linux"])
+        root = out / "unzipped"
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(root)
+        work = out / "work"
+        work.mkdir()
+        runs = Runs("resource_path_driver.c", "resource_model", version, root, work)
+        env = {**wine_prefix, "DRIVER_VERBOSE": "1"}
+        windows = "win64" if version == 2 else "x86_64-windows"
+        linux = "linux64" if version == 2 else "x86_64-linux"
+        for name, location in [*forms.items(), ("native control", native[version])]:
+            where = work / f"location_{len(list(work.iterdir()))}.txt"
+            where.write_text(location, encoding="utf-8")
+            if name == "native control":
+                output = runs.run([str(runs.driver(None)), str(root / "binaries" / linux / "resource_model.so"),
+                                   str(where)], "")
+            else:
+                output = runs.run([WINE, str(runs.driver("x86_64-windows-gnu")),
+                                   _windows_path(root / "binaries" / windows / "resource_model.dll"),
+                                   _windows_path(where)], "", env=env)
+            assert "value_1 = 1.25\n" in output, (version, name, location, output[-2000:])

@@ -11,6 +11,12 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#ifdef _WIN32
+#include <wchar.h>
+#define WIN32_LEAN_AND_MEAN
+#define NOMINMAX
+#include <windows.h>
+#endif
 
 #include "cosimulation.h"
 #include "fmu_variables.h"
@@ -492,12 +498,6 @@ static char *uri_to_path(ModelInstance *comp, const char *uri)
                 "resource location '%s' is not an absolute file URI: resources are not available", uri);
         return NULL;
     }
-#ifdef _WIN32
-    /* file:///C:/dir -> "C:/dir" (a Windows path has no leading slash before the drive) */
-    if (((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z')) && p[2] == ':') {
-        p++;
-    }
-#endif
     path = (char *)fmu_calloc(comp, strlen(p) + 2, 1);
     if (path == NULL) {
         return NULL;
@@ -522,7 +522,40 @@ static char *uri_to_path(ModelInstance *comp, const char *uri)
         *out++ = '/';
     }
     *out = '\0';
+#ifdef _WIN32
+    /* file:///C:/dir or file:///C%3A/dir -> "C:/dir" (a Windows path has no leading slash
+     * before the drive; checked after decoding, the colon may be percent-encoded) */
+    if (((path[1] >= 'A' && path[1] <= 'Z') || (path[1] >= 'a' && path[1] <= 'z')) && path[2] == ':') {
+        memmove(path, path + 1, strlen(path));
+    }
+#endif
     return path;
+}
+
+/* fopen(path, "rb") of a UTF-8 path.  A decoded FMI 2 URI is UTF-8 (RFC 3986 percent-encodes
+ * UTF-8) and an FMI 3 resourcePath is UTF-8; Windows' narrow fopen reads the ANSI code page,
+ * so there the path is widened and opened with _wfopen.  A path that is not valid UTF-8
+ * (an importer passing an ANSI path) is opened as it is. */
+static FILE *open_for_reading(const ModelInstance *comp, const char *path)
+{
+#ifdef _WIN32
+    int n = MultiByteToWideChar(CP_UTF8, MB_ERR_INVALID_CHARS, path, -1, NULL, 0);
+    if (n > 0) {
+        FILE *file = NULL;
+        wchar_t *wide = (wchar_t *)fmu_calloc(comp, (size_t)n, sizeof(wchar_t));
+        if (wide == NULL) {
+            return NULL;
+        }
+        if (MultiByteToWideChar(CP_UTF8, MB_ERR_INVALID_CHARS, path, -1, wide, n) == n) {
+            file = _wfopen(wide, L"rb");
+        }
+        fmu_free(comp, wide);
+        return file;
+    }
+#else
+    (void)comp;
+#endif
+    return fopen(path, "rb");
 }
 
 static char *directory_path(ModelInstance *comp, const char *path)
@@ -560,7 +593,7 @@ char *fmu_read_resource(const ModelInstance *comp, const char *file_name, size_t
     }
     strcpy(path, comp->resource_dir);
     strcat(path, file_name);
-    file = fopen(path, "rb");
+    file = open_for_reading(comp, path);
     if (file == NULL) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "cannot open resource file '%s'", path);
         fmu_free(comp, path);
