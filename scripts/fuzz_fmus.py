@@ -1,11 +1,12 @@
-"""Fuzz the catenary and pantograph FMUs (FMI 2.0 and 3.0) under AddressSanitizer + UBSan
-+ LeakSanitizer.
+"""Fuzz the catenary, pantograph and car-body FMUs (FMI 2.0 and 3.0) under AddressSanitizer +
+UBSan + LeakSanitizer.
 
 Builds sanitized FMUs (cached by the hash of everything they are made from), compiles the C
 fuzzer host fmu_src/tests/fmu_fuzz_driver.c once per FMI version, and runs random FMI call
 sequences in batches of separate processes.  Each sequence has a seed derived from
 (--seed, its index); any crash, sanitizer report, leak, hang, non-OK status without a log
-message or non-finite output is reported with that seed and a replay command:
+message, or non-finite Real read with OK or Warning (any get, and every output after each
+call that returned OK or Warning in Step Mode) is reported with that seed and a replay command:
 
     python3 scripts/fuzz_fmus.py --sequences 10000 --seed 1
     python3 scripts/fuzz_fmus.py --replay catenary 2 <sequence seed>     # one sequence, every call
@@ -34,8 +35,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 DRIVER_SOURCE = ROOT / "fmu_src" / "tests" / "fmu_fuzz_driver.c"
-# catenary_line: the catenary FMU of a line; catenary_kernel: with the moving-load kernel
-MODELS = ("catenary", "pantograph", "catenary_line", "catenary_kernel")
+# catenary_line: the catenary FMU of a line; catenary_kernel: with the moving-load kernel;
+# carbody: the vehicle of examples/vehicle/ (new names go last: a target's seeds follow its index)
+MODELS = ("catenary", "pantograph", "catenary_line", "catenary_kernel", "carbody")
 VERSIONS = (2, 3)
 RESOURCE = "catenary_system.txt"
 LINE_RESOURCE = "catenary_windows.txt"
@@ -140,6 +142,37 @@ def _plausible(v, resource_info) -> tuple[float, float]:
     return -1.0, 1.0
 
 
+def carbody_presets() -> list[tuple[str, dict[str, float]]]:
+    """Parameter sets of the car body that only make sense together: the vehicle example's own
+    (scenarios/en50318_300.toml: Fox-Goodwin at 2 ms, two sines), and for four Newmark schemes
+    with beta < gamma/2 the stiffness just below, at, just above and far above the limit of
+    stability k h^2/m <= 1/(gamma/2 - beta) (Fox-Goodwin at 2 ms: k <= 6 m/h^2 = 4.5e10 N/m for
+    30 t); gamma < 1/2 (numerical negative damping, beta >= gamma/2: no stiffness limit applies);
+    a valid speed profile; a rigid body; sines whose derivative overflows."""
+    from scenarios.scenario import load_scenario
+    from simulation.vehicle import CarBody, carbody_parameters
+    sc = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    example = carbody_parameters(sc, sc.pantographs[0], CarBody(sines=((0.01, 50.0, 0.3), (0.004, 17.0, 1.1))))
+    out = [("vehicle_example", example)]
+    m, h = example["mass"], example["internal_step"]
+    for scheme, beta, gamma in (("fox_goodwin", 1.0 / 12.0, 0.5), ("linear_acceleration", 1.0 / 6.0, 0.5),
+                                ("gamma_0.6", 0.25, 0.6), ("beta_1e-3", 1e-3, 0.5)):
+        limit = m / (h * h * (gamma / 2.0 - beta))
+        for where, f in (("below", 1.0 - 1e-6), ("at", 1.0), ("above", 1.0 + 1e-6), ("far_above", 4.0)):
+            out.append((f"{scheme}_{where}_limit", {**example, "beta": beta, "gamma": gamma, "stiffness": limit * f}))
+    for omega_h in (0.5, 2.0, 3.0):
+        out.append((f"gamma_0.4_omega_h_{omega_h}", {**example, "beta": 0.25, "gamma": 0.4,
+                                                     "stiffness": m * omega_h ** 2 / (h * h)}))
+    out.append(("speed_profile", {**example, "n_profile": 3, "profile_t_1": 0.0, "profile_t_2": 0.01,
+                                  "profile_t_3": 0.03, "profile_v_1": 1.0, "profile_v_2": 83.0, "profile_v_3": 40.0}))
+    out.append(("rigid", {**example, "rigid": 1, "internal_step": 1e-5}))
+    out.append(("overflowing_sine", {**example, "amplitude_1": 1e300, "wavelength_1": 1e-300}))
+    return out
+
+
+PRESETS = {"carbody": carbody_presets}
+
+
 def write_table(path: Path, model: str, fmi: int, resources: dict[str, bytes], token: str) -> None:
     from fmu_builder.build import LAYER_LOG_CATEGORIES, model_spec, model_variables
     spec = model_spec(_spec_name(model))
@@ -155,6 +188,9 @@ def write_table(path: Path, model: str, fmi: int, resources: dict[str, bytes], t
         lo, hi = _plausible(v, info)
         start = float(v.start) if isinstance(v.start, (int, float)) else 0.0
         lines.append(f"var {vr} {v.type[0]} {v.causality} {lo!r} {hi!r} {start!r} {v.name}")
+    vr_of = {v.name: vr for vr, v in enumerate(table)}
+    for name, values in PRESETS.get(model, lambda: [])():
+        lines.append(f"preset {name} " + " ".join(f"{vr_of[k]}={float(x)!r}" for k, x in values.items()))
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -180,30 +216,30 @@ def build_targets(models=MODELS, versions=VERSIONS, cache_dir: Path | None = Non
     kernel_resource = fuzz_resource("moving-load")
     root = Path(cache_dir or os.environ.get("FMU_FUZZ_CACHE", Path(tempfile.gettempdir()) / "fmu-fuzz-cache"))
     d = root / _digest(resource + line_resource + kernel_resource)
-    done = d / "complete"
     jobs = [(m, v) for m in models for v in versions]
-    if not done.exists():
-        root.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix="build-", dir=root))
-        log(f"building sanitized FMUs and the fuzz driver into {d} ...")
+    missing = [(m, v) for m, v in jobs if not (d / "fmus" / f"{m}_fmi{v}_asan.fmu").exists()]
+    if missing:
+        (d / "fmus").mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix="build-", dir=d))
+        log(f"building sanitized FMUs ({', '.join(f'{m}/FMI{v}' for m, v in missing)}) into {d} ...")
         t0 = time.time()
 
         def one(job):
             model, fmi = job
-            return build_fmu(_spec_name(model), tmp / "fmus", fmi, resources=_resources(model, resource, line_resource, kernel_resource),
-                             sanitize=True, file_name=f"{model}_fmi{fmi}_asan.fmu")
+            name = f"{model}_fmi{fmi}_asan.fmu"
+            built = build_fmu(_spec_name(model), tmp / name, fmi, sanitize=True, file_name=name,
+                              resources=_resources(model, resource, line_resource, kernel_resource))
+            try:                       # one rename per FMU: a concurrent build of the same one is harmless
+                built.rename(d / "fmus" / name)
+            except OSError:
+                if not (d / "fmus" / name).exists():
+                    raise
 
         try:
             with ThreadPoolExecutor(max_workers=2) as pool:
-                list(pool.map(one, [(m, v) for m in MODELS for v in VERSIONS]))
-            (tmp / "complete").write_text("ok\n")
-            try:
-                tmp.rename(d)
-            except OSError:
-                shutil.rmtree(tmp, ignore_errors=True)
-        except BaseException:
+                list(pool.map(one, missing))
+        finally:
             shutil.rmtree(tmp, ignore_errors=True)
-            raise
         log(f"built in {time.time() - t0:.0f} s")
     drivers = d / ("drivers-" + hashlib.sha256(DRIVER_SOURCE.read_bytes()).hexdigest()[:12])
     if not all((drivers / f"fmu_fuzz_driver_fmi{v}").exists() for v in VERSIONS):

@@ -10,9 +10,14 @@
  * The variable table (written by scripts/fuzz_fmus.py from the model's table) has lines
  *   token <instantiation token> | resource <file name in resources/ or -> |
  *   step <default communication step> | category <log category name> |
- *   var <vr> <R|I|B|S> <causality> <lo> <hi> <start> <name>
+ *   var <vr> <R|I|B|S> <causality> <lo> <hi> <start> <name> |
+ *   preset <name> <vr>=<value> <vr>=<value> ...
  * where [lo, hi] is a plausible range of the variable (the generator also draws extreme
- * values: NaN, +-inf, +-1e308, denormals, 0, -0, INT_MIN, ...).
+ * values: NaN, +-inf, +-1e308, denormals, 0, -0, INT_MIN, ...).  A preset is a set of
+ * parameter values that only make sense together (a Newmark scheme, a step and a stiffness
+ * just below, at and above its stability limit; a valid speed profile): before
+ * initialization the generator sets a whole preset now and then (sometimes with one value
+ * scaled), then goes on at random.
  *
  * Sequence i of a run has its own seed, derived from (master seed, i); with --seq-seed the
  * driver runs that one sequence only (print every call with --verbose): a failing sequence
@@ -29,7 +34,11 @@
  * Properties checked (each violation is printed as "FINDING seq=<i> seed=<s> ..."):
  *   - every status other than OK comes with a log message of at least that status
  *     (instantiate returning NULL: an Error message);
- *   - Float64/Real values returned with OK or Warning are finite;
+ *   - Float64/Real values returned with OK or Warning are finite: every value a get returns,
+ *     and all Real outputs, read after every call that returned OK or Warning and left the
+ *     instance in Step Mode, stepFailed or Terminated (doStep, exitInitializationMode,
+ *     set*, setFMUstate, terminate);
+ *   - a discarded doStep leaves the outputs bit for bit as they were;
  *   - FMI 2: after the sequence, every block allocated through the host callbacks has been
  *     returned (freeInstance releases everything, after any failure);
  *   - LeakSanitizer finds no leak after the sequence (both FMI versions);
@@ -73,6 +82,8 @@
 #define MAX_INSTANCES 3
 #define MAX_STATES 4
 #define MAX_CATEGORIES 32
+#define MAX_PRESETS 32
+#define MAX_PRESET_VALUES 64
 #define SEQUENCE_SECONDS 60
 
 /* ===================================================================== random */
@@ -125,6 +136,17 @@ static int verbose;
 static double chaos;
 static uint64_t current_seq, current_seed;
 static long findings, calls, steps_ok, steps_discarded, restores_ok;
+static long steps_error, presets_set, output_checks;
+
+typedef struct {
+    char name[64];
+    int n;
+    int var[MAX_PRESET_VALUES];      /* index into vars */
+    double value[MAX_PRESET_VALUES];
+} Preset;
+
+static Preset presets[MAX_PRESETS];
+static int n_presets;
 
 #define SAY(...) do { if (verbose) { printf(__VA_ARGS__); fflush(stdout); } } while (0)
 
@@ -291,6 +313,13 @@ typedef struct {
 
 static Instance instances[MAX_INSTANCES];
 static int n_instances;
+
+static const char *mode_name(int mode)
+{
+    static const char *const names[] = {"Instantiated", "Initialization Mode", "Step Mode", "stepFailed",
+                                        "Terminated", "Error"};
+    return mode >= 0 && mode <= S_ERROR ? names[mode] : "?";
+}
 
 static void after_status(Instance *in, int status)
 {
@@ -486,6 +515,8 @@ static const char *mutated_resource(void)
 
 /* ===================================================================== calls */
 
+static void check_outputs(Instance *in, const char *after);
+
 static Instance *pick_instance(void)
 {
     return n_instances ? &instances[below((unsigned)n_instances)] : NULL;
@@ -620,7 +651,10 @@ static void op_exit_init(Instance *in)
     status = (int)p_ExitInitializationMode(in->handle);
     end_call("exitInitializationMode", status);
     after_status(in, status);
-    if (status <= 1) in->mode = S_STEP;
+    if (status <= 1) {
+        in->mode = S_STEP;
+        check_outputs(in, "exitInitializationMode");
+    }
 }
 
 static void op_set(Instance *in, char type)
@@ -689,6 +723,7 @@ static void op_set(Instance *in, char type)
     }
     }
     after_status(in, status);
+    if (status <= 1) check_outputs(in, "a set");
 }
 
 static void op_get(Instance *in, char type)
@@ -711,8 +746,8 @@ static void op_get(Instance *in, char type)
         if (status <= 1) {
             for (i = 0; i < n; i++) {
                 if (!isfinite(values[i]))
-                    finding("nonfinite-output", "getReal", "vr %u (%s) = %g with status %d", vrs[i],
-                            vs[i] ? vs[i]->name : "?", values[i], status);
+                    finding("nonfinite-output", "getReal", "vr %u (%s) = %g with status %d (in %s)", vrs[i],
+                            vs[i] ? vs[i]->name : "?", values[i], status, mode_name(in->mode));
                 SAY("    vr %u = %.17g\n", vrs[i], values[i]);
             }
         }
@@ -775,10 +810,12 @@ static double random_step(void)
     return default_step * 50.0;
 }
 
-/* All Real outputs (for the "Discard leaves the state as it was" property); status. */
-static int get_outputs(Instance *in, double *values, unsigned *vrs, size_t *n)
+/* All Real outputs (for the "Discard leaves the state as it was" property), each checked to be
+ * finite if the read returned OK or Warning; `after`: the call whose result they are.  Status. */
+static int get_outputs(Instance *in, double *values, unsigned *vrs, size_t *n, const char *after)
 {
     int i, status;
+    size_t j;
     *n = 0;
     for (i = 0; i < n_vars && *n < 64; i++)
         if (vars[i].type == 'R' && strcmp(vars[i].causality, "output") == 0) vrs[(*n)++] = vars[i].vr;
@@ -790,7 +827,32 @@ static int get_outputs(Instance *in, double *values, unsigned *vrs, size_t *n)
 #endif
     end_call("getReal(outputs)", status);
     after_status(in, status);
+    output_checks++;
+    if (status <= 1) {
+        for (j = 0; j < *n; j++) {
+            if (!isfinite(values[j])) {
+                const Var *v = NULL;
+                for (i = 0; i < n_vars; i++) if (vars[i].vr == vrs[j]) v = &vars[i];
+                finding("nonfinite-output", "getReal(outputs)", "vr %u (%s) = %g with status %d, read after %s",
+                        vrs[j], v ? v->name : "?", values[j], status, after);
+                break;                 /* one finding per read */
+            }
+        }
+    }
     return status;
+}
+
+/* After a call that returned OK or Warning: all Real outputs, where the instance is in a
+ * state whose outputs an importer reads (Step Mode, stepFailed, Terminated).  Not in
+ * Initialization Mode: there a read may refuse parameters not set yet (with Error) and
+ * change the course of the sequence; the random gets check that state. */
+static void check_outputs(Instance *in, const char *after)
+{
+    double values[64];
+    unsigned vrs[64];
+    size_t n;
+    if (in->mode == S_STEP || in->mode == S_STEPFAILED || in->mode == S_TERMINATED)
+        get_outputs(in, values, vrs, &n, after);
 }
 
 static void op_do_step(Instance *in)
@@ -803,7 +865,7 @@ static void op_do_step(Instance *in)
     double t = in->time;
     int status;
     if (chance(chaos * 0.3)) t = chance(0.5) ? t + 1.0 : extreme_real();
-    if (in->mode == S_STEP) before_status = get_outputs(in, before, vrs, &n_out);
+    if (in->mode == S_STEP) before_status = get_outputs(in, before, vrs, &n_out, "the previous calls");
     begin_call("doStep");
     SAY("    t = %.17g, h = %.17g\n", t, dt);
 #if FMI_VERSION == 2
@@ -822,11 +884,13 @@ static void op_do_step(Instance *in)
     if (status <= 1) in->time = t + dt;
     if (status <= 1) steps_ok++;
     if (status == 2) steps_discarded++;
+    if (status == 3) steps_error++;
 #if FMI_VERSION == 2
     if (status == 2) in->mode = S_STEPFAILED;
 #endif
+    if (status <= 1) check_outputs(in, "doStep");
     if (status == 2 && before_status <= 1) {
-        const int after_status_ = get_outputs(in, after, vrs, &n_out);
+        const int after_status_ = get_outputs(in, after, vrs, &n_out, "a discarded doStep");
         if (after_status_ <= 1) {
             for (i = 0; i < n_out; i++)
                 if (memcmp(&before[i], &after[i], sizeof(double)) != 0) {
@@ -888,6 +952,7 @@ static void op_set_state(Instance *in)
     if (status <= 1) {
         in->time = s->time;
         in->mode = s->mode;
+        check_outputs(in, "setFMUstate");
     }
 }
 
@@ -980,15 +1045,23 @@ static void op_serialize(Instance *in)
 #endif
                 end_call("setFMUstate(deserialized)", status);
                 after_status(target, status);
-                if (status <= 1) { target->time = s->time; target->mode = s->mode; restores_ok++; }
+                if (status <= 1) {
+                    target->time = s->time;
+                    target->mode = s->mode;
+                    restores_ok++;
+                    check_outputs(target, "setFMUstate of a deserialized state");
+                }
             }
         } else if (status <= 1 && copy != NULL) {
             /* no room: free it again */
+            begin_call("freeFMUstate(deserialized)");
 #if FMI_VERSION == 2
-            p_FreeFMUstate(target->handle, &copy);
+            status = (int)p_FreeFMUstate(target->handle, &copy);
 #else
-            p_FreeFMUState(target->handle, &copy);
+            status = (int)p_FreeFMUState(target->handle, &copy);
 #endif
+            end_call("freeFMUstate(deserialized)", status);
+            after_status(target, status);
         } else if (status > 1 && copy != NULL) {
             finding("state-leak", "deserializeFMUstate", "failed (status %d) but returned a state", status);
         }
@@ -1008,7 +1081,10 @@ static void op_terminate(Instance *in)
     status = (int)p_Terminate(in->handle);
     end_call("terminate", status);
     after_status(in, status);
-    if (status <= 1) in->mode = S_TERMINATED;
+    if (status <= 1) {
+        in->mode = S_TERMINATED;
+        check_outputs(in, "terminate");
+    }
 }
 
 static void op_reset(Instance *in)
@@ -1019,6 +1095,49 @@ static void op_reset(Instance *in)
     end_call("reset", status);
     after_status(in, status);
     if (status <= 1) { in->mode = S_INSTANTIATED; in->time = 0.0; }
+}
+
+/* A whole preset of parameter values (sometimes one Real of it scaled: just across a limit, or
+ * far), in one setReal and one setInteger call. */
+static void op_preset(Instance *in)
+{
+    static const double factors[] = {1.0 - 1e-9, 1.0 + 1e-9, 0.5, 2.0, 10.0, 1e3, -1.0, 0.0};
+    const Preset *p = &presets[below((unsigned)n_presets)];
+    unsigned rvr[MAX_PRESET_VALUES], ivr[MAX_PRESET_VALUES];
+    double rv[MAX_PRESET_VALUES];
+    int iv[MAX_PRESET_VALUES], k;
+    size_t nr = 0, ni = 0, i;
+    int status = 0;
+    for (k = 0; k < p->n; k++) {
+        const Var *v = &vars[p->var[k]];
+        if (v->type == 'R') { rvr[nr] = v->vr; rv[nr++] = p->value[k]; }
+        else { ivr[ni] = v->vr; iv[ni++] = (int)p->value[k]; }
+    }
+    if (nr > 0 && chance(0.3)) rv[below((unsigned)nr)] *= factors[below(sizeof factors / sizeof factors[0])];
+    SAY("  (preset %s)\n", p->name);
+    if (nr > 0) {
+        begin_call("setReal(preset)");
+#if FMI_VERSION == 2
+        status = (int)p_SetReal(in->handle, rvr, nr, rv);
+#else
+        status = (int)p_SetFloat64(in->handle, rvr, nr, rv, nr);
+#endif
+        if (verbose) for (i = 0; i < nr; i++) printf("    vr %u = %.17g\n", rvr[i], rv[i]);
+        end_call("setReal(preset)", status);
+        after_status(in, status);
+    }
+    if (ni > 0 && status <= 1) {
+        begin_call("setInteger(preset)");
+#if FMI_VERSION == 2
+        status = (int)p_SetInteger(in->handle, ivr, ni, iv);
+#else
+        status = (int)p_SetInt32(in->handle, ivr, ni, iv, ni);
+#endif
+        if (verbose) for (i = 0; i < ni; i++) printf("    vr %u = %d\n", ivr[i], iv[i]);
+        end_call("setInteger(preset)", status);
+        after_status(in, status);
+    }
+    if (status <= 1) presets_set++;
 }
 
 static void op_debug_logging(Instance *in)
@@ -1150,6 +1269,8 @@ static void step_once(void)
     unsigned k;
     if (in == NULL || (n_instances < MAX_INSTANCES && chance(0.04))) { op_instantiate(); return; }
     if (chance(0.02)) { op_free_instance(in); return; }
+    /* (no draw for a model without presets: its sequences stay those of the same seeds before) */
+    if (n_presets > 0 && (in->mode == S_INSTANTIATED || in->mode == S_INIT) && chance(0.2)) { op_preset(in); return; }
     if (any) {
         k = below(21);
     } else {
@@ -1194,8 +1315,7 @@ static void step_once(void)
  * (the Python driver goes on with the next sequence in a new process). */
 static int run_sequence(uint64_t index, uint64_t seed)
 {
-    const int length = 5 + (int)below(120);
-    int i;
+    int length, i;
 #if FMI_VERSION == 2
     const long allocations_before = allocations;
 #endif
@@ -1206,6 +1326,9 @@ static int run_sequence(uint64_t index, uint64_t seed)
         const unsigned c = below(10);
         chaos = c < 4 ? 0.01 : (c < 8 ? 0.06 : 0.2);
     }
+    /* drawn from the sequence's own seed (it used to be drawn before the reseeding, from what
+     * the previous sequence left: a replay then ran a sequence of another length) */
+    length = 5 + (int)below(120);
     printf("BEGIN seq=%llu seed=%llu\n", (unsigned long long)index, (unsigned long long)seed);
     fflush(stdout);
     alarm(SEQUENCE_SECONDS);
@@ -1239,9 +1362,36 @@ static void on_alarm(int sig)
     _exit(3);
 }
 
+/* " <name> <vr>=<value> ..." (after the var lines: the value references must be known). */
+static void read_preset(char *text)
+{
+    Preset *p = &presets[n_presets];
+    char *item = strtok(text, " ");
+    if (item == NULL) return;
+    snprintf(p->name, sizeof p->name, "%s", item);
+    p->n = 0;
+    while ((item = strtok(NULL, " ")) != NULL && p->n < MAX_PRESET_VALUES) {
+        unsigned vr;
+        double value;
+        int i;
+        if (sscanf(item, "%u=%lf", &vr, &value) != 2) {
+            fprintf(stderr, "preset %s: cannot read '%s'\n", p->name, item);
+            exit(2);
+        }
+        for (i = 0; i < n_vars && vars[i].vr != vr; i++) {}
+        if (i == n_vars || (vars[i].type != 'R' && vars[i].type != 'I')) {
+            fprintf(stderr, "preset %s: no Real or Integer variable with value reference %u\n", p->name, vr);
+            exit(2);
+        }
+        p->var[p->n] = i;
+        p->value[p->n++] = value;
+    }
+    if (p->n > 0) n_presets++;
+}
+
 static void read_table(const char *path)
 {
-    char line[2048];
+    char line[8192];
     FILE *f = fopen(path, "r");
     if (f == NULL) { fprintf(stderr, "cannot open %s\n", path); exit(2); }
     while (fgets(line, sizeof line, f)) {
@@ -1254,6 +1404,8 @@ static void read_table(const char *path)
         else if (strcmp(word, "category") == 0 && n_categories < MAX_CATEGORIES) {
             char name[256];
             if (sscanf(line, "category %255s", name) == 1) categories[n_categories++] = strdup(name);
+        } else if (strcmp(word, "preset") == 0 && n_presets < MAX_PRESETS) {
+            read_preset(line + strlen("preset"));
         } else if (strcmp(word, "var") == 0 && n_vars < MAX_VARS) {
             Var *v = &vars[n_vars];
             char type[8];
@@ -1319,8 +1471,10 @@ int main(int argc, char **argv)
             }
         }
     }
-    printf("DONE sequences=%llu findings=%ld calls=%ld steps_ok=%ld steps_discarded=%ld deserialized_restores_ok=%ld\n",
-           (unsigned long long)count, findings, calls, steps_ok, steps_discarded, restores_ok);
+    printf("DONE sequences=%llu findings=%ld calls=%ld steps_ok=%ld steps_discarded=%ld deserialized_restores_ok=%ld "
+           "steps_error=%ld presets_set=%ld output_checks=%ld\n",
+           (unsigned long long)count, findings, calls, steps_ok, steps_discarded, restores_ok, steps_error,
+           presets_set, output_checks);
     fflush(stdout);
     dlclose(library);
     free(resource_text);
