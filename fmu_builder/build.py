@@ -34,6 +34,7 @@ import math
 import os
 import re
 import shutil
+import sys
 import tempfile
 import uuid
 import zipfile
@@ -681,6 +682,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         for version in args.fmi:
             print(build_fmu(args.model, args.out, version, resources=resources, sanitize=args.sanitize))
     except BuildError as exc:
-        print(f"error: {exc}")
+        print(f"error: {exc}", file=sys.stderr)       # stdout holds only the built FMUs' paths
         return 1
     return 0

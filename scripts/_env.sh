@@ -8,6 +8,20 @@ PY="${PYTHON:-python3}"
 
 say() { printf '%s\n' "$*" >&2; }
 
+stamped() {   # $1: stamp file, $2: "HASH EXTRAS": a line with HASH holds every wanted extra
+    local line e ok                     # (scripts/test installs more extras than scripts/python needs)
+    [ -f "$1" ] || return 1
+    while IFS= read -r line; do
+        [ "${line%% *}" = "${2%% *}" ] || continue
+        ok=1
+        for e in $(tr ',' ' ' <<<"${2#* }"); do
+            case ",${line#* }," in *",$e,"*) ;; *) ok=0 ;; esac
+        done
+        [ "$ok" = 1 ] && return 0
+    done <"$1"
+    return 1
+}
+
 ensure_venv() {   # $1: pip extras, e.g. "test,interop" or ""
     local extras="$1" spec stamp want
     if [ ! -x "$VENV/bin/python" ]; then
@@ -26,7 +40,7 @@ ensure_venv() {   # $1: pip extras, e.g. "test,interop" or ""
     spec="."; [ -n "$extras" ] && spec=".[$extras]"
     want="$(cat "$ROOT/pyproject.toml" | sha256sum | cut -c1-16) $extras"
     stamp="$VENV/.catenary-cosim-installed"
-    if [ ! -f "$stamp" ] || ! grep -qxF "$want" "$stamp"; then
+    if ! stamped "$stamp" "$want"; then
         say "installing catenary-cosim$([ -n "$extras" ] && echo " with [$extras]") into $VENV"
         "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e "$ROOT$([ -n "$extras" ] && echo "[$extras]")"
         printf '%s\n' "$want" >> "$stamp"

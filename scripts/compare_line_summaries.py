@@ -39,9 +39,12 @@ def main(argv=None) -> int:
             print(f"window {k}: {pa[k]:.9g} / {pb[k]:.9g}, |difference| {abs(pa[k] - pb[k]):.3g}")
     for k in ("wall_time_s", "mean_coupling_iterations", "mean_iterations_per_step"):
         print(f"{k}: {a.get(k)} / {b.get(k)}")
-    mw_a, mw_b = a["line"]["moving_window"], b["line"]["moving_window"]
-    print("moving window:", "same" if mw_a == mw_b else "different",
-          {k: v for k, v in mw_b.items() if not isinstance(v, (list, dict))})
+    mw_a, mw_b = a["line"].get("moving_window"), b["line"].get("moving_window")   # a cosim run's only
+    if mw_a is None or mw_b is None:
+        print("moving window:", "none in " + " and ".join(n for n, mw in (("A", mw_a), ("B", mw_b)) if mw is None))
+    else:
+        print("moving window:", "same" if mw_a == mw_b else "different",
+              {k: v for k, v in mw_b.items() if not isinstance(v, (list, dict))})
     return 0
 
 

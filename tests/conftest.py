@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
 import tempfile
 from pathlib import Path
 
 import pytest
+from fmu_helpers import git_status_entries, is_cache_entry
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
@@ -54,7 +54,7 @@ def pytest_configure(config):
         os.environ["FMU_FUZZ_CACHE"] = str(Path(fresh) / "fuzz")
         config._catenary_fresh_cache = fresh
     if not _is_xdist_worker(config):
-        config._catenary_git_before = _git_status()
+        config._catenary_git_before = git_status_entries(ROOT)
 
 
 def pytest_unconfigure(config):
@@ -64,28 +64,6 @@ def pytest_unconfigure(config):
 
 
 # ------------------------------------------------------------------ stray files
-# What git shows as ignored and may appear during a run: the caches the README documents.
-_CACHE_PARTS = ("__pycache__",)
-_CACHE_TOPS = (".venv/", ".pytest_cache/", "build/", "catenary_cosim.egg-info/")
-
-
-def _git_status() -> set[str] | None:
-    """The entries of `git status --porcelain --ignored` ('XY path'), or None outside a git checkout."""
-    try:
-        proc = subprocess.run(["git", "status", "--porcelain", "--ignored"],
-                              cwd=ROOT, capture_output=True, text=True, timeout=60)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if proc.returncode != 0:
-        return None
-    return {line for line in proc.stdout.splitlines() if line[:2] in ("??", "!!")}
-
-
-def is_cache_entry(entry: str) -> bool:
-    path = entry[3:].strip('"')
-    return path.startswith(_CACHE_TOPS) or any(part in _CACHE_PARTS for part in path.split("/"))
-
-
 def stray_entries(before: set[str] | None, after: set[str] | None) -> list[str]:
     if before is None or after is None:
         return []
@@ -96,7 +74,7 @@ def pytest_sessionfinish(session, exitstatus):
     config = session.config
     if _is_xdist_worker(config) or not hasattr(config, "_catenary_git_before"):
         return
-    stray = stray_entries(config._catenary_git_before, _git_status())
+    stray = stray_entries(config._catenary_git_before, git_status_entries(ROOT))
     config._catenary_stray = stray
     if stray and session.exitstatus == 0 and _whole_suite(config):
         session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -11,6 +11,7 @@ __init__.py).
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -136,3 +137,155 @@ def load_script(name: str, folder: str = "scripts"):
         del sys.modules[name]
         raise
     return module
+
+
+def without_first_use_notice(stderr: str) -> str:
+    """stderr without the line a cold cache adds while the FMUs compile (fmu_builder/cache.py:
+    ``catenary-cosim: ... (first use; ...)``).  The suite runs on a fresh cache (conftest.py), so
+    whichever process is first to need a design's FMUs prints it; a test of the one error line
+    looks past it."""
+    return "\n".join(line for line in stderr.splitlines()
+                     if not (line.startswith("catenary-cosim: ") and "(first use;" in line)) + ("\n" if stderr.endswith("\n") else "")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process `pid` so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def wait_until_busy(proc, cpu_s: float, timeout: float = 120.0) -> None:
+    """Wait until the child `proc` (a Popen) has used `cpu_s` seconds of CPU — past its start-up
+    and into its work, however loaded the machine — polling every 50 ms; fails if it exits first
+    or does not get there within `timeout` seconds of wall time.  Instead of a fixed sleep, which
+    on a busy machine may still fall into the start-up."""
+    import time
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.fail(f"the process ended (exit code {proc.returncode}) before using {cpu_s} s of CPU")
+        try:
+            if cpu_seconds(proc.pid) >= cpu_s:
+                return
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        time.sleep(0.05)
+    pytest.fail(f"the process did not use {cpu_s} s of CPU within {timeout} s")
+
+
+# What git shows as ignored and may appear when the suite or a command runs: the caches the
+# README documents (tests/conftest.py, tests/test_no_stray_files.py).
+_CACHE_PARTS = ("__pycache__",)
+_CACHE_TOPS = (".venv/", ".pytest_cache/", "build/", "catenary_cosim.egg-info/")
+
+
+def git_status_entries(repo) -> set[str] | None:
+    """The untracked and ignored entries of `git status --porcelain --ignored` ('XY path'), or
+    None outside a git checkout."""
+    try:
+        proc = subprocess.run(["git", "status", "--porcelain", "--ignored"], cwd=repo, capture_output=True,
+                              text=True, timeout=60)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if proc.returncode != 0:
+        return None
+    return {line for line in proc.stdout.splitlines() if line[:2] in ("??", "!!")}
+
+
+def is_cache_entry(entry: str) -> bool:
+    """A `git status --porcelain` entry inside one of the documented caches."""
+    path = entry[3:].strip('"')
+    return path.startswith(_CACHE_TOPS) or any(part in _CACHE_PARTS for part in path.split("/"))
+
+
+def documented_validation_values() -> dict[int, dict[str, float]]:
+    """The 'ours' column of the first (continuous-law) validation block of docs/validation.md."""
+    from evaluation.en50318 import QUANTITIES
+    labels = dict((label, key) for key, label in QUANTITIES)
+    text = (Path(__file__).resolve().parents[1] / "docs" / "validation.md").read_text()
+    block = text[text.index("### Continuous dropper law"):text.index("### Paper dropper law")]
+    out: dict[int, dict[str, float]] = {}
+    speed = None
+    for line in block.splitlines():
+        m = re.match(r"EN 50318 validation at (\d+) km/h", line)
+        if m:
+            speed = int(m.group(1))
+            out[speed] = {}
+            continue
+        for label, key in labels.items():
+            if speed is not None and line.startswith(label):
+                out[speed][key] = float(line[len(label):].split()[0])
+    assert set(out) == {250, 300} and all(len(v) == len(QUANTITIES) for v in out.values()), out
+    return out
+
+
+# ---------------------------------------------------------------- the C catenary kernel's driver
+# (tests/test_catenary_kernel.py, tests/test_exact_coupling.py): the kernel alone (model.c is
+# the FMU adapter, built by fmu_builder.build), compiled with the product's warning flags.
+_ROOT = Path(__file__).resolve().parents[1]
+SRC = [_ROOT / "fmu_src/tests/catenary_kernel_driver.c"] + sorted(
+    p for p in (_ROOT / "fmu_src/catenary").glob("*.c") if p.name != "model.c")
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-fPIC", "-O2"]
+GCC = shutil.which("gcc") or "gcc"       # missing: the build fails, and says so
+
+
+def design(n_spans: int = 3, **kw):
+    """A 3-span (by default) catenary with dropper and clamp masses and a sprung steady arm."""
+    from catenary_model.design import CatenaryDesign, Droppers, SteadyArm, Wire
+    pos = tuple(4.5 + 6.375 * i for i in range(9))
+    return CatenaryDesign(
+        span_lengths=(60.0,) * n_spans, encumbrance=1.2,
+        dropper_positions=(pos,) * n_spans, contact_presag=((0.0,) * 9,) * n_spans,
+        messenger=Wire(1.07, 16000.0, 12e6), contact_wire=Wire(1.35, 20000.0),
+        droppers=Droppers(mass=0.1, clamp_mass_messenger=0.1, clamp_mass_contact=0.1),
+        steady_arm=SteadyArm(1.0, 2000.0), **kw)
+
+
+def moving_history(t_end=0.4, dt=1e-3, times=None):
+    """Two loads: a 'pantograph' at 300 km/h with an oscillating force (slackens droppers
+    around it) and a second one moving back slowly."""
+    import numpy as np
+    ts = np.arange(0.0, t_end + 1e-12, dt) if times is None else np.asarray(times)
+    rows = [(t, 120.0 + 60.0 * np.sin(2 * np.pi * 6.0 * t), 50.0 + 83.3 * t,
+             90.0, 130.0 - 20.0 * t) for t in ts]
+    return rows
+
+
+def write_loads(path: Path, rows):
+    path.write_text("".join(" ".join("%.17g" % v for v in r) + "\n" for r in rows))
+
+
+# ---------------------------------------------------------------- monolithic against co-simulation
+# (tests/test_exact_coupling.py, tests/test_moving_contact.py)
+SUMMARY_FORCE_KEYS = ("mean_force_N", "std_force_N", "max_force_N", "min_force_N")
+
+
+def assert_same_statistics(sc, mono, co, tol=1e-6):
+    from simulation.summary import summarize
+    ms, cs = summarize(sc, mono), summarize(sc, co)
+    assert len(ms["pantographs"]) == len(cs["pantographs"])
+    for pm, pc in zip(ms["pantographs"], cs["pantographs"]):
+        for k in SUMMARY_FORCE_KEYS:
+            assert abs(pc[k] - pm[k]) < tol, (pm["name"], k, pc[k], pm[k])
+    assert abs(cs["max_uplift_at_support_mm"] - ms["max_uplift_at_support_mm"]) < tol
+
+
+def assert_same_histories(mono, co, tol_F=1e-6, tol_z=1e-9):
+    import numpy as np
+    on = np.isfinite(mono.force)
+    assert np.array_equal(on, np.isfinite(co.force))
+    assert np.max(np.abs(co.force[on] - mono.force[on])) <= tol_F
+    assert np.max(np.abs(co.z_wire[on] - mono.z_wire[on])) <= tol_z           # 1e-6 mm
+    assert np.max(np.abs(co.uplift - mono.uplift)) <= tol_z
+
+
+def short_former_default(sc, n_spans=3):
+    """A short section on the former default discretisation (static local deflection, trapezoidal
+    1 ms: the steps the exact-coupling tests are written for); the moving-load one:
+    tests/test_moving_contact.py."""
+    from dataclasses import replace
+    from simulation.case import former_default
+    cat = replace(sc.catenary, span_lengths=sc.catenary.span_lengths[:n_spans],
+                  dropper_positions=sc.catenary.dropper_positions[:n_spans],
+                  contact_presag=sc.catenary.contact_presag[:n_spans], element_length=0.5)
+    return former_default(replace(sc, catenary=cat, evaluation=replace(sc.evaluation, window=(60.0, 120.0))))

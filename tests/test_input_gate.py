@@ -215,8 +215,9 @@ def test_signal_late_in_a_run_leaves_old_or_new_result(small, tmp_path, sig, cod
     proc = subprocess.Popen(long_cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
-        time.sleep(6.0)                 # well into the run (the start takes about a second)
-        assert proc.poll() is None, proc.communicate()
+        # well into the run: the start (imports, statics) takes about 1 s of CPU
+        from fmu_helpers import wait_until_busy
+        wait_until_busy(proc, cpu_s=4.0, timeout=120)
         proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=120)
     finally:

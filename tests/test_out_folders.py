@@ -45,7 +45,8 @@ def cli(*args, timeout=180, env=None, umask=None, code=None):
 
 
 def one_error_line(err: str) -> str:
-    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip()]
+    from fmu_helpers import without_first_use_notice
+    lines = [ln for ln in without_first_use_notice(err.replace("\r", "\n")).splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
     return lines[0]
 

@@ -9,13 +9,11 @@ below."""
 from __future__ import annotations
 
 import json
-import re
-from pathlib import Path
 
 from evaluation.en50318 import PAPER_TABLE2, QUANTITIES
+from fmu_helpers import documented_validation_values
 from scenarios import cli
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "validation.md"
 LABELS = dict((label, key) for key, label in QUANTITIES)
 
 # How far our 300 km/h run (κ = 1 %, continuous dropper law) may be from the paper's Table 2,
@@ -37,30 +35,11 @@ PAPER_TOLERANCE = {"mean_force_N": 1.0, "std_force_N": 1.0, "stat_max_N": 3.0, "
                    "max_force_N": 18.0, "min_force_N": 30.0}
 
 
-def documented_values() -> dict[int, dict[str, float]]:
-    """The 'ours' column of the first (continuous-law) validation block of docs/validation.md."""
-    text = DOC.read_text()
-    block = text[text.index("### Continuous dropper law"):text.index("### Paper dropper law")]
-    out: dict[int, dict[str, float]] = {}
-    speed = None
-    for line in block.splitlines():
-        m = re.match(r"EN 50318 validation at (\d+) km/h", line)
-        if m:
-            speed = int(m.group(1))
-            out[speed] = {}
-            continue
-        for label, key in LABELS.items():
-            if speed is not None and line.startswith(label):
-                out[speed][key] = float(line[len(label):].split()[0])
-    assert set(out) == {250, 300} and all(len(v) == len(QUANTITIES) for v in out.values()), out
-    return out
-
-
 def test_cosim_validation_in_range_and_as_documented(capsys):
     rc = cli.main(["validate", "en50318", "--mode", "cosim", "--no-kappa0", "--json"])
     report = json.loads(capsys.readouterr().out)
     assert rc == 0 and report["all_in_range"]
-    documented = documented_values()
+    documented = documented_validation_values()
     for block in report["speeds"]:
         speed = block["speed_class_kmh"]
         for row in block["rows"]:
