@@ -9,26 +9,20 @@ catenary_model.solver.CatenaryIntegrator, and the contact-wire displacements mus
 from __future__ import annotations
 
 import random
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fmu_helpers import require
+from fmu_helpers import CFLAGS, GCC, SRC, design, moving_history, require, write_loads
 
-from catenary_model.design import (CatenaryDesign, Droppers, SteadyArm, Wire)
+from catenary_model.design import Wire
 from catenary_model.discretise import discretise
 from fmu_builder.resource import system_text
 from catenary_model.discretise import with_droppers
 from catenary_model.solver import CatenaryIntegrator, SolverOptions
 
 ROOT = Path(__file__).resolve().parents[1]
-# the kernel alone (model.c is the FMU adapter, built by fmu_builder.build)
-SRC = [ROOT / "fmu_src/tests/catenary_kernel_driver.c"] + sorted(
-    p for p in (ROOT / "fmu_src/catenary").glob("*.c") if p.name != "model.c")
-CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-fPIC", "-O2"]
-GCC = shutil.which("gcc") or "gcc"       # missing: the build fails, and says so
 
 
 ASAN = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"]
@@ -71,16 +65,6 @@ def asan_driver(build):
     return d / "driver_asan"
 
 
-def design(n_spans: int = 3, **kw) -> CatenaryDesign:
-    pos = tuple(4.5 + 6.375 * i for i in range(9))
-    return CatenaryDesign(
-        span_lengths=(60.0,) * n_spans, encumbrance=1.2,
-        dropper_positions=(pos,) * n_spans, contact_presag=((0.0,) * 9,) * n_spans,
-        messenger=Wire(1.07, 16000.0, 12e6), contact_wire=Wire(1.35, 20000.0),
-        droppers=Droppers(mass=0.1, clamp_mass_messenger=0.1, clamp_mass_contact=0.1),
-        steady_arm=SteadyArm(1.0, 2000.0), **kw)
-
-
 @pytest.fixture(scope="module")
 def system():
     return discretise(design(3))
@@ -92,19 +76,6 @@ def system_file(build, system):
     p = d / "system.txt"
     p.write_text(system_text(system))
     return p
-
-
-def moving_history(t_end=0.4, dt=1e-3, times=None):
-    """Two loads: a 'pantograph' at 300 km/h with an oscillating force (slackens droppers
-    around it) and a second one moving back slowly."""
-    ts = np.arange(0.0, t_end + 1e-12, dt) if times is None else np.asarray(times)
-    rows = [(t, 120.0 + 60.0 * np.sin(2 * np.pi * 6.0 * t), 50.0 + 83.3 * t,
-             90.0, 130.0 - 20.0 * t) for t in ts]
-    return rows
-
-
-def write_loads(path: Path, rows):
-    path.write_text("".join(" ".join("%.17g" % v for v in r) + "\n" for r in rows))
 
 
 def run_driver(driver, system_file, rows, tmp: Path, *opts, expect=0):

@@ -29,32 +29,15 @@ from catenary_model.discretise import discretise
 from cosim.schemes.compliance import Compliance
 from fmu_builder.resource import system_text
 from scenarios.scenario import load_scenario
-from simulation.case import former_default
 from simulation.run import run_cosim, run_monolithic
-from simulation.summary import summarize
 
-from test_catenary_kernel import CFLAGS, GCC, SRC, design, moving_history, write_loads
+from fmu_helpers import CFLAGS, GCC, SRC, design, moving_history, write_loads
+from fmu_helpers import assert_same_histories as _assert_same_histories
+from fmu_helpers import assert_same_statistics as _assert_same_statistics
+from fmu_helpers import short_former_default as _short
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
-KEYS = ("mean_force_N", "std_force_N", "max_force_N", "min_force_N")
-
-
-def _assert_same_statistics(sc, mono, co, tol=1e-6):
-    ms, cs = summarize(sc, mono), summarize(sc, co)
-    assert len(ms["pantographs"]) == len(cs["pantographs"])
-    for pm, pc in zip(ms["pantographs"], cs["pantographs"]):
-        for k in KEYS:
-            assert abs(pc[k] - pm[k]) < tol, (pm["name"], k, pc[k], pm[k])
-    assert abs(cs["max_uplift_at_support_mm"] - ms["max_uplift_at_support_mm"]) < tol
-
-
-def _assert_same_histories(mono, co, tol_F=1e-6, tol_z=1e-9):
-    on = np.isfinite(mono.force)
-    assert np.array_equal(on, np.isfinite(co.force))
-    assert np.max(np.abs(co.force[on] - mono.force[on])) <= tol_F
-    assert np.max(np.abs(co.z_wire[on] - mono.z_wire[on])) <= tol_z           # 1e-6 mm
-    assert np.max(np.abs(co.uplift - mono.uplift)) <= tol_z
 
 
 @pytest.mark.parametrize("name", ["en50318_300", "en50318_300_dual"])
@@ -66,15 +49,6 @@ def test_compliance_reproduces_monolithic(name):
     _assert_same_statistics(sc, mono, co)
     # one look-ahead and one correction per step, nearly always
     assert 1.0 <= co.mean_coupling_iterations < 2.2
-
-
-def _short(sc, n_spans=3):
-    """A short section on the former default discretisation (static local deflection, trapezoidal
-    1 ms: the steps these tests are written for); the moving-load one: tests/test_moving_contact.py."""
-    cat = replace(sc.catenary, span_lengths=sc.catenary.span_lengths[:n_spans],
-                  dropper_positions=sc.catenary.dropper_positions[:n_spans],
-                  contact_presag=sc.catenary.contact_presag[:n_spans], element_length=0.5)
-    return former_default(replace(sc, catenary=cat, evaluation=replace(sc.evaluation, window=(60.0, 120.0))))
 
 
 @pytest.fixture(scope="module", params=["en50318_300", "en50318_300_dual"])

@@ -21,7 +21,9 @@ from simulation.case import section_system, solver_options
 from simulation.run import run_cosim, run_monolithic
 from simulation.schema import ScenarioError, check_scenario
 
-from test_exact_coupling import _assert_same_histories, _assert_same_statistics, _short
+from fmu_helpers import assert_same_histories as _assert_same_histories
+from fmu_helpers import assert_same_statistics as _assert_same_statistics
+from fmu_helpers import short_former_default as _short
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
