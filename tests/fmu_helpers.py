@@ -1,5 +1,9 @@
-"""Helpers shared by the FMU tests: the external checker (fmutool) and sanitizer runs of an
-ASan/UBSan FMU build from Python.
+"""The one module of helpers the test files share (no test file imports another): the tools
+(fmutool, compilers, libasan) and sanitizer runs of an ASan/UBSan FMU build from Python; scripts/
+loaded as modules without sys.path edits (load_script); waiting for a child process by
+condition (wait_until_busy) instead of a fixed sleep; the first-use notice in stderr; the
+repository's git status (stray files); the numbers docs/validation.md prints; the C catenary
+kernel driver's sources and inputs; the monolithic-against-co-simulation assertions.
 
 One policy for every tool: the test command (scripts/test) installs it, so a missing tool is a
 failure that says how to install it, never a skip.  Tools the Python extras install (fmutool)
