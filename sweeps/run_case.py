@@ -43,9 +43,9 @@ def work_limits():
 
 
 def read_toml(path: Path, what: str, limit: int) -> dict:
-    """The TOML data of a file, read as scenario files are (``scenarios.scenario.read_input``
-    and ``parse_toml``: bounded, regular files only); raises ``ScenarioError``."""
-    from scenarios.scenario import parse_toml, read_input
+    """The TOML data of a file, read as scenario files are (``simulation.input_files``:
+    bounded, regular files only); raises ``ScenarioError``."""
+    from simulation.input_files import parse_toml, read_input
     return parse_toml(path, read_input(path, what, limit))
 
 

@@ -335,7 +335,7 @@ def _count_cases(where, blocks) -> int:
 
 
 def _read_toml(path: Path, what: str, where: str) -> dict:
-    """A TOML file's table, through the scenario files' own reader (scenarios.scenario:
+    """A TOML file's table, through the scenario files' own reader (simulation.input_files:
     a regular file of at most simulation.budget.MAX_SWEEP_FILE_BYTES, refused before reading
     otherwise; encoding, syntax, nesting too deep): every way it can be wrong is one SweepError
     naming the file."""
