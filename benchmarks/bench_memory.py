@@ -9,8 +9,9 @@ child's own ``ru_maxrss`` (``os.wait4``), compared with ``simulation.budget.esti
 The cases vary what the estimate has terms for: both modes, very slow runs (long
 recordings, streamed to disk above ``numerics.run_result.STREAM_MIN_STEPS``), a pantograph
 far before the section, two pantographs, fine elements, lines with and without the moving
-window.  ``--line-lengths`` runs one moving-window line of that many 20-span sections each:
-peak memory against simulated time (it must stay flat).  The FMU cache is warmed first
+window.  ``--line-lengths`` runs the 10-span section and one moving-window line of that many 20-span
+sections each: peak memory against simulated time (it must stay flat) and over the
+section's (at most 3 window integrators held: fmu_src/catenary/window.h).  The FMU cache is warmed first
 (one run of each case's scenario, not counted: the build is not the run).
 """
 from __future__ import annotations
@@ -153,11 +154,16 @@ def measure(names, folder: Path, warm: bool = True, out: Path | None = None) -> 
 
 
 def line_lengths(sections: list[int], mode: str, folder: Path, out: Path | None = None) -> list[dict]:
-    """One moving-window line of 20-span sections per entry: peak against simulated time."""
-    rows = []
+    """The 10-span section (en50318_300) and one moving-window line of 20-span sections per
+    entry: peak against simulated time, and each line's peak over the section's (issue 25:
+    a long line in the memory of a 10-span section, ≤ 1.5 ×)."""
+    rows = measure([f"section_{mode}"], folder)
     for n in sections:
         CASES[f"line_{n}x20"] = ("en50318_300_line30km.toml", {**LINE20, "line.sections": n}, mode)
         rows += measure([f"line_{n}x20"], folder)
+        if "peak_MiB" in rows[0] and "peak_MiB" in rows[-1]:
+            rows[-1]["peak_over_section"] = round(rows[-1]["peak_MiB"] / rows[0]["peak_MiB"], 3)
+            print(f"{'':<24} peak / 10-span section {rows[-1]['peak_over_section']:.2f}", flush=True)
         if out is not None:
             write_result(out, {"command": command("bench_memory.py"), "cases": rows})
     return rows

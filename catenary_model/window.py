@@ -27,8 +27,8 @@ the scenario's mesh (docs/physics.md, section 12; docs/architecture.md, "Moving 
   the real anchor and has no layer.
 * The window's matrices depend only on the designs of its spans, where its active spans
   and the joins fall and which ends are cuts; over a line of identical sections that is a
-  handful of systems, built once and cached with their factorisations: nothing grows with
-  the number of spans of the line.
+  handful of systems, built on demand with their factorisations, the few most recently
+  used kept (``WINDOW_SYSTEMS_HELD``): nothing grows with the number of spans of the line.
 * Messenger EA: one term per section in the window (``c = EA/L_e`` of the section); two or
   more sections give a rank-k term (``banded.BandedFactor``, Woodbury).
 * A window whose active spans cover the whole line is no window: the run is today's full
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -57,6 +58,11 @@ from .statics import StaticState, form_find
 # and the damping, and checked by benchmarks/bench_moving_window.py against the full model).
 LAYER_SPANS = 2             # absorbing spans before every cut
 REFLECTION = 1e-3           # target round-trip amplitude of a wave through a layer (layer_damping)
+# window systems a line's run holds at once (MovingWindow.held): the keys recur once per
+# section in order, so a cache shorter than a section's spans rebuilds one system per
+# re-basing whatever its size; 3 as the catenary FMU (CAT_WINDOW_INTEGRATORS, window.h):
+# the current window, the one it re-based from, one spare (benchmarks/README.md "Memory")
+WINDOW_SYSTEMS_HELD = 3
 REACH = 0.4                 # the window reaches as far as a wave that comes back from its edge
                             #   is damped to REACH of its amplitude (default_spans; calibrated:
                             #   benchmarks/README.md, "Moving window")
@@ -268,7 +274,13 @@ class MovingWindow:
     section's own.  Cuts fall on section joins; an absorbing layer of ``layer_spans`` coarse
     spans lies before each cut that is not a line end."""
 
-    def __init__(self, line: LineDesign, settings: WindowSettings, separation: float):
+    def __init__(self, line: LineDesign, settings: WindowSettings, separation: float,
+                 held: int | None = None):
+        """``held``: window systems (with their integrators) kept at once, the least recently
+        used dropped and built again on demand (None: every one kept, as the FMU build,
+        which visits each key once, wants)."""
+        if held is not None and held < 2:
+            raise ValueError(f"held = {held}: at least 2 (the current window and the one it re-bases from)")
         self.line = line
         self.settings = settings
         Lmin = min(line.section.span_lengths)
@@ -276,8 +288,11 @@ class MovingWindow:
         s = settings
         self.width = s.spans_behind + s.spans_ahead + 1 + sep_spans      # active spans
         self.covers_line = self.width >= line.n_spans
-        self._systems: dict = {}
+        self.held = held
+        self._systems: OrderedDict = OrderedDict()     # key -> system, least recently used first
         self._ints: dict = {}
+        self.systems_built = 0         # distinct keys built (a key built again is not counted)
+        self._keys_built: set = set()
         self._c_section = None
         self.build_time = 0.0          # [s] spent building window systems (once per key)
 
@@ -299,7 +314,9 @@ class MovingWindow:
 
     def system(self, pl) -> CatenarySystem:
         k = self.key(pl)
-        if k not in self._systems:
+        if k in self._systems:
+            self._systems.move_to_end(k)
+        else:
             t0 = time.perf_counter()
             if self._c_section is None:
                 self._c_section = section_ea(self.line.section)
@@ -308,12 +325,21 @@ class MovingWindow:
                                              self.settings.layer_damping, self._c_section,
                                              fine=(f0 - e0, f1 - e0))
             self.build_time += time.perf_counter() - t0
+            if k not in self._keys_built:
+                self._keys_built.add(k)
+                self.systems_built += 1
+            # the entry just made and the one before it (the window a re-basing copies from)
+            # are the two most recent: never dropped
+            while self.held is not None and len(self._systems) > self.held:
+                old, _ = self._systems.popitem(last=False)
+                self._ints.pop(old, None)
         return self._systems[k]
 
     def integrator(self, pl, options: SolverOptions) -> CatenaryIntegrator:
         k = self.key(pl)
+        system = self.system(pl)         # made or marked most recently used first
         if k not in self._ints:
-            self._ints[k] = CatenaryIntegrator(self.system(pl), options)
+            self._ints[k] = CatenaryIntegrator(system, options)
         return self._ints[k]
 
     def offset(self, pl) -> float:
@@ -362,7 +388,7 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     vmax = max(max(r.speed, *(v for _, v in (r.speed_profile or ((0.0, r.speed),)))) for r in runs)
     ws = resolve_settings(settings, line.section, vmax)
     sep = max(r.x0 for r in runs) - min(r.x0 for r in runs)
-    win = MovingWindow(line, ws, sep)
+    win = MovingWindow(line, ws, sep, held=WINDOW_SYSTEMS_HELD)
     if full or win.covers_line:
         r = simulate(full_line_system(line), runs, options, t_end=t_end, progress=progress)
         r.uplift_max = uplift_maxima(r)
@@ -458,7 +484,7 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     r = series_result(rec, nt, wall, support_x=sup_x,
                       details={"options": options, "system": cur["sys"], "pantographs": runs,
                            "window": {"spans": win.width, "settings": ws, "shifts": n_shifts,
-                                      "systems": len(win._systems), "first_span": None,
+                                      "systems": win.systems_built, "first_span": None,
                                       "build_time_s": win.build_time,
                                       "dofs": cur["sys"].n_dof,
                                       "window_spans_total": cur["s0"][1] - cur["s0"][0]}})

@@ -10,8 +10,9 @@ against it; benchmarks/README.md, "Memory"):
   matrices, the factorisations and their cache, the dropper-space columns and the state
   (``BYTES_PER_DOF`` per mode: the C kernel in the catenary FMU with its compiled code and
   resources, or the Python solver with numpy/scipy), and per DOF of every further window
-  integrator a moving window keeps (one per window placement it meets, ``window_systems``;
-  ``BYTES_PER_WINDOW_DOF``: they share the code and the buffers);
+  integrator a moving window holds (``WINDOW_INTEGRATORS_HELD`` at once, the largest of the
+  keys it meets, ``window_systems``; ``BYTES_PER_WINDOW_DOF``: they share the code and the
+  buffers);
 * the recording and the outputs: per output step and recorded value the buffers, the
   result's arrays, the filter (plain Python floats), timeseries.csv and the plots
   (``BYTES_PER_VALUE``).  A long run (``numerics.run_result.streaming``) keeps one chunk
@@ -39,6 +40,11 @@ BYTES_PER_DOF = {"cosim": 3000, "monolithic": 6000}             # the first (or 
                                                                 #   factorisations and their cache,
                                                                 #   dropper-space columns, state
 BYTES_PER_WINDOW_DOF = {"cosim": 1200, "monolithic": 600}       # each further window integrator
+# window integrators a moving window holds at once: the catenary FMU's CAT_WINDOW_INTEGRATORS
+# (fmu_src/catenary/window.h); MovingWindow's WINDOW_SYSTEMS_HELD (catenary_model/window.py)
+# plus the one it builds before it drops the least recently used (tests/test_memory_budget.py
+# checks both against these)
+WINDOW_INTEGRATORS_HELD = {"cosim": 3, "monolithic": 3 + 1}
 BYTES_PER_VALUE = {"cosim": 96, "monolithic": 96}               # per output step and recorded value:
                                                                 #   buffers, arrays, filter, csv, plots
 COMPILE_BYTES = 75 << 20         # cc on the catenary FMU's C sources (measured: 70 MB)
@@ -172,10 +178,10 @@ def estimate(sc: Scenario, mode: str | None = None) -> dict:
     values = 6 * P + S + 4                       # recorded per output step (cosim: + its buffers)
     streamed = n_out < 2.0 ** 62 and streaming(int(n_out))
     held_steps = min(n_out, chunk_steps()) if streamed else n_out
+    held = sorted((n for n, _ in systems), reverse=True)[:WINDOW_INTEGRATORS_HELD[mode]]
     terms = {"base": float(BASE_BYTES[mode]),
-             "systems": _finite(max(n for n, _ in systems) * BYTES_PER_DOF[mode]
-                                + (sum(n for n, _ in systems) - max(n for n, _ in systems))
-                                * BYTES_PER_WINDOW_DOF[mode], "the systems"),
+             "systems": _finite(held[0] * BYTES_PER_DOF[mode] + sum(held[1:]) * BYTES_PER_WINDOW_DOF[mode],
+                                "the systems"),
              "recording": _finite(held_steps * values * BYTES_PER_VALUE[mode], "the recording"),
              "line": float(n_spans * BYTES_PER_SPAN),
              # the envelope of a streamed run (simulation.summary.plot_view): per bin the first
@@ -184,7 +190,8 @@ def estimate(sc: Scenario, mode: str | None = None) -> dict:
              else 0.0}
     total = _finite(sum(terms.values()), "the estimate")
     out = {"n_dof": n_dof, "output_steps": n_out, "substeps_per_step": H / h, "bytes": total,
-           "terms": terms, "streamed": streamed, "systems_held": len(systems)}
+           "terms": terms, "streamed": streamed, "systems_held": len(held),
+           "window_systems": len(systems)}
     if mode == "cosim":
         # the first run of a design builds its FMUs: the systems in Python (as the monolithic
         # mode holds them) and the C compiler, a child whose peak counts with the run's; the

@@ -174,3 +174,24 @@ def test_budget_arithmetic_never_overflows(name):
             budget.check(sc, "api", mode)
         assert "\n" not in str(e.value)
     assert time.perf_counter() - t0 < 5.0
+
+
+def test_window_integrators_held_are_the_estimates():
+    """The estimate holds as many window integrators as the catenary FMU (CAT_WINDOW_INTEGRATORS
+    of fmu_src/catenary/window.h) and MovingWindow (WINDOW_SYSTEMS_HELD, plus the one it builds
+    before it drops the least recently used) do, and a line's estimate does not grow with the
+    keys a window meets beyond them."""
+    import re
+    from dataclasses import replace
+
+    from catenary_model.window import WINDOW_SYSTEMS_HELD
+    from scenarios.scenario import load_scenario
+    from simulation.budget import WINDOW_INTEGRATORS_HELD, estimate
+    h = (ROOT / "fmu_src" / "catenary" / "window.h").read_text()
+    assert int(re.search(r"#define CAT_WINDOW_INTEGRATORS (\d+)", h).group(1)) == WINDOW_INTEGRATORS_HELD["cosim"]
+    assert WINDOW_SYSTEMS_HELD + 1 == WINDOW_INTEGRATORS_HELD["monolithic"]
+    line = load_scenario(SCEN / "en50318_300_line30km.toml")
+    for mode in ("cosim", "monolithic"):
+        e = estimate(line, mode)
+        assert e["window_systems"] == 34 and e["systems_held"] == WINDOW_INTEGRATORS_HELD[mode]
+        assert estimate(replace(line, line_sections=500), mode)["terms"]["systems"] == e["terms"]["systems"]

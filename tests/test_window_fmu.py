@@ -289,6 +289,32 @@ def test_state_restored_across_a_rebasing_continues_bit_identically(fmus, fmi):
     assert np.all(masts[:, 1] == masts[:, 0] + 60.0) and np.all(masts[:, 2] == masts[:, 0] + 120.0)
 
 
+WINDOW_INTEGRATORS = 3   # CAT_WINDOW_INTEGRATORS of fmu_src/catenary/window.h: integrators held at once
+
+
+def test_state_restored_into_a_freshly_made_window_integrator(fmus, line, base):
+    """A state saved in one window, restored after the window has moved through more window
+    keys than the FMU holds integrators (so the state's integrator was freed and is made
+    again by the restore): the run continues bit for bit, as it did the first time through
+    (where every re-basing made its integrator too, and the state was never restored)."""
+    fmu = fmus[(2, 0.0)] / "catenary.fmu"
+    rows, _ = window_placements(window_of(line, base, 0.0))
+    span = line.span_of
+    x0, x1 = load(0.3)["x_1"], load(3.3)["x_1"]
+    keys = [rows[s][4] for s in range(span(x0), span(x1) + 1)]
+    assert len(set(keys)) > WINDOW_INTEGRATORS and keys[0] not in keys[1:]    # the state's own was freed
+    with FmuInstance(fmu) as inst:
+        start(inst)
+        drive(inst, 300, 0.0)
+        state = inst.get_state()
+        first = drive(inst, 3000, 0.3)
+        inst.set_state(state)
+        again = drive(inst, 3000, 0.3)
+        inst.free_state(state)
+    assert np.array_equal(first, again)
+    assert len(set(first[:, 5])) >= len(set(keys))                  # it did re-base through them
+
+
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_lookahead_on_windows_over_two_and_three_sections(fmus, line, base, fmi):
     """The look-ahead (lookahead_available, z_wire_next_1, compliance_1_1) in windows over two

@@ -2,7 +2,8 @@
  * window.c -- the moving window of a line (window.h): placement from the trailing
  * pantograph and the transfer of the state between windows, as
  * catenary_model.window.MovingWindow.placement / transfer.  The kernel's per-system code
- * (integrator, step, look-ahead) is used as it is, one integrator per window key.
+ * (integrator, step, look-ahead) is used as it is, one integrator per window key, at most
+ * CAT_WINDOW_INTEGRATORS of them held (the least recently used freed, made again on demand).
  *
  * Transfer, wire by wire (messenger, contact wire) on the line's abscissa: node abscissae
  * are compared as round(x * 1e6) (integer micrometres, as the reference); a node of both
@@ -21,7 +22,10 @@ struct cat_window {
     const cat_line *line;
     cat_params par;
     cat_allocator alloc;
-    cat_integrator **integ;        /* per window key, made on first use */
+    cat_integrator **integ;        /* per window key: made on demand, at most CAT_WINDOW_INTEGRATORS held */
+    unsigned long long *used;      /* per window key: last use (0 never), for the least recently used */
+    unsigned long long clock;
+    int n_held;
     int row;                       /* placement row (span of the trailing pantograph), -1 none */
     long long shifts;
     /* transfer scratch, sized for the largest window */
@@ -86,6 +90,7 @@ void cat_window_free(cat_window *w)
     if (w->integ)
         for (k = 0; k < w->line->n_windows; k++) cat_integrator_free(w->integ[k]);
     cat_mem_free(&a, w->integ);
+    cat_mem_free(&a, w->used);
     cat_mem_free(&a, w->qa); cat_mem_free(&a, w->va); cat_mem_free(&a, w->aa);
     cat_mem_free(&a, w->qb); cat_mem_free(&a, w->vb); cat_mem_free(&a, w->ab);
     cat_mem_free(&a, w->node_a); cat_mem_free(&a, w->node_b); cat_mem_free(&a, w->ka);
@@ -105,12 +110,13 @@ int cat_window_new(const cat_line *L, const cat_params *p, const cat_allocator *
     w->par = *p;
     w->row = -1;
     w->integ = cat_mem_calloc(&w->alloc, (size_t)L->n_windows, sizeof *w->integ);
+    w->used = cat_mem_calloc(&w->alloc, (size_t)L->n_windows, sizeof *w->used);
     w->qa = cat_mem_calloc(&w->alloc, m, sizeof(double)); w->va = cat_mem_calloc(&w->alloc, m, sizeof(double));
     w->aa = cat_mem_calloc(&w->alloc, m, sizeof(double)); w->qb = cat_mem_calloc(&w->alloc, m, sizeof(double));
     w->vb = cat_mem_calloc(&w->alloc, m, sizeof(double)); w->ab = cat_mem_calloc(&w->alloc, m, sizeof(double));
     w->node_a = cat_mem_calloc(&w->alloc, m, sizeof(double)); w->node_b = cat_mem_calloc(&w->alloc, m, sizeof(double));
     w->ka = cat_mem_calloc(&w->alloc, m, sizeof(long long));
-    if (!w->integ || !w->qa || !w->va || !w->aa || !w->qb || !w->vb || !w->ab || !w->node_a || !w->node_b || !w->ka) {
+    if (!w->integ || !w->used || !w->qa || !w->va || !w->aa || !w->qb || !w->vb || !w->ab || !w->node_a || !w->node_b || !w->ka) {
         cat_window_free(w);
         cat_fmt_err(err, errlen, "window: out of memory");
         return CAT_ERR_NOMEM;
@@ -121,14 +127,33 @@ int cat_window_new(const cat_line *L, const cat_params *p, const cat_allocator *
 
 static const int *row_of(const cat_window *w, int row) { return w->line->placement + 5 * (size_t)row; }
 
-/* the integrator of window key k, made on first use */
+/* The integrator of window key k, made if it is not held.  At most CAT_WINDOW_INTEGRATORS
+ * are held: making one more frees the least recently used, never the current placement's
+ * (a re-basing copies from it; a failed step and an FMU state restore go back to it).  A
+ * freshly made integrator is the same as a kept one for everything that follows: the
+ * re-basing sets its whole state (cat_set_motion), a state restore sets it from the
+ * buffer, the initialization resets it, and its factorisations are deterministic. */
 static int integrator_of(cat_window *w, int k, cat_integrator **I, char *err, size_t errlen)
 {
     if (!w->integ[k]) {
         char e[400];
-        const int rc = cat_integrator_new_with(w->line->systems[k], &w->par, &w->alloc, &w->integ[k], e, sizeof e);
+        int rc;
+        if (w->n_held >= CAT_WINDOW_INTEGRATORS) {
+            const int cur = w->row >= 0 ? row_of(w, w->row)[4] : -1;
+            int j, lru = -1;
+            for (j = 0; j < w->line->n_windows; j++)
+                if (w->integ[j] && j != cur && (lru < 0 || w->used[j] < w->used[lru])) lru = j;
+            if (lru >= 0) {
+                cat_integrator_free(w->integ[lru]);
+                w->integ[lru] = NULL;
+                w->n_held--;
+            }
+        }
+        rc = cat_integrator_new_with(w->line->systems[k], &w->par, &w->alloc, &w->integ[k], e, sizeof e);
         if (rc) { cat_fmt_err(err, errlen, "window %d: %s", k, e); w->integ[k] = NULL; return rc; }
+        w->n_held++;
     }
+    w->used[k] = ++w->clock;
     *I = w->integ[k];
     return CAT_OK;
 }

@@ -3,9 +3,9 @@
  * catenary_model.window.MovingWindow's placement and transfer (docs/physics.md section 12,
  * docs/architecture.md "Moving window" and "Window resource format").
  *
- * A cat_line is the loaded catenary_windows.txt (immutable); a cat_window holds one
- * integrator per window key (made on first use, kept with its factorisations) and the
- * current placement.  Positions given to and returned by these functions are line
+ * A cat_line is the loaded catenary_windows.txt (immutable); a cat_window holds the
+ * integrators of at most CAT_WINDOW_INTEGRATORS window keys (made on demand with their
+ * factorisations, the least recently used freed) and the current placement.  Positions given to and returned by these functions are line
  * abscissae; the kernel's are window-local (line abscissa minus the offset of mast e0).
  * No global state; all memory through the allocator of the cat_line / cat_window.
  */
@@ -13,6 +13,19 @@
 #define CATENARY_WINDOW_H
 
 #include "kernel.h"
+
+/* Window integrators held at once.  The keys of a line of identical sections recur once per
+ * section, in order (a cycle as long as the spans of a section), so any cache shorter than
+ * that cycle makes one integrator per re-basing whatever its size; each is ~4-6 MB (for
+ * the 10- and 20-span sections; 36 ms to make, measured in benchmarks/README.md "Memory").
+ * 3: the current one, the one a re-basing left (a failed step and an importer's state of
+ * the step before go back to it without making it again) and one spare; >= 2 is needed. */
+#ifndef CAT_WINDOW_INTEGRATORS
+#define CAT_WINDOW_INTEGRATORS 3
+#endif
+#if CAT_WINDOW_INTEGRATORS < 2
+#error "CAT_WINDOW_INTEGRATORS must be >= 2 (the current window and the one a failed step returns to)"
+#endif
 
 typedef struct cat_line cat_line;
 typedef struct cat_window cat_window;
@@ -45,7 +58,8 @@ void cat_window_free(cat_window *w);
  * integrator that cannot be made) the window is unchanged and err says why. */
 int cat_window_place(cat_window *w, double x_trail, double t0, int *moved, char *err, size_t errlen);
 /* Set the placement row of span s without moving any state (restoring an FMU state);
- * the integrator of its key is made if needed. */
+ * the integrator of its key is made if it is not held (then at rest: the caller sets its
+ * state, cat_state_restore; the integrator of the placement before is kept). */
 int cat_window_set_placement(cat_window *w, int span, char *err, size_t errlen);
 /* The placement row (span of the trailing pantograph it was made for), -1 if none. */
 int cat_window_placement(const cat_window *w);
