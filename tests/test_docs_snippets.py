@@ -169,6 +169,8 @@ RUN = {
 }
 LONG = {
     "README.md: scripts/test": "the whole suite",
+    "docs/validation.md: catenary-cosim sweep benchmarks/irregularity/sigma_vs_rms.toml --out OUT --workers 2":
+        "a Monte Carlo of 80 cases (18 min)",
     "docs/coupling.md: python scripts/coupling_accuracy.py                       # en50318_300": "a coupling study",
     "docs/coupling.md: python benchmarks/bench_coupling_cost.py --repeat 7            # FMI 2; --fmi 3 for FMI 3":
         "a benchmark",

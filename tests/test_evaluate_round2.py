@@ -40,7 +40,7 @@ def one_error_line(p, code=2) -> str:
     (["run"], "error: catenary-cosim run: the following arguments are required: scenario"),
     (["evaluate", "x.csv"], "error: catenary-cosim evaluate: the following arguments are required: --scenario"),
     (["sweep"], "error: catenary-cosim sweep: the following arguments are required: spec, --out"),
-    (["study"], "error: catenary-cosim study: the following arguments are required: study"),
+    (["study"], "error: catenary-cosim study: the following arguments are required: STUDY"),
     ([], "error: catenary-cosim: the following arguments are required: command"),
     (["run", "en50318_300", "--mode"], "error: argument --mode: expected one argument"),
     # an unknown option

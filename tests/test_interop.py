@@ -37,6 +37,7 @@ from scenarios import cli
 from simulation.parameters import catenary_parameters, pantograph_parameters
 from cosim.host import restore_fmi2_logger
 from cosim.master import PantographSpec, run_cosim_fmus
+import fmu_helpers
 from simulation.case import section_system, solver_options
 from scenarios.scenario import load_scenario
 from cosim.container import build_container_fmu
@@ -47,7 +48,6 @@ from simulation.ssp_export import export_ssp
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 H = 2e-3                       # the scenario's communication step (= its time step)
-NS = round(H * 1e9)            # libcosim's step in nanoseconds
 
 
 # ============================================================================ helpers
@@ -57,33 +57,8 @@ def _quiet_logger(*args):
 
 
 def libcosim_run(ssp: Path, t_end: float, observe: dict[str, list[str]], before_step=None):
-    """Run an SSP with libcosim's fixed-step algorithm, step by step; returns
-    {(component, variable): values after steps 1..n} and the wall time."""
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimManipulator import CosimManipulator
-    from libcosimpy.CosimObserver import CosimObserver
-    log_output_level(CosimLogLevel.ERROR)
-    t0 = time.perf_counter()
-    ex = CosimExecution.from_ssp_file(str(ssp), step_size=NS)
-    index = {c: ex.slave_index_from_instance_name(c) for c in observe}
-    refs = {c: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for c, i in index.items()}
-    observer = CosimObserver.create_last_value()
-    ex.add_observer(observer)
-    manipulator = CosimManipulator.create_override()
-    ex.add_manipulator(manipulator)
-    n = int(round(t_end / H))
-    out = {(c, v): np.empty(n) for c, vs in observe.items() for v in vs}
-    for k in range(n):
-        if before_step is not None:
-            before_step(k, manipulator, index, refs)
-        assert ex.step(1), f"libcosim step {k + 1} failed"
-        for c, vs in observe.items():
-            values = observer.last_real_values(index[c], [refs[c][v] for v in vs])
-            for v, x in zip(vs, values):
-                out[(c, v)][k] = x
-    del ex
-    return out, time.perf_counter() - t0
+    """fmu_helpers.libcosim_run at this file's step H."""
+    return fmu_helpers.libcosim_run(ssp, t_end, observe, before_step, H)
 
 
 def ecos_simulation(ssp: Path):

@@ -29,7 +29,6 @@ except ImportError:
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
-sys.path.insert(0, str(ROOT))
 
 from scenarios import cli  # noqa: E402
 from sweeps import results, spec  # noqa: E402

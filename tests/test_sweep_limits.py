@@ -25,7 +25,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
-sys.path.insert(0, str(ROOT))
 
 from simulation import budget  # noqa: E402
 
@@ -277,8 +276,13 @@ def interrupt(tmp_path, base, signum, when: str, to_group=False):
             p.send_signal(signum)                        # the CLI only: its workers must go with it
         _, err = p.communicate(timeout=60)
         elapsed = time.monotonic() - t0
-        time.sleep(0.5)
-        left = [k for k in kids if k.is_running() and k.status() != psutil.STATUS_ZOMBIE]
+
+        def alive():
+            return [k for k in kids if k.is_running() and k.status() != psutil.STATUS_ZOMBIE]
+        deadline = time.monotonic() + 10          # the workers' own exit, polled (bounded)
+        while alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = alive()
         return p.returncode, err, elapsed, left, out
     finally:
         kill_group(p)
@@ -324,7 +328,11 @@ def test_sigterm_while_the_cases_are_checked(tmp_path, base):
     p = subprocess.Popen(SWEEP + [str(f), "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=ENV, cwd=ROOT, start_new_session=True)
     try:
-        time.sleep(4.0)
+        import psutil
+        child = psutil.Process(p.pid)               # well into the checks: 2 s of its CPU (bounded wait)
+        deadline = time.monotonic() + 120
+        while p.poll() is None and time.monotonic() < deadline and sum(child.cpu_times()[:2]) < 2.0:
+            time.sleep(0.05)
         assert p.poll() is None, p.communicate()
         t0 = time.monotonic()
         p.send_signal(signal.SIGTERM)

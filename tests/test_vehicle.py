@@ -139,19 +139,61 @@ def test_carbody_refuses_a_stiffness_its_step_cannot_integrate(carbody, version)
 
 
 @pytest.mark.parametrize("version", (2, 3))
+def test_carbody_accepts_the_documented_stiffness_limit_itself(carbody, version):
+    """k = 6 m/h² (Fox–Goodwin's documented "at most") is accepted although 1/(gamma/2 - beta)
+    rounds to 6 - 1 ulp (it was refused: "k h^2 / m = 6 exceeds 1/(gamma/2 - beta) = 6"); at the
+    limit the undamped scheme is neutrally stable, so 2000 steps stay finite and bounded."""
+    m, h = 30000.0, FOX_GOODWIN["internal_step"]
+    stiffness = 6.0 * m / h ** 2
+    b, g = FOX_GOODWIN["beta"], FOX_GOODWIN["gamma"]
+    assert stiffness / m * h * h > 1.0 / (g / 2.0 - b)       # the rounding that refused it
+    with FmuInstance(carbody[version]) as inst:
+        inst.initialize(parameters={**FOX_GOODWIN, "mass": m, "stiffness": stiffness, "amplitude_1": 0.01})
+        for k in range(2000):
+            inst.do_step(k * h, h)
+        z, v = inst.get("z_base", "v_base")
+        assert math.isfinite(z) and math.isfinite(v) and abs(z) < 0.1
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("parameters, reason", [
+    ({"beta": 0.25, "gamma": 0.4}, "gamma = 0.40000000000000002: Newmark gamma must be in [0.5, 1]"),
+    ({"beta": 0.6}, "beta = 0.59999999999999998: Newmark beta must be in (0, 0.5]"),
+    ({"amplitude_1": 1e308}, "amplitude_1 = 1e+308: a track irregularity amplitude must be in [-1, 1] m"),
+    ({"amplitude_2": 0.01, "wavelength_2": 1e-3},
+     "wavelength_2 = 0.001: the wavelength of a sine with an amplitude must be in [0.01, 1e5] m"),
+    ({"amplitude_1": 1.0, "wavelength_1": 0.01, "train_speed": 1e306}, "the track irregularity's rate"),
+])
+def test_carbody_refuses_an_unstable_scheme_or_an_absurd_track(carbody, version, parameters, reason):
+    """Refused at initialisation with the reason: gamma < 1/2 (it amplified every mode, z_base
+    5e69 m with OK: the fuzzer), beta > 1/2, an irregularity whose height or rate is absurd or
+    overflows (amplitude 1e308 gave v_base = inf with OK)."""
+    from fmpy.fmi1 import FMICallException
+    with FmuInstance(carbody[version]) as inst:
+        with pytest.raises(FMICallException):
+            inst.initialize(parameters=parameters)
+        assert any(reason in msg for _, _, msg in inst.messages), inst.messages
+
+
+@pytest.mark.parametrize("version", (2, 3))
 def test_carbody_never_returns_a_non_finite_output_with_ok(carbody, version):
     """A roof force at the edge of the doubles (1e308 N) overflows the state: the step that
-    makes it non-finite fails with the reason; every step before returned finite outputs."""
+    makes it non-finite fails with the reason; every step before returned finite outputs, and
+    after the refusal the getters return the last good state (it was the inf/nan one)."""
     from fmpy.fmi1 import FMICallException
     h = 1e-3
+    names = ("z_base", "v_base", "a_base", "x", "z_track")
     with FmuInstance(carbody[version]) as inst:
-        inst.initialize()
+        inst.initialize(parameters={"amplitude_1": 0.01, "wavelength_1": 30.0})
+        last = inst.get(*names)
         inst.set({"F_base": 1e308})
         with pytest.raises(FMICallException):
             for k in range(100):
                 inst.do_step(k * h, h)
-                assert all(math.isfinite(x) for x in inst.get("z_base", "v_base", "a_base"))
+                last = inst.get(*names)
+                assert all(math.isfinite(x) for x in last)
         assert any("no longer finite" in msg for _, _, msg in inst.messages), inst.messages
+        assert inst.get(*names) == last
 
 
 # ============================================================================ with the catenary
@@ -217,7 +259,7 @@ def test_libcosim_runs_the_vehicle_ssp_as_our_master(sc, tmp_path):
     """The three-FMU SSP (catenary, pantograph, car body on a track of two sines) in libcosim
     against our master with libcosim's transfer order (Jacobi), initialisation and clock:
     the whole passage."""
-    from test_interop import libcosim_run
+    from fmu_helpers import libcosim_run
     body = CarBody(sines=((0.01, sc.run.speed / 0.25, 0.0), (0.002, 20.0, 1.0)))
     ssp = export_vehicle_ssp(sc, body, tmp_path / "vehicle.ssp")
     t_end = end_time(sc)
@@ -334,7 +376,7 @@ def test_carbody_speed_profile_is_the_scenarios_kinematics(profiled, carbody):
 def test_libcosim_runs_the_vehicle_ssp_with_a_speed_profile(profiled, tmp_path):
     """The speed comes from the car body: an SSP can drive a speed profile now, and libcosim
     still equals our master."""
-    from test_interop import libcosim_run
+    from fmu_helpers import libcosim_run
     body = CarBody(sines=((0.01, 300.0, 0.0),))
     t_end = 3.0
     ssp = export_vehicle_ssp(profiled, body, tmp_path / "profiled.ssp", t_end=t_end)
