@@ -3,6 +3,7 @@
 # "Could not get lock" message: apt itself waits for the dpkg lock (DPkg::Lock::Timeout), and a
 # lock of the package lists (apt-get update) is retried here, each wait said on stderr.
 APT_LOCK_WAIT=${APT_LOCK_WAIT:-900}      # seconds, in all, before giving up
+APT_LOCK_RETRY=${APT_LOCK_RETRY:-10}     # seconds between two tries
 
 apt_run() {
     local start=$SECONDS waited out rc
@@ -22,6 +23,6 @@ apt_run() {
             return $rc
         fi
         echo "waiting for another apt/dpkg to release its lock (apt-get $1; ${waited} s of at most ${APT_LOCK_WAIT} s)" >&2
-        sleep 10
+        sleep "$APT_LOCK_RETRY"
     done
 }
