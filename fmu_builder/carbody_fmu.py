@@ -48,7 +48,7 @@ def variables() -> list[Variable]:
                  start=30000.0, unit="kg", min=0.0),
         Variable("stiffness", "Real", "parameter", "fixed",
                  "Secondary suspension stiffness; with beta < gamma/2 at most mass/internal_step^2/(gamma/2 - beta) "
-                 "(Fox-Goodwin: 6 mass/h^2), the limit of Newmark's stability (refused above it)",
+                 "(Fox-Goodwin: 6 mass/h^2, accepted), the limit of Newmark's stability (refused above it)",
                  start=1.2e6, unit="N/m", min=0.0),
         Variable("damping", "Real", "parameter", "fixed", "Secondary suspension damping",
                  start=6.0e4, unit="N.s/m", min=0.0),
@@ -70,14 +70,14 @@ def variables() -> list[Variable]:
                  "Internal Newmark step (communication steps are cut into steps of this size)", start=1e-3,
                  unit="s"),
         Variable("beta", "Real", "parameter", "fixed", "Newmark beta, in (0, 0.5]", start=0.25),
-        Variable("gamma", "Real", "parameter", "fixed", "Newmark gamma, in [0, 1]", start=0.5),
+        Variable("gamma", "Real", "parameter", "fixed", "Newmark gamma, in [0.5, 1] (below 1/2 the scheme amplifies at any step)", start=0.5),
     ]
     for i in range(1, MAX_SINES + 1):
         out.append(Variable(f"amplitude_{i}", "Real", "parameter", "fixed",
-                            f"Track irregularity: amplitude of sine {i}", start=0.0, unit="m", group="A"))
+                            f"Track irregularity: amplitude of sine {i}, in [-1, 1] m", start=0.0, unit="m", group="A"))
     for i in range(1, MAX_SINES + 1):
         out.append(Variable(f"wavelength_{i}", "Real", "parameter", "fixed",
-                            f"Track irregularity: wavelength of sine {i}", start=100.0, unit="m", group="L"))
+                            f"Track irregularity: wavelength of sine {i} (> 0; in [0.01, 1e5] m if its amplitude is not 0)", start=100.0, unit="m", group="L"))
     for i in range(1, MAX_SINES + 1):
         out.append(Variable(f"phase_{i}", "Real", "parameter", "fixed",
                             f"Track irregularity: phase of sine {i} [rad]", start=0.0, group="phi"))

@@ -57,12 +57,6 @@ def test_carbody_fuzz_run_sets_the_presets_and_steps(carbody_run):
     assert carbody_run.counters["output_checks"] > CARBODY_SEQUENCES
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "car-body FMU (fmu_src/carbody/model.c), found by this fuzzer 2026-12-24: (1) a track irregularity whose "
-    "derivative overflows (amplitude_1 = 1e308) passes exitInitializationMode and v_base = inf is returned with "
-    "OK; (2) gamma < 1/2 (e.g. beta 0.25, gamma 0.4) is accepted and diverges (z_base 5e69 m with OK after 4 s); "
-    "(3) after a refused doStep the getters return the non-finite state with OK in the Error state. "
-    "strict: passes again (and fails as XPASS) once the model is fixed, then drop this mark"))
 def test_carbody_fuzz_run_finds_nothing(carbody_run):
     assert not carbody_run.findings, "\n".join(f"{f.kind} {f.detail}\n  {f.replay()}" for f in carbody_run.findings)
 

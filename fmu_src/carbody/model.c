@@ -21,8 +21,11 @@
 #include "model.h"
 
 #define SUBSTEP_TOLERANCE FMU_CONST_SUBSTEP_TOLERANCE
-#define MAX_SUBSTEPS 1e9
 #define TWO_PI 6.283185307179586
+#define STABILITY_SLACK 8.881784197001252e-16 /* 4 DBL_EPSILON, relative */
+#define MAX_AMPLITUDE 1.0                     /* [m] */
+#define MIN_WAVELENGTH 0.01                   /* [m] */
+#define MAX_WAVELENGTH 1e5                    /* [m] */
 
 static CarbodyData *data_of(ModelInstance *comp)
 {
@@ -70,14 +73,20 @@ static Status validate_parameters(ModelInstance *comp, const CarbodyData *d)
     if (!(d->train_speed >= 0.0)) REJECT(VR_train_speed, d->train_speed, "must be >= 0 m/s");
     if (!(d->internal_step > 0.0)) REJECT(VR_internal_step, d->internal_step, "must be > 0 s");
     if (!(d->beta > 0.0 && d->beta <= 0.5)) REJECT(VR_beta, d->beta, "Newmark beta must be in (0, 0.5]");
-    if (!(d->gamma >= 0.0 && d->gamma <= 1.0)) REJECT(VR_gamma, d->gamma, "Newmark gamma must be in [0, 1]");
+    /* gamma < 1/2 amplifies every mode at any step (numerical negative damping): as the scenario
+     * gate (simulation/schema.py GAMMA_RANGE) */
+    if (!(d->gamma >= 0.5 && d->gamma <= 1.0)) {
+        REJECT(VR_gamma, d->gamma, "Newmark gamma must be in [0.5, 1] (below 1/2 the scheme amplifies every mode at any step)");
+    }
     if (!d->rigid && d->gamma / 2.0 - d->beta > 0.0) {
         /* Newmark is only conditionally stable for beta < gamma/2: omega h <= 1/sqrt(gamma/2 - beta)
          * (Fox-Goodwin, beta = 1/12, gamma = 1/2: k <= 6 m / h^2).  The undamped limit; damping only
          * widens it for gamma > 1/2.  Beyond it the body diverges (z_base -> inf within a run). */
         const double limit = 1.0 / (d->gamma / 2.0 - d->beta);
         const double omega2_h2 = d->stiffness / d->mass * d->internal_step * d->internal_step;
-        if (!(omega2_h2 <= limit)) {
+        /* a few ulps of slack: k = 6 m/h^2 itself (the documented "at most") must pass although
+         * k/m h^2 rounds to 6 + 1 ulp; beyond the limit by 1e-15 the growth is ~3e-8 per step */
+        if (!(omega2_h2 <= limit * (1.0 + STABILITY_SLACK))) {
             fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
                     "stiffness = %.17g N/m: Newmark (beta = %.17g, gamma = %.17g) at internal_step = %.17g s is "
                     "unstable for this body: k h^2 / m = %.6g exceeds 1/(gamma/2 - beta) = %.6g; allowed is "
@@ -101,9 +110,36 @@ static Status validate_parameters(ModelInstance *comp, const CarbodyData *d)
         }
         if (!(d->profile_v[i] > 0.0)) REJECT(FMU_GROUP_pv_FIRST + i, d->profile_v[i], "a profile speed must be > 0 m/s");
     }
+    /* The track irregularity: a vertical track geometry fault is mm to cm high (EN 13848) and at
+     * least a few cm long (rail corrugation); the bounds are generous and those of the scenario
+     * gate's irregularity (wavelength 0.01 .. 1e5 m).  With them w and w' = speed dw/dx are
+     * bounded by sum |A_i| and sum |A_i| 2 pi / L_i * speed, checked finite below. */
     for (i = 0; i < MAX_SINES; i++) {
         if (!(d->wavelength[i] > 0.0)) {
             REJECT(FMU_GROUP_L_FIRST + i, d->wavelength[i], "a wavelength must be > 0 m");
+        }
+        if (!(fabs(d->amplitude[i]) <= MAX_AMPLITUDE)) {
+            REJECT(FMU_GROUP_A_FIRST + i, d->amplitude[i], "a track irregularity amplitude must be in [-1, 1] m");
+        }
+        if (d->amplitude[i] != 0.0 && !(d->wavelength[i] >= MIN_WAVELENGTH && d->wavelength[i] <= MAX_WAVELENGTH)) {
+            REJECT(FMU_GROUP_L_FIRST + i, d->wavelength[i],
+                   "the wavelength of a sine with an amplitude must be in [0.01, 1e5] m");
+        }
+        if (!isfinite(d->phase[i])) REJECT(FMU_GROUP_phi_FIRST + i, d->phase[i], "a phase must be finite");
+    }
+    {
+        double v_max = d->train_speed, w_dot_max = 0.0;
+        for (i = 0; i < d->n_profile; i++) {
+            v_max = d->profile_v[i] > v_max ? d->profile_v[i] : v_max;
+        }
+        for (i = 0; i < MAX_SINES; i++) {
+            w_dot_max += fabs(d->amplitude[i]) * (TWO_PI / d->wavelength[i]) * v_max;
+        }
+        if (!isfinite(w_dot_max)) {
+            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                    "the track irregularity's rate sum |amplitude_i| 2 pi / wavelength_i * speed is not finite at "
+                    "the speed %.17g m/s: a smaller speed or amplitude, or a longer wavelength", v_max);
+            return StatusError;
         }
     }
 #undef REJECT
@@ -172,14 +208,23 @@ static void track(const CarbodyData *d, double x, double speed, double *w, doubl
     }
 }
 
-static void initialize_state(CarbodyData *d, double t)
+/* The initial state at time t, committed only if finite (else Error with the reason). */
+static Status initialize_state(ModelInstance *comp, CarbodyData *d, double t)
 {
     double w, w_dot;
-    d->x = d->n_profile > 0 ? position_at(d, t) : d->x0;
-    track(d, d->x, speed_at(d, t), &w, &w_dot);
+    const double x = d->n_profile > 0 ? position_at(d, t) : d->x0;
+    track(d, x, speed_at(d, t), &w, &w_dot);
+    if (!isfinite(x) || !isfinite(w) || !isfinite(w_dot)) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                "the initial state at t = %.17g s is not finite (x = %g m, z_base = %g m, v_base = %g m/s)", t, x, w,
+                w_dot);
+        return StatusError;
+    }
+    d->x = x;
     d->z = w;
     d->v = w_dot;
     d->a = 0.0;
+    return StatusOK;
 }
 
 /* One Newmark sub-step of size h ending at position x_end with the speed speed_end. */
@@ -220,7 +265,10 @@ Status model_exit_initialization(ModelInstance *comp)
     if (status > StatusWarning) {
         return status;
     }
-    initialize_state(d, comp->time);
+    status = initialize_state(comp, d, comp->time);
+    if (status > StatusWarning) {
+        return status;
+    }
     fmu_log(comp, StatusOK, FMU_LOG_EVENTS, "static state: z = %.17g m, v = %.17g m/s", d->z, d->v);
     return StatusOK;
 }
@@ -242,22 +290,32 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
         if (status > StatusWarning) {
             return status;
         }
-        initialize_state(d, comp->time);
+        status = initialize_state(comp, d, comp->time);
+        if (status > StatusWarning) {
+            return status;
+        }
     }
     switch (vr) {
-    case VR_z_base: *value = d->z; return StatusOK;
-    case VR_v_base: *value = d->v; return StatusOK;
-    case VR_a_base: *value = d->a; return StatusOK;
-    case VR_speed:  *value = speed_at(d, comp->time); return StatusOK;
-    case VR_x:      *value = d->x; return StatusOK;
+    case VR_z_base: *value = d->z; break;
+    case VR_v_base: *value = d->v; break;
+    case VR_a_base: *value = d->a; break;
+    case VR_speed:  *value = speed_at(d, comp->time); break;
+    case VR_x:      *value = d->x; break;
     case VR_z_track:
         track(d, d->x, speed_at(d, comp->time), &w, &w_dot);
         *value = w;
-        return StatusOK;
-    default:
         break;
+    default:
+        return fmu_get_real_field(comp, vr, real_parameter_or_input(d, vr), value);
     }
-    return fmu_get_real_field(comp, vr, real_parameter_or_input(d, vr), value);
+    /* The state is committed only finite; speed and z_track follow the parameters, which are
+     * checked only from exitInitializationMode on (before it, e.g. a wavelength of 0 gives nan). */
+    if (!isfinite(*value)) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s is not finite for these parameters (%g)",
+                fmu_variable_name(vr), *value);
+        return StatusError;
+    }
+    return StatusOK;
 }
 
 Status model_set_real(ModelInstance *comp, ValueReference vr, double value)
@@ -317,7 +375,10 @@ Status model_set_string(ModelInstance *comp, ValueReference vr, const char *valu
 
 Status model_do_step(ModelInstance *comp, double dt)
 {
-    CarbodyData *d = data_of(comp);
+    /* The step runs on a copy, committed only if its state is finite: a refused step leaves the
+     * last good state, so no getter returns a non-finite value afterwards. */
+    CarbodyData scratch = *data_of(comp);
+    CarbodyData *d = &scratch;
     const double h = d->internal_step;
     const double k = floor(dt / h + 0.5);
     const double x_start = d->x;
@@ -333,12 +394,9 @@ Status model_do_step(ModelInstance *comp, double dt)
         h_full = h;
         h_last = dt - n_full * h;
     }
-    if (n_full > MAX_SUBSTEPS) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
-                "doStep: a step of %.17g s needs %.3g internal steps of %.17g s (more than %.0e)", dt, n_full, h,
-                MAX_SUBSTEPS);
-        return StatusError;
-    }
+    /* the shared bound of internal steps per communication step (1e6, as the pantograph's and
+     * the catenary's): a step of 1e4 s at 1e-5 s took minutes (the fuzzer's hang) */
+    if (fmu_check_substeps(comp, VR_internal_step, h, dt) != StatusOK) return StatusDiscard;
     for (i = 0; i < (long long)n_full; i++) {
         const double elapsed = (double)(i + 1) * h_full, t_end = comp->time + elapsed;
         if (d->n_profile > 0) {
@@ -360,9 +418,11 @@ Status model_do_step(ModelInstance *comp, double dt)
         /* never a non-finite output with OK (inputs out of any physical range, e.g. F_base) */
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
                 "doStep at t = %.17g s: the body's state is no longer finite (z_base = %g m, v_base = %g m/s, "
-                "a_base = %g m/s2, x = %g m; F_base = %g N)", comp->time, d->z, d->v, d->a, d->x, d->F_base);
+                "a_base = %g m/s2, x = %g m; F_base = %g N); the state of t = %.17g s is kept", comp->time, d->z,
+                d->v, d->a, d->x, d->F_base, comp->time);
         return StatusError;
     }
+    *data_of(comp) = scratch;
     return StatusOK;
 }
 
