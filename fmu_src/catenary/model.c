@@ -145,6 +145,23 @@ static Status check_positions(ModelInstance *comp, const CatenaryValues *v, Stat
     return StatusOK;
 }
 
+/* A contact force above any a pantograph can exert (its static force is ~100 N, its peaks a few
+ * hundred; 1 MN would tear the wires down) is refused by doStep before anything is touched: a
+ * step that failed on it (non-finite displacements) would already have spent the look-ahead of
+ * the state, whose recomputation after the discard may differ in the last digit. */
+#define MAX_CONTACT_FORCE 1e6   /* [N] */
+static Status check_forces(ModelInstance *comp, const CatenaryValues *v, Status status)
+{
+    int j;
+    for (j = 0; j < v->n_pantographs && j < MAX_PANTOGRAPHS; j++)
+        if (!(fabs(v->F[j]) <= MAX_CONTACT_FORCE)) {
+            fmu_log(comp, status, FMU_LOG_BY_STATUS, "%s = %.17g N: not a contact force (allowed: |F| <= %g N)",
+                    fmu_variable_name(FMU_GROUP_F_FIRST + (ValueReference)j), v->F[j], MAX_CONTACT_FORCE);
+            return status;
+        }
+    return StatusOK;
+}
+
 static cat_params params_of(const CatenaryValues *v)
 {
     cat_params p;
@@ -565,6 +582,7 @@ Status model_do_step(ModelInstance *comp, double dt)
     /* the integrator's own step (made_with.h): the bound that matters for the work */
     if (fmu_check_substeps(comp, VR_internal_step, d->made_with.h, dt) != StatusOK) return StatusDiscard;
     if (check_positions(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
+    if (check_forces(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
     if (d->line) {
         /* re-base at the start of the step (before it, as the look-ahead did); a failed step
          * puts the window back where it was */
