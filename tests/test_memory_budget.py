@@ -94,17 +94,30 @@ def test_streamed_run_gives_the_in_memory_results(tmp_path, scenario, mode):
     assert {p.name for p in a.iterdir()} == {p.name for p in b.iterdir()}
 
 
+_LAUNCH = """
+import os, sys
+pid = os.fork()
+if pid == 0:
+    os.execv(sys.argv[2], sys.argv[2:])
+_, status, ru = os.wait4(pid, 0)
+open(sys.argv[1], "w").write(str(ru.ru_maxrss))
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def _peak_and_estimate(scenario: Path, mode: str, out: Path, env=None) -> tuple[int, float]:
     from scenarios.scenario import load_scenario
     from simulation.budget import estimate
     env = {**os.environ, **(env or {})}
-    p = subprocess.Popen([sys.executable, "-m", "scenarios", "run", str(scenario), "--mode", mode, "--out", str(out),
-                          "--json"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-    try:
-        _, status, ru = os.wait4(p.pid, 0)
-    finally:
-        p.stderr.close()
-    assert os.waitstatus_to_exitcode(status) == 0
+    # A process forked (or vforked) from this one starts with this process's RSS high-water mark
+    # (Linux keeps the pre-exec mark in ru_maxrss): an xdist worker at 440 MB made every child
+    # "peak" at 441.5 MiB.  So a small launcher forks the run and reports the run's own peak.
+    report = out.parent / f"{out.name}.maxrss"
+    p = subprocess.run([sys.executable, "-c", _LAUNCH, str(report), sys.executable, "-m", "scenarios", "run",
+                        str(scenario), "--mode", mode, "--out", str(out), "--json"],
+                       cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    maxrss_kib = int(report.read_text())
     old = dict(os.environ)
     os.environ.update(env)
     try:
@@ -112,7 +125,7 @@ def _peak_and_estimate(scenario: Path, mode: str, out: Path, env=None) -> tuple[
     finally:
         os.environ.clear()
         os.environ.update(old)
-    return ru.ru_maxrss * 1024, e["bytes"]
+    return maxrss_kib * 1024, e["bytes"]
 
 
 @pytest.mark.parametrize("case", ["section_cosim", "streamed_cosim"])
