@@ -172,18 +172,12 @@ def cached_contact_kernel(wire: UniformWire, speed: float, element: float, h: fl
     computed again, as is one that cannot be read; an unwritable cache computes it each time."""
     import io
 
-    from numerics.defaults import cache_folder, report_damaged
-    from numerics.files import DamagedFile, read_checked, write_checked
+    from numerics.defaults import cache_folder
+    from numerics.files import read_cached, write_checked
     key = json.dumps({"format": KERNEL_FORMAT, "wire": asdict(wire), "speed": float(speed),
                       "element": float(element), "h": float(h)}, sort_keys=True)
     path = cache_folder(cache_root) / "contact_kernels" / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".npy")
-    try:
-        data = read_checked(path)            # None: absent (or without its checksum)
-    except DamagedFile as e:
-        report_damaged("moving-load kernel", path, e.reason)
-        data = None
-    except OSError:
-        data = None
+    data = read_cached(path, "moving-load kernel")   # None: absent, without its checksum, or damaged
     if data is not None:
         try:
             taps = np.load(io.BytesIO(data), allow_pickle=False)

@@ -24,8 +24,8 @@ import json
 
 import numpy as np
 
-from numerics.defaults import cache_folder, report_damaged
-from numerics.files import DamagedFile, read_checked, write_checked
+from numerics.defaults import cache_folder
+from numerics.files import read_cached, write_checked
 
 _DESIGNS: dict = {}         # (order, cutoff, fs) → (sos, zi) in this process
 
@@ -38,13 +38,7 @@ def butterworth(order: int, cutoff_hz: float, fs: float):
         return _DESIGNS[key]
     path = cache_folder() / "filters" / f"butter{key[0]}_{key[1]!r}Hz_{key[2]!r}Hz.json"
     design = None
-    try:
-        raw = read_checked(path)              # None: absent (or without its checksum)
-    except DamagedFile as e:
-        report_damaged("filter design", path, e.reason)
-        raw = None
-    except OSError:
-        raw = None
+    raw = read_cached(path, "filter design")     # None: absent, without its checksum, or damaged
     try:
         if raw is not None:
             data = json.loads(raw)

@@ -33,8 +33,8 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from numerics.defaults import cache_folder, report_damaged
-from numerics.files import CHECKSUM_SUFFIX, DamagedFile, read_checked, write_checked
+from numerics.defaults import cache_folder
+from numerics.files import CHECKSUM_SUFFIX, read_cached, write_checked
 
 __all__ = ["compile_object", "compile_command", "object_key", "prune", "MAX_OBJECTS"]
 
@@ -143,11 +143,7 @@ def compile_object(tool: Sequence[str], flags: Sequence[str], source: str, obj: 
         run(command, cwd, what)
         return False
     with _Lock(store / f"{key}.lock"):
-        try:
-            data = read_checked(cached)     # None: not there (or pruned just now), or without its checksum
-        except DamagedFile as e:
-            report_damaged("compiled object", cached, e.reason)
-            data = None
+        data = read_cached(cached, "compiled object")   # None: not there (or pruned just now), damaged
         if data is not None:
             Path(obj).write_bytes(data)
             try:

@@ -12,7 +12,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["atomic_write", "atomic_path", "write_checked", "read_checked", "file_checksum", "DamagedFile"]
+__all__ = ["atomic_write", "atomic_path", "write_checked", "read_checked", "read_cached", "file_checksum",
+           "DamagedFile"]
 
 # A temporary file is made private (0600); the file it becomes gets the mode a plain open()
 # would have given it (0666 less the umask), read once here: os.umask can only be read by
@@ -121,3 +122,18 @@ def read_checked(path) -> bytes | None:
                else "its SHA-256 differs from the one written with it")
         raise DamagedFile(path, why)
     return data
+
+
+def read_cached(path, what: str) -> bytes | None:
+    """A cache entry written by ``write_checked``: its verified content, or None when it is to be
+    built (absent, without its checksum, or damaged — a damaged one is said in one line on stderr,
+    ``numerics.defaults.report_damaged``, and never used)."""
+    try:
+        return read_checked(path)
+    except DamagedFile as e:
+        from .defaults import report_damaged
+        report_damaged(what, path, e.reason)
+    except OSError:
+        pass                      # a checksum that cannot be read is DamagedFile; anything else: build it
+    return None
+
