@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 from numerics.defaults import cache_folder, report_damaged
 from numerics.files import DamagedFile, atomic_write, read_checked, write_checked
 
-from .build import FMU_SRC, BuildError, build_fmu
+from .build import FMU_SRC, BuildError, build_fmu, model_spec
 from .resource import system_text
 
 if TYPE_CHECKING:
@@ -130,6 +130,16 @@ def _source_digest() -> str:
     return h.hexdigest()
 
 
+def catenary_spec(options: "SolverOptions"):
+    """The catenary FMU's spec with this design's internal step as its DefaultExperiment
+    stepSize: an importer that runs the FMU at its own default (fmusim, a libcosim script) then
+    steps in whole internal steps, which the FMU with a moving-load kernel requires (a fixed
+    1 ms there was refused at the first doStep of a 2 ms design)."""
+    import dataclasses
+    spec = model_spec("catenary")
+    return dataclasses.replace(spec, default_experiment={**spec.default_experiment, "stepSize": float(options.h)})
+
+
 def build_fmus(system: "CatenarySystem", options: "SolverOptions", out_dir, fmi_version: int = 2,
                sanitize: bool = False, platforms=None) -> tuple[Path, Path]:
     """Build ``catenary.fmu`` (this catenary design as its resource) and ``pantograph.fmu``
@@ -137,7 +147,7 @@ def build_fmus(system: "CatenarySystem", options: "SolverOptions", out_dir, fmi_
     host, "all", or a list of names; fmu_builder/platforms.py)."""
     out_dir = Path(out_dir)
     res = {"catenary_system.txt": system_text(system, options).encode("ascii")}
-    cat = build_fmu("catenary", out_dir, fmi_version, resources=res, sanitize=sanitize,
+    cat = build_fmu(catenary_spec(options), out_dir, fmi_version, resources=res, sanitize=sanitize,
                     file_name="catenary.fmu", platforms=platforms)
     pan = build_fmu("pantograph", out_dir, fmi_version, sanitize=sanitize, file_name="pantograph.fmu",
                     platforms=platforms)
@@ -305,7 +315,7 @@ def build_line_fmus(window, options: "SolverOptions", out_dir, fmi_version: int 
     from .resource import WINDOWS_RESOURCE, windows_text
     out_dir = Path(out_dir)
     res = {WINDOWS_RESOURCE: windows_text(window, options).encode("ascii")}
-    cat = build_fmu("catenary", out_dir, fmi_version, resources=res, sanitize=sanitize,
+    cat = build_fmu(catenary_spec(options), out_dir, fmi_version, resources=res, sanitize=sanitize,
                     file_name="catenary.fmu", platforms=platforms)
     pan = build_fmu("pantograph", out_dir, fmi_version, sanitize=sanitize, file_name="pantograph.fmu",
                     platforms=platforms)
