@@ -163,16 +163,24 @@ def result_folder_state(path) -> str:
     raise last if isinstance(last, FolderError) else FolderError(f"kept changing while it was read ({last})")
 
 
-def _result_state(path: Path) -> str:
+def _opened(path: Path):
+    """(state, real path, top entries, marker) of a folder about to be judged: state is
+    "absent" or "empty" (then nothing else is needed) or None; FolderError if not a folder."""
     if not path.exists() and not path.is_symlink():
-        return "absent"
+        return "absent", None, None, None
     if not path.is_dir():
         raise FolderError("exists and is not a folder")
     real = _real(path)
     top = _top_entries(real)
     if not top:
-        return "empty"
-    doc = _read_marker(real)
+        return "empty", real, top, None
+    return None, real, top, _read_marker(real)
+
+
+def _result_state(path: Path) -> str:
+    state, real, top, doc = _opened(path)
+    if state is not None:
+        return state
     if doc is None or doc.get("catenary_cosim") not in (_KIND_RESULT, _KIND_SWEEP):
         others = [n for n in top if n != MARKER]
         return _refuse(f"holds {_names(others or top)} and is not a folder catenary-cosim wrote "
@@ -357,15 +365,9 @@ def sweep_folder_state(path) -> str:
 
 
 def _sweep_state(path: Path) -> str:
-    if not path.exists() and not path.is_symlink():
-        return "absent"
-    if not path.is_dir():
-        raise FolderError("exists and is not a folder")
-    real = _real(path)
-    top = _top_entries(real)
-    if not top:
-        return "empty"
-    doc = _read_marker(real)
+    state, real, top, doc = _opened(path)
+    if state is not None:
+        return state
     if doc is not None and doc.get("catenary_cosim") == _KIND_RESULT:
         raise FolderError(f"holds a result of {doc.get('written_by', 'catenary-cosim')}, not the results "
                           f"of a sweep")
