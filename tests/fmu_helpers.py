@@ -327,3 +327,16 @@ def libcosim_run(ssp: Path, t_end: float, observe: dict[str, list[str]], before_
                 out[(c, v)][k] = x
     del ex
     return out, time.perf_counter() - t0
+
+
+def short_sweep_base(folder: Path) -> Path:
+    """paper_5span_300 shortened to 2 spans, window the middle 60 m, 0.2 s extra time
+    (≈ 0.5 s per monolithic case): the base scenario of the sweep tests, written into ``folder``."""
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "paper_5span_300.toml").read_text()
+    for old, new in (("n_spans = 5 ", "n_spans = 2 "), ("window = [120.0, 240.0]", "window = [30.0, 90.0]"),
+                     ("extra_time = 1.5 ", "extra_time = 0.2 "), ('name = "paper_5span_300"', 'name = "short2"')):
+        assert old in text
+        text = text.replace(old, new)
+    p = Path(folder) / "short2.toml"
+    p.write_text(text)
+    return p

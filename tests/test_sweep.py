@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from fmu_helpers import short_sweep_base
+
 try:            # the test command installs it (scripts/test: the sweep extra): missing is a failure
     import distributed  # noqa: F401
 except ImportError:
@@ -41,15 +43,7 @@ CLI = [sys.executable, "-m", "scenarios", "sweep"]
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     """paper_5span_300 shortened to 2 spans, window the middle 60 m, 0.2 s extra time."""
-    d = tmp_path_factory.mktemp("base")
-    text = (SCEN / "paper_5span_300.toml").read_text()
-    for old, new in (("n_spans = 5 ", "n_spans = 2 "), ("window = [120.0, 240.0]", "window = [30.0, 90.0]"),
-                     ("extra_time = 1.5 ", "extra_time = 0.2 "), ('name = "paper_5span_300"', 'name = "short2"')):
-        assert old in text
-        text = text.replace(old, new)
-    p = d / "short2.toml"
-    p.write_text(text)
-    return p
+    return short_sweep_base(tmp_path_factory.mktemp("base"))
 
 
 def write_sweep(d: Path, text: str, name="study.toml") -> Path:

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import pytest
 
+from fmu_helpers import short_sweep_base
+
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
 
@@ -78,15 +80,7 @@ def assert_refused(rc, err, elapsed, *expect):
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     """paper_5span_300 shortened to 2 spans (as tests/test_sweep.py): ≈ 0.5 s per monolithic case."""
-    d = tmp_path_factory.mktemp("base")
-    text = (SCEN / "paper_5span_300.toml").read_text()
-    for old, new in (("n_spans = 5 ", "n_spans = 2 "), ("window = [120.0, 240.0]", "window = [30.0, 90.0]"),
-                     ("extra_time = 1.5 ", "extra_time = 0.2 "), ('name = "paper_5span_300"', 'name = "short2"')):
-        assert old in text
-        text = text.replace(old, new)
-    p = d / "short2.toml"
-    p.write_text(text)
-    return p
+    return short_sweep_base(tmp_path_factory.mktemp("base"))
 
 
 def values(n, start, step):
