@@ -5,7 +5,8 @@
 
 Each case is ``python -m scenarios run <scenario> --mode M --out <tmp>`` (summary, timeseries.csv
 and the plots: everything a run does) in a child process; its peak resident set is the
-child's own ``ru_maxrss`` (``os.wait4``), compared with ``simulation.budget.estimate``.
+child's own ``ru_maxrss`` (``os.wait4`` in a small forking launcher, so the
+child does not inherit this process's high-water mark), compared with ``simulation.budget.estimate``.
 The cases vary what the estimate has terms for: both modes, very slow runs (long
 recordings, streamed to disk above ``numerics.run_result.STREAM_MIN_STEPS``), a pantograph
 far before the section, two pantographs, fine elements, lines with and without the moving
@@ -96,18 +97,36 @@ def scenario_file(name: str, folder: Path) -> Path:
     return f
 
 
+# A process forked from this one starts with this process's RSS high-water mark (Linux keeps
+# the pre-exec mark in ru_maxrss), so a small launcher forks the run and reports the run's own
+# peak: the child's ru_maxrss then starts from the launcher's few MiB, not from ours.
+LAUNCH = """
+import os, sys
+pid = os.fork()
+if pid == 0:
+    os.execv(sys.argv[2], sys.argv[2:])
+_, status, ru = os.wait4(pid, 0)
+open(sys.argv[1], "w").write(str(ru.ru_maxrss))
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
+def peak_of_command(argv: list[str], report: Path, **kw) -> tuple[int, subprocess.CompletedProcess]:
+    """(peak RSS bytes of the command's own process, its CompletedProcess) through LAUNCH."""
+    p = subprocess.run([sys.executable, "-c", LAUNCH, str(report), *argv], **kw)
+    return (int(report.read_text()) * 1024 if report.exists() else 0), p
+
+
 def peak_of_run(scenario: Path, mode: str, out: Path, env=None) -> tuple[int, float, int]:
     """(peak RSS bytes, wall s, exit code) of ``scenarios run`` in a child process."""
     t0 = time.perf_counter()
-    p = subprocess.Popen([sys.executable, "-m", "scenarios", "run", str(scenario), "--mode", mode, "--out", str(out),
-                          "--json"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-    _, status, ru = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
-    err = p.stderr.read().decode(errors="replace")
-    p.stderr.close()
+    peak, p = peak_of_command([sys.executable, "-m", "scenarios", "run", str(scenario), "--mode", mode,
+                               "--out", str(out), "--json"], out.parent / f"{out.name}.maxrss", cwd=ROOT,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     if p.returncode:
+        err = p.stderr.decode(errors="replace")
         raise RuntimeError(f"{scenario.name} {mode}: exit {p.returncode}: {err.strip()[-500:]}")
-    return ru.ru_maxrss * 1024, time.perf_counter() - t0, p.returncode
+    return peak, time.perf_counter() - t0, p.returncode
 
 
 def estimate_of(scenario: Path, mode: str) -> dict:

@@ -6,6 +6,7 @@ Lengths in m, masses in kg, forces in N, stiffnesses in N/m.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
@@ -83,6 +84,13 @@ class Damping:
     messenger_ratio: float = 0.005
     contact_ratio: float = 0.005
     band_hz: tuple[float, float] = (1.0, 20.0)
+
+
+def rayleigh(ratio: float, band_hz: tuple[float, float]) -> tuple[float, float]:
+    """(alpha, beta) of C = alpha M + beta K with the damping ratio ``ratio`` at both
+    frequencies of ``band_hz`` [Hz]."""
+    w1, w2 = 2 * math.pi * band_hz[0], 2 * math.pi * band_hz[1]
+    return 2 * ratio * w1 * w2 / (w1 + w2), 2 * ratio / (w1 + w2)
 
 
 @dataclass(frozen=True)

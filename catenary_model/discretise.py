@@ -18,6 +18,7 @@ import scipy.sparse as sp
 from numerics import defaults as D
 from . import banded
 from .design import CatenaryDesign
+from .design import rayleigh as _rayleigh
 from .statics import StaticState, form_find, messenger_tensions, stitch_node_map
 from .wires import bending_matrix, string_matrices
 
@@ -124,11 +125,6 @@ class CatenarySystem:
             if d >= 0:
                 v[d] += w
         return v
-
-
-def _rayleigh(ratio: float, band_hz: tuple[float, float]) -> tuple[float, float]:
-    w1, w2 = 2 * np.pi * band_hz[0], 2 * np.pi * band_hz[1]
-    return 2 * ratio * w1 * w2 / (w1 + w2), 2 * ratio / (w1 + w2)
 
 
 def discretise(design: CatenaryDesign, statics: StaticState | None = None) -> CatenarySystem:

@@ -40,6 +40,7 @@ import math
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -47,12 +48,18 @@ from numerics.kinematics import end_time, on_line
 from numerics.newmark import NewmarkCoefficients, coefficients, static_coefficients
 from numerics.run_result import RunResult
 
-from .discretise import CatenarySystem, _rayleigh, discretise
+from .design import rayleigh as _rayleigh
 from .line import LineDesign
 from .mesh import Mesh, build_mesh
-from .monolithic import _Pantographs, contact_step, series_recording, series_result, simulate
-from .solver import CatenaryIntegrator, SolverError, SolverOptions, solve_step
-from .statics import StaticState, form_find
+from .options import SolverOptions
+
+# The placement, the settings and the keys of the windows need none of the solver: a run
+# through the FMUs from the cache imports only them.  What forms, discretises and steps the
+# window systems (scipy.sparse, ~33 MB resident) is imported where it is used.
+if TYPE_CHECKING:
+    from .discretise import CatenarySystem
+    from .solver import CatenaryIntegrator
+    from .statics import StaticState
 
 # Defaults (docs/physics.md, section 12, "Window extents": derived there from the wave speeds
 # and the damping, and checked by benchmarks/bench_moving_window.py against the full model).
@@ -146,6 +153,7 @@ def _slice_statics(line: LineDesign, s0: int, W: int, design, mesh, fine) -> Sta
     (coarse) span beyond each cut, so the droppers and the messenger next to a cut carry what
     they carry in the line (the statics of a span only reach to the next held points; the
     nodal values of the string statics are exact on any mesh with nodes at the clamps)."""
+    from .statics import StaticState, form_find
     N = line.n_spans
     e0 = s0 - 1 if s0 > 0 else s0
     e1 = s0 + W + 1 if s0 + W < N else s0 + W
@@ -173,6 +181,7 @@ def _slice_statics(line: LineDesign, s0: int, W: int, design, mesh, fine) -> Sta
 
 def section_ea(section) -> float:
     """c = EA/L_e of a whole tensioning section (0: no EA term)."""
+    from .discretise import discretise
     return float(discretise(section).ea_coefficient)
 
 
@@ -185,6 +194,7 @@ def window_system(line: LineDesign, s0: int, W: int, layer_spans: int = 0,
     section, ``g`` restricted to the window).  ``fine`` = (first, stop) window-local spans on
     the scenario's mesh; the others get one element between two clamps (default: all fine).
     """
+    from .discretise import discretise
     N = line.n_spans
     design = line.spans_design(s0, s0 + W)
     fine = (0, W) if fine is None else fine
@@ -248,6 +258,7 @@ def uplift_maxima(r: RunResult) -> np.ndarray | None:
 def full_line_system(line: LineDesign) -> CatenarySystem:
     """The whole line as one system (the full model): a single section is today's
     ``discretise(section)``; several have one EA term each."""
+    from .discretise import discretise
     if line.sections == 1:
         return discretise(line.section)
     return window_system(line, 0, line.n_spans)
@@ -336,6 +347,7 @@ class MovingWindow:
         return self._systems[k]
 
     def integrator(self, pl, options: SolverOptions) -> CatenaryIntegrator:
+        from .solver import CatenaryIntegrator
         k = self.key(pl)
         system = self.system(pl)         # made or marked most recently used first
         if k not in self._ints:
@@ -379,6 +391,8 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     of at most ``uplift_series_masts`` interior masts (else none: 0 rows, so that nothing
     grows with the line but two numbers per mast).  A window that covers
     the line runs the full model (today's ``simulate``, bit-identical)."""
+    from .monolithic import _Pantographs, contact_step, series_recording, series_result, simulate
+    from .solver import SolverError, solve_step
     runs = tuple(pantographs)
     P = len(runs)
     motions = [r.motion for r in runs]

@@ -13,6 +13,7 @@ bits either way: a chunk is the same elementwise arithmetic on the same numbers.
 """
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import tempfile
@@ -21,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-STREAM_MIN_STEPS = 1 << 17      # 131 072 output steps (2.2 min at 1 ms; 10 MiB per series)
+STREAM_MIN_STEPS = 1 << 16      # 65 536 output steps (65 s at 1 ms; 0.5 MiB per series row): above
+                                # it a recording in memory would grow past the memory of a section run
 CHUNK_STEPS = 1 << 14           # steps held in memory per chunk (128 KiB per series row)
 
 
@@ -45,6 +47,11 @@ def streaming(nt: int) -> bool:
     return nt >= max(limit, 1)
 
 
+class RecordingError(OSError):
+    """The series of a long run could not be written to its temporary folder (a full or
+    read-only disk): one line naming the folder, the size and the cause."""
+
+
 class SeriesStore:
     """Series of nt steps on disk, each ``(rows, nt)`` of one dtype in its own file (row-major:
     row j's steps contiguous), written block by block with ``os.pwrite`` and read back with
@@ -52,7 +59,12 @@ class SeriesStore:
 
     def __init__(self, nt: int, folder: str | None = None):
         self.nt = int(nt)
-        self.dir = tempfile.mkdtemp(prefix="catenary-cosim-series-", dir=folder)
+        try:
+            self.dir = tempfile.mkdtemp(prefix="catenary-cosim-series-", dir=folder)
+        except OSError as e:
+            raise RecordingError(f"a long run records its series in a temporary folder, and none could be made "
+                                 f"in {folder or tempfile.gettempdir()!r} ({e.strerror or e}); set TMPDIR to a "
+                                 f"writable place") from None
         self._fd_list: list[int] = []
         weakref.finalize(self, _close_and_remove, self._fd_list, self.dir)
         self.series: dict[str, tuple[int, np.dtype]] = {}
@@ -66,7 +78,27 @@ class SeriesStore:
         self._fd_list.append(fd)
         self._fds[name] = fd
         self.series[name] = (int(rows), dt)
-        os.ftruncate(fd, rows * self.nt * dt.itemsize)
+        size = rows * self.nt * dt.itemsize
+        try:
+            # the whole file's blocks reserved now: a disk without room for the run's series is
+            # said before the run starts, not after hours of stepping
+            if size and hasattr(os, "posix_fallocate"):
+                try:
+                    os.posix_fallocate(fd, 0, size)
+                except OSError as e:
+                    if e.errno not in (errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+                        raise
+                    os.ftruncate(fd, size)
+            else:
+                os.ftruncate(fd, size)
+        except OSError as e:
+            raise self._error(f"reserving {size / 2**20:.1f} MiB for the series {name!r}", e) from None
+
+    def _error(self, what: str, e: OSError) -> RecordingError:
+        free = shutil.disk_usage(self.dir).free if os.path.isdir(self.dir) else 0
+        return RecordingError(f"{what} in {self.dir!r} failed ({e.strerror or e}; {free / 2**20:.1f} MiB free "
+                              f"there): a long run records its series in the temporary folder; free space or set "
+                              f"TMPDIR to a disk with room")
 
     def write(self, name: str, n0: int, block) -> None:
         """Steps n0 .. n0 + k − 1 of every row of the series (block: (rows, k))."""
@@ -74,13 +106,19 @@ class SeriesStore:
         if rows == 0:
             return
         b = np.asarray(block, dt).reshape(rows, -1)
-        for j in range(rows):
-            _pwrite_all(self._fds[name], np.ascontiguousarray(b[j]).tobytes(), (j * self.nt + n0) * dt.itemsize)
+        try:
+            for j in range(rows):
+                _pwrite_all(self._fds[name], np.ascontiguousarray(b[j]).tobytes(), (j * self.nt + n0) * dt.itemsize)
+        except OSError as e:
+            raise self._error(f"writing the series {name!r}", e) from None
 
     def write_row(self, name: str, row: int, n0: int, values) -> None:
         """Steps n0 .. n0 + k − 1 of one row."""
         _, dt = self.series[name]
-        _pwrite_all(self._fds[name], np.ascontiguousarray(values, dt).tobytes(), (row * self.nt + n0) * dt.itemsize)
+        try:
+            _pwrite_all(self._fds[name], np.ascontiguousarray(values, dt).tobytes(), (row * self.nt + n0) * dt.itemsize)
+        except OSError as e:
+            raise self._error(f"writing the series {name!r}", e) from None
 
     def read(self, name: str, row: int, n0: int = 0, n1: int | None = None) -> np.ndarray:
         """Steps n0 .. n1 − 1 of one row, as a new array."""

@@ -65,7 +65,7 @@ def _run(args) -> int:
     sc = load_scenario(scenario_path(args.scenario), _overrides(args), **_gate(args, args.mode))
     try:
         r, summary = runner.run_scenario(sc, args.mode, progress=not args.json)
-    except RuntimeError as e:             # not converged, an FMU error: exit 1, one line
+    except (RuntimeError, OSError) as e:  # not converged, an FMU error, no room for the series: exit 1
         if not runner.run_failure(e):
             raise
         print(runner.failure_line(sc, args.mode, e), file=sys.stderr)
@@ -94,7 +94,7 @@ def _validate(args) -> int:
             s = with_overrides(sc, kappa=kappa)
             try:
                 r, summary = runner.run_scenario(s, args.mode, progress=not args.json)
-            except RuntimeError as e:     # not converged, an FMU error: exit 1, one line
+            except (RuntimeError, OSError) as e:  # not converged, an FMU error, no room: exit 1
                 if not runner.run_failure(e):
                     raise
                 print(runner.failure_line(s, f"{args.mode}, κ = {kappa:g}", e), file=sys.stderr)

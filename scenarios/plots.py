@@ -14,6 +14,19 @@ def _plt():
     return plt
 
 
+def save_figure(fig, path: Path) -> Path:
+    """Render ``fig`` to ``path`` (110 dpi) and close it.  Long paths are drawn in pieces of
+    2 000 vertices (``agg.path.chunksize``): Agg's rasteriser holds a cell per pixel a path
+    crosses, and a force series of tens of thousands of samples zigzagging over the axis took
+    +38 MB for one figure (+5.6 MB in pieces) — a memory that grew with the line's length."""
+    import matplotlib
+    with matplotlib.rc_context({"agg.path.chunksize": 2000}):
+        fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
+MAX_SECTION_TICKS = 25         # x ticks at section starts on a line's force plot
 MAX_NAMED_SUPPORTS = 12      # the uplift plot names each support up to this many (legend + peak labels)
 
 
@@ -52,7 +65,10 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
     name, window, span_edges = sc.name, evaluation_window(sc), sc.catenary.support_positions()
     from simulation.case import is_line, line_design
     if is_line(sc):
-        span_edges = list(line_design(sc).section_starts())      # a tick per tensioning section
+        # a tick per tensioning section, at most MAX_SECTION_TICKS of them (every k-th section's
+        # start): each tick costs ~0.17 MB when drawn, a 600 km line has 500 sections
+        starts = list(line_design(sc).section_starts())
+        span_edges = starts[::max(1, -(-len(starts) // MAX_SECTION_TICKS))]
     cutoff_hz = sc.evaluation.cutoff_hz
     full = r
     if getattr(r, "store", None) is not None:   # a long run on disk: its envelope (simulation.summary)
@@ -88,7 +104,7 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
         ax[0].set_title(f"{name}: {n}")
         fig.tight_layout()
         f = out_dir / f"contact_force_{n}.png"
-        fig.savefig(f, dpi=110); plt.close(fig); files.append(f)
+        files.append(save_figure(fig, f))
     fig, ax = plt.subplots(figsize=(11, 4))
     n_sup = uplift.shape[0]
     named = n_sup <= MAX_NAMED_SUPPORTS          # else too many to name: coloured by position, a colour bar
@@ -107,7 +123,7 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
     ax.set_xlabel("time [s]"); ax.set_ylabel("contact-wire uplift at steady arm [mm]")
     ax.set_title(f"{name}: uplift at the {n_sup} supports (bold: inside the evaluation window)")
     ax.grid(True, alpha=0.5)
-    if named:
+    if named and n_sup:
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
         ax.margins(y=0.08)                       # room for the peak labels
     elif n_sup:
@@ -115,7 +131,7 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
         fig.colorbar(sm, ax=ax, pad=0.01).set_label("support position [m]")
     fig.tight_layout()
     f = out_dir / "uplift_at_supports.png"
-    fig.savefig(f, dpi=110); plt.close(fig); files.append(f)
+    files.append(save_figure(fig, f))
     if is_line(sc):
         files.append(plot_line_std(out_dir, sc, full))
     return files
@@ -140,5 +156,4 @@ def plot_line_std(out_dir: Path, sc, r, summary_line: dict | None = None) -> Pat
     ax.grid(True, alpha=0.5); ax.legend(fontsize=8)
     fig.tight_layout()
     f = Path(out_dir) / "std_along_line.png"
-    fig.savefig(f, dpi=110); plt.close(fig)
-    return f
+    return save_figure(fig, f)

@@ -155,9 +155,11 @@ def save_run(out: Path, sc: Scenario, r, summary: dict, written_by: str = "caten
 
 # ------------------------------------------------------------------ failures after the gate
 # (module, class) of the failures a checked run can still end in: the monolithic solver's
-# and the co-simulation's (not converged, an FMU refusing a step).  Looked up only in modules
+# and the co-simulation's (not converged, an FMU refusing a step), a long run's series that
+# found no room on disk.  Looked up only in modules
 # already imported (a monolithic run never imports fmpy).
-_RUN_FAILURES = (("catenary_model.solver", "SolverError"), ("cosim.host", "CosimError"))
+_RUN_FAILURES = (("catenary_model.solver", "SolverError"), ("cosim.host", "CosimError"),
+                 ("numerics.run_result", "RecordingError"))
 
 
 def run_failure(exc: BaseException) -> bool:

@@ -157,10 +157,11 @@ def line_window(sc: Scenario):
     """The moving window of a line scenario as ``simulate_line`` makes it (the settings
     resolved at the run's highest speed, the pantographs' separation)."""
     from catenary_model.window import MovingWindow, WindowSettings, resolve_settings
-    runs = pantograph_runs(sc)
-    vmax = max(max(r.speed, *(v for _, v in (r.speed_profile or ((0.0, r.speed),)))) for r in runs)
+    # (from the scenario, not pantograph_runs: the placement needs none of the solver's imports)
+    vmax = max(sc.run.speed, *(v for _, v in (sc.run.speed_profile or ((0.0, sc.run.speed),))))
     ws = resolve_settings(sc.moving_window or WindowSettings(), sc.catenary, vmax)
-    sep = max(r.x0 for r in runs) - min(r.x0 for r in runs)
+    x0 = [p.start_position for p in sc.pantographs]
+    sep = max(x0) - min(x0)
     return MovingWindow(line_design(sc), ws, sep)
 
 

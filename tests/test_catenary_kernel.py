@@ -43,7 +43,8 @@ def build(tmp_path_factory):
     d = tmp_path_factory.mktemp("catenary_kernel")
     # -O0 for the sanitizer build: it only has to catch memory/UB errors, and instrumented
     # -O1/-O2 compiles of the kernel's inlined sweeps take several times longer
-    asan_cmd = _cmd(d / "driver_asan", CFLAGS[:-1] + ["-O0"] + ASAN)
+    # and the window resource read 3 bytes at a time: every record crosses the loader's pieces
+    asan_cmd = _cmd(d / "driver_asan", CFLAGS[:-1] + ["-O0", "-DCAT_STREAM_CHUNK=3"] + ASAN)
     asan = subprocess.Popen(asan_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     nosimd_cmd = _cmd(d / "driver_nosimd", CFLAGS + ["-DCAT_NO_SIMD"])
     nosimd = subprocess.Popen(nosimd_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -484,6 +485,50 @@ def test_loader_survives_truncation_and_corruption(asan_driver, tmp_path):
         else:
             assert ln == "ok" or ln.startswith("error 2: line ") or ln.startswith("error 7:"), (f.name, ln)
     assert sum(ln == "ok" for ln in lines) < len(files) / 4      # corruption is mostly caught
+
+
+def test_line_loader_reads_in_pieces(build, asan_driver, tmp_path):
+    """The window resource is read in pieces (the FMU never holds a line's tens of MB whole)
+    and each window system parsed again when an integrator needs it: read from the file 64 KiB
+    at a time (the product) and 3 bytes at a time (the sanitizer build) it loads the same line
+    as parsed from memory, and holds no system once they are released; truncated at every
+    ~1000 bytes or with flipped bytes, both ways give the same error naming the line, never a
+    crash (ASan/UBSan)."""
+    from fmu_helpers import load_script
+    text = load_script("fuzz_fmus").fuzz_line_resource()
+    good = tmp_path / "line.txt"
+    good.write_bytes(text)
+    rng = random.Random(2026)
+    files = [good]
+    for cut in list(range(0, len(text), 997)) + [len(text) - 1]:
+        files.append(tmp_path / f"cut{cut}.txt")
+        files[-1].write_bytes(text[:cut])
+    for trial in range(60):
+        b = bytearray(text)
+        for _ in range(rng.randint(1, 3)):
+            b[rng.randrange(len(b))] = rng.randrange(256)
+        files.append(tmp_path / f"flip{trial}.txt")
+        files[-1].write_bytes(bytes(b))
+    files.append(tmp_path / "after_end.txt")
+    files[-1].write_bytes(text + b"extra\n")
+    product = subprocess.run([str(build[1]), "--check-line-load", str(good)], capture_output=True, text=True,
+                             timeout=60)
+    p = subprocess.run([str(asan_driver), "--check-line-load", *map(str, files)], capture_output=True, text=True,
+                       errors="replace", timeout=300)
+    assert p.returncode == 0 and "runtime error" not in p.stderr and "Sanitizer" not in p.stderr, p.stderr[-2000:]
+    lines = p.stdout.splitlines()
+    assert len(lines) == len(files) and not any(ln.startswith("differ") for ln in lines), p.stdout[-2000:]
+    # the same line both ways; read from the file no window system stays held once released
+    assert lines[0].startswith("ok 6 4 ") and lines[0].endswith(" held 0 4"), lines[0]
+    assert product.stdout.strip() == lines[0], (product.stdout, lines[0])
+    for f, ln in zip(files[1:], lines[1:]):
+        if f.name.startswith("cut") and f.name != f"cut{len(text) - 1}.txt":
+            assert ln.startswith("error 2: line "), (f.name, ln)
+        else:
+            assert ln.startswith(("ok", "error 2: line ", "error 2: window ", "error 7:")), (f.name, ln)
+    n_lines = text.count(b"\n")
+    assert lines[-1] == f"error 2: line {n_lines + 1}: content after END", lines[-1]
+    assert sum(ln.startswith("ok") for ln in lines) < len(files) / 4      # corruption is mostly caught
 
 
 def test_kernel_under_sanitizers(asan_driver, system_file, tmp_path):

@@ -94,30 +94,17 @@ def test_streamed_run_gives_the_in_memory_results(tmp_path, scenario, mode):
     assert {p.name for p in a.iterdir()} == {p.name for p in b.iterdir()}
 
 
-_LAUNCH = """
-import os, sys
-pid = os.fork()
-if pid == 0:
-    os.execv(sys.argv[2], sys.argv[2:])
-_, status, ru = os.wait4(pid, 0)
-open(sys.argv[1], "w").write(str(ru.ru_maxrss))
-sys.exit(os.waitstatus_to_exitcode(status))
-"""
-
-
 def _peak_and_estimate(scenario: Path, mode: str, out: Path, env=None) -> tuple[int, float]:
     from scenarios.scenario import load_scenario
     from simulation.budget import estimate
     env = {**os.environ, **(env or {})}
-    # A process forked (or vforked) from this one starts with this process's RSS high-water mark
-    # (Linux keeps the pre-exec mark in ru_maxrss): an xdist worker at 440 MB made every child
-    # "peak" at 441.5 MiB.  So a small launcher forks the run and reports the run's own peak.
-    report = out.parent / f"{out.name}.maxrss"
-    p = subprocess.run([sys.executable, "-c", _LAUNCH, str(report), sys.executable, "-m", "scenarios", "run",
-                        str(scenario), "--mode", mode, "--out", str(out), "--json"],
-                       cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, timeout=600)
+    # A child of an xdist worker at 440 MB would "peak" at 441.5 MiB (it inherits the worker's
+    # RSS high-water mark): the benchmark's forking launcher reports the run's own peak.
+    from benchmarks.bench_memory import peak_of_command
+    peak, p = peak_of_command([sys.executable, "-m", "scenarios", "run", str(scenario), "--mode", mode,
+                               "--out", str(out), "--json"], out.parent / f"{out.name}.maxrss",
+                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
-    maxrss_kib = int(report.read_text())
     old = dict(os.environ)
     os.environ.update(env)
     try:
@@ -125,7 +112,7 @@ def _peak_and_estimate(scenario: Path, mode: str, out: Path, env=None) -> tuple[
     finally:
         os.environ.clear()
         os.environ.update(old)
-    return maxrss_kib * 1024, e["bytes"]
+    return peak, e["bytes"]
 
 
 @pytest.mark.parametrize("case", ["section_cosim", "streamed_cosim"])
@@ -208,3 +195,55 @@ def test_window_integrators_held_are_the_estimates():
         e = estimate(line, mode)
         assert e["window_systems"] == 34 and e["systems_held"] == WINDOW_INTEGRATORS_HELD[mode]
         assert estimate(replace(line, line_sections=500), mode)["terms"]["systems"] == e["terms"]["systems"]
+
+
+def test_no_room_for_a_long_runs_series_is_one_line_before_the_run(tmp_path):
+    """A long run's series go to the temporary folder, their files reserved whole before the
+    first step: a disk without room (here a file-size limit below one series, so that a test
+    needs no small filesystem) ends the run at once with exit 1 and one line naming the folder
+    and the cause; nothing is written to --out."""
+    import resource
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
+
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "scenarios", "run", str(SCEN / "en50318_300.toml"), "--mode",
+                        "monolithic", "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                       preexec_fn=small_files, env={**os.environ, "CATENARY_COSIM_STREAM_STEPS": "100"})
+    assert p.returncode == 1, p.stderr[-2000:]
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert "reserving" in lines[0] and "catenary-cosim-series-" in lines[0] and "TMPDIR" in lines[0], lines[0]
+    assert "no result was written" in lines[0] and not out.exists()
+
+
+def test_a_line_runs_in_the_memory_of_a_section(tmp_path):
+    """A line through the FMUs in its moving window (streamed, as every long run is) does not
+    grow with its length, and needs at most 1.5 × the memory of a 10-span section run (the
+    issue's 600 km line against en50318_300): the catenary FMU reads its window resource in
+    pieces and holds only the window systems its integrators use, and the warm path imports
+    none of the Python solver.  Here lines of coarse 5-span sections (cheap to build) of 11
+    and 22 sections — beyond 50 interior masts, below which a line also records every mast's
+    uplift series; benchmarks/README.md "Memory" has 20-span sections at 4, 8 and 50."""
+    from benchmarks.bench_memory import peak_of_command, variant
+    fields = {"catenary.n_spans": 5, "catenary.element_length": 1.0, "run.time_step": 2e-3,
+              "cosim.communication_step": 2e-3, "cosim.coupling": '"compliance"'}
+    base = (SCEN / "en50318_300_line30km.toml").read_text()
+    env = {**os.environ, "CATENARY_COSIM_STREAM_STEPS": "1000"}
+    peaks = {}
+    for name, extra in (("section", None), ("line_11", {"line.sections": 11}), ("line_22", {"line.sections": 22})):
+        scenario = SCEN / "en50318_300.toml"
+        if extra is not None:
+            scenario = tmp_path / f"{name}.toml"
+            scenario.write_text(variant(base, {**fields, **extra}))
+        # the FMU build is not the run (a fresh cache in the suite): built by a first run
+        subprocess.run([sys.executable, "-m", "scenarios", "run", str(scenario), "--json"], cwd=ROOT,
+                       capture_output=True, timeout=900, env=env, check=True)
+        peak, p = peak_of_command([sys.executable, "-m", "scenarios", "run", str(scenario), "--out",
+                                   str(tmp_path / f"out_{name}"), "--json"], tmp_path / f"{name}.maxrss", cwd=ROOT,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, timeout=900)
+        assert p.returncode == 0, p.stderr[-2000:]
+        peaks[name] = peak / 2 ** 20
+    assert peaks["line_22"] <= 1.03 * peaks["line_11"] + 1.0, peaks       # flat in the line's length
+    assert peaks["line_22"] <= 1.5 * peaks["section"], peaks

@@ -76,6 +76,8 @@ typedef struct {
      * are then the current window's (owned by line / win) */
     cat_line *line;
     cat_window *win;
+    void *line_file;            /* the window resource, open while the line lives: its window
+                                 * systems are parsed from it when an integrator needs them */
     unsigned char *rebase_save; /* the state before a re-basing that reuses the same integrator */
     double local_x[MAX_PANTOGRAPHS];   /* positions in the current window's abscissa */
 } CatenaryData;

@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "kernel.h"
+#include "window.h"
 #include "banded.h"
 #include "simd.h"
 
@@ -62,14 +63,31 @@ struct cat_system {
     cat_allocator alloc;
 };
 
-/* The window resource of a line (catenary_windows.txt, loader.c; used by window.c). */
+/* What a line keeps of a window system it does not hold: its sizes, and where its text is. */
+typedef struct {
+    int n_dof, n_wire_nodes, n_supports;
+    size_t state_size;           /* cat_system_state_size */
+    double length;               /* wire_x[last] - wire_x[0] */
+    size_t offset;               /* of its text in the source */
+    int bytes;
+    long first_line;             /* of its text in the resource, for messages */
+    int users;                   /* cat_line_acquire count */
+} cat_window_info;
+
+/* The window resource of a line (catenary_windows.txt, loader.c; used by window.c).  Read
+ * from a source that can seek, a window's system is parsed when an integrator needs it
+ * (cat_line_acquire) and freed when the last one lets it go (cat_line_release): a long
+ * line's 64 window systems are ~30 MB, its run needs 3 of them at a time. */
 struct cat_line {
     int n_spans;
     double *support_x;           /* n_spans + 1 mast abscissae of the line, ends included */
     int *placement;              /* 5 per span s of the trailing pantograph: e0, e1, f0, f1, window */
     int n_windows;
-    cat_system **systems;        /* one per window key, in window-local abscissae (0 at mast e0) */
+    cat_system **systems;        /* one per window key, in window-local abscissae (0 at mast e0);
+                                  * NULL while not held (a seekable source) */
+    cat_window_info *info;       /* per window */
     int **messenger_dof;         /* per window: messenger DOF of each wire node (-1 fixed) */
+    cat_source src;              /* seek == NULL: every system held from the load on */
     cat_allocator alloc;
 };
 

@@ -84,8 +84,21 @@ void cat_fmt_err(char *err, size_t errlen, const char *fmt, ...)
     va_end(ap);
 }
 
+/* A text read in pieces (the window resource: tens of MB, never held whole).  buf holds
+ * the bytes [off, off + (end - buf)) of the source; the parser's cursor is inside it. */
 typedef struct {
-    const char *p, *end;        /* cursor in the whole text */
+    cat_read_fn read;
+    void *ctx;
+    const cat_allocator *alloc;
+    char *buf;
+    size_t cap, off, total;     /* total: the source's size, stated by the caller */
+    int eof;
+    char why[200];              /* a read or memory failure, reported by expect_line */
+} stream;
+
+typedef struct {
+    const char *p, *end;        /* cursor in the whole text (or in the stream's buffer) */
+    stream *src;                /* NULL: the whole text is [p, end) */
     long line;                  /* number of the current line (1-based) */
     const char *tp, *le;        /* token cursor and end of the current line */
     double sum;                 /* running checksum */
@@ -122,13 +135,73 @@ static void excerpt(const char *s, size_t n, char *out, size_t outlen)
 
 static int is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
 
+/* bytes read at a time (a test build sets a few bytes: every record then crosses pieces) */
+#ifndef CAT_STREAM_CHUNK
+#define CAT_STREAM_CHUNK 65536
+#endif
+#define STREAM_CHUNK ((size_t)CAT_STREAM_CHUNK)
+
+/* Make at least `need` bytes from the cursor available in the stream's buffer (fewer only
+ * at the end of the source): the consumed bytes are dropped, the buffer grown if needed
+ * and filled.  Pointers into the buffer other than the cursor are invalid afterwards.
+ * Returns 0, or -1 with src->why set. */
+static int refill(parser *P, size_t need)
+{
+    stream *S = P->src;
+    size_t have = (size_t)(P->end - P->p), used = (size_t)(P->p - S->buf);
+    if (have >= need || S->eof) return 0;
+    if (need > CAT_MAX_FILE_BYTES) {
+        snprintf(S->why, sizeof S->why, "a record of %zu bytes is larger than a resource may be", need);
+        return -1;
+    }
+    memmove(S->buf, P->p, have);
+    S->off += used;
+    if (need + 1 > S->cap) {
+        size_t cap = 2 * S->cap > need + STREAM_CHUNK ? 2 * S->cap : need + STREAM_CHUNK;
+        char *b = cat_mem_calloc(S->alloc, cap + 1, 1);
+        if (!b) { snprintf(S->why, sizeof S->why, "out of memory (a buffer of %zu bytes)", cap); return -1; }
+        memcpy(b, S->buf, have);
+        cat_mem_free(S->alloc, S->buf);
+        S->buf = b;
+        S->cap = cap;
+    }
+    P->p = S->buf;
+    P->end = S->buf + have;
+    while (!S->eof && (size_t)(P->end - P->p) < S->cap) {
+        const size_t n = S->read(S->ctx, S->buf + (P->end - P->p), S->cap - (size_t)(P->end - P->p));
+        if (n == 0) S->eof = 1;
+        P->end += n;
+        if ((size_t)(P->end - P->p) >= need) break;
+    }
+    if (S->off + (size_t)(P->end - P->p) > S->total) {
+        snprintf(S->why, sizeof S->why, "the resource grew while it was read (more than %zu bytes)", S->total);
+        return -1;
+    }
+    return 0;
+}
+
+/* Bytes of the text from the cursor to its end. */
+static size_t bytes_left(const parser *P)
+{
+    if (!P->src) return (size_t)(P->end - P->p);
+    return P->src->total - (P->src->off + (size_t)(P->p - P->src->buf));
+}
+
 /* Advance to the next line holding a token.  '#' starts a comment up to the end of line
- * (full-line comments as specified; trailing ones are tolerated).  Returns 0 at EOF. */
+ * (full-line comments as specified; trailing ones are tolerated).  Returns 0 at EOF (or
+ * when a stream cannot be read: src->why says why). */
 static int next_line(parser *P)
 {
-    while (P->p < P->end) {
-        const char *ls = P->p, *le = memchr(ls, '\n', (size_t)(P->end - ls));
-        const char *hash, *q;
+    for (;;) {
+        const char *ls, *le, *hash, *q;
+        if (P->src) {
+            /* the whole line in the buffer: more bytes until a newline or the end */
+            while (!P->src->eof && !memchr(P->p, '\n', (size_t)(P->end - P->p)))
+                if (refill(P, (size_t)(P->end - P->p) + STREAM_CHUNK)) { P->tp = P->le = P->end; return 0; }
+        }
+        if (P->p >= P->end) break;
+        ls = P->p;
+        le = memchr(ls, '\n', (size_t)(P->end - ls));
         if (!le) le = P->end;
         P->p = le < P->end ? le + 1 : P->end;
         P->line++;
@@ -171,6 +244,10 @@ static int expect_line(parser *P, const char *word)
     size_t n;
     char ex[40];
     if (!next_line(P)) {
+        if (P->src && P->src->why[0]) {
+            cat_fmt_err(P->err, P->errlen, "line %ld: %s", P->line + 1, P->src->why);
+            return CAT_ERR_NOMEM;
+        }
         cat_fmt_err(P->err, P->errlen, "line %ld: unexpected end of file, expected '%s'", P->line, word);
         return CAT_ERR_FORMAT;
     }
@@ -328,7 +405,7 @@ void cat_system_free(cat_system *s)
 /* `count` records of `per` tokens need at least 2*count*per bytes ("0 0 ...\n"). */
 static int fits(parser *P, double count, double per, const char *what)
 {
-    double avail = (double)(P->end - P->p) + 2.0;
+    double avail = (double)bytes_left(P) + 2.0;
     char msg[200];
     if (count * per * 2.0 > avail) {
         snprintf(msg, sizeof msg, "%s = %.0f cannot fit in the remaining %.0f bytes of the file",
@@ -683,7 +760,7 @@ void cat_line_free(cat_line *L)
         for (k = 0; k < L->n_windows; k++) cat_system_free(L->systems[k]);
     if (L->messenger_dof)
         for (k = 0; k < L->n_windows; k++) cat_mem_free(&a, L->messenger_dof[k]);
-    cat_mem_free(&a, L->systems); cat_mem_free(&a, L->messenger_dof);
+    cat_mem_free(&a, L->systems); cat_mem_free(&a, L->messenger_dof); cat_mem_free(&a, L->info);
     cat_mem_free(&a, L->support_x); cat_mem_free(&a, L->placement);
     cat_mem_free(&a, L);
 }
@@ -691,10 +768,104 @@ void cat_line_free(cat_line *L)
 #define LNEW(ptr, cnt) do { (ptr) = cat_mem_calloc(&L->alloc, (size_t)(cnt), sizeof *(ptr)); \
         if (!(ptr)) { rc = CAT_ERR_NOMEM; cat_fmt_err(err, errlen, "out of memory"); goto out; } } while (0)
 
+typedef struct { const char *text; size_t len, at; } memory_source;
+
+static size_t read_memory(void *ctx, char *buf, size_t n)
+{
+    memory_source *m = ctx;
+    if (n > m->len - m->at) n = m->len - m->at;
+    memcpy(buf, m->text + m->at, n);
+    m->at += n;
+    return n;
+}
+
 int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat_line **out,
                         char *err, size_t errlen)
 {
+    memory_source m;
+    cat_source src;
+    if (out) *out = NULL;
+    if (!text || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
+    m.text = text; m.len = len; m.at = 0;
+    src.read = read_memory; src.seek = NULL; src.ctx = &m;   /* the text need not outlive the line */
+    return cat_line_read_with(len, &src, alloc, out, err, errlen);
+}
+
+/* Parse window k's text (offset, bytes) from the line's source. */
+static int parse_window(cat_line *L, int k, cat_system **out, char *err, size_t errlen)
+{
+    const cat_window_info *I = &L->info[k];
+    char *text, inner[300];
+    size_t got = 0;
+    int rc;
+    *out = NULL;
+    if (L->src.seek(L->src.ctx, I->offset)) {
+        cat_fmt_err(err, errlen, "window %d: cannot seek to its text (byte %zu) in the resource", k, I->offset);
+        return CAT_ERR_STATE;
+    }
+    text = cat_mem_calloc(&L->alloc, (size_t)I->bytes + 1, 1);
+    if (!text) { cat_fmt_err(err, errlen, "window %d: out of memory", k); return CAT_ERR_NOMEM; }
+    while (got < (size_t)I->bytes) {
+        const size_t n = L->src.read(L->src.ctx, text + got, (size_t)I->bytes - got);
+        if (n == 0) break;
+        got += n;
+    }
+    if (got < (size_t)I->bytes) {
+        cat_mem_free(&L->alloc, text);
+        cat_fmt_err(err, errlen, "window %d: the resource ends %zu bytes into its text of %d (changed since it was "
+                    "loaded?)", k, got, I->bytes);
+        return CAT_ERR_STATE;
+    }
+    rc = cat_parse_with(text, (size_t)I->bytes, &L->alloc, out, inner, sizeof inner);
+    cat_mem_free(&L->alloc, text);
+    if (rc) cat_fmt_err(err, errlen, "window %d (its system starts at line %ld): %s", k, I->first_line, inner);
+    return rc;
+}
+
+int cat_line_acquire(cat_line *L, int k, const cat_system **out, char *err, size_t errlen)
+{
+    cat_window_info *I = &L->info[k];
+    *out = NULL;
+    if (!L->systems[k]) {
+        cat_system *S;
+        int rc = parse_window(L, k, &S, err, errlen);
+        if (rc) return rc == CAT_ERR_FORMAT ? CAT_ERR_STATE : rc;
+        if (S->n_dof != I->n_dof || S->n_wire_nodes != I->n_wire_nodes || S->n_supports != I->n_supports) {
+            cat_system_free(S);
+            cat_fmt_err(err, errlen, "window %d: its system in the resource is not the one loaded (changed since?)", k);
+            return CAT_ERR_STATE;
+        }
+        L->systems[k] = S;
+    }
+    I->users++;
+    *out = L->systems[k];
+    return CAT_OK;
+}
+
+void cat_line_release(cat_line *L, int k)
+{
+    if (L->info[k].users > 0) L->info[k].users--;
+    if (L->info[k].users == 0 && L->src.seek) {
+        cat_system_free(L->systems[k]);
+        L->systems[k] = NULL;
+    }
+}
+
+int cat_line_systems_held(const cat_line *L)
+{
+    int k, n = 0;
+    for (k = 0; k < L->n_windows; k++) n += L->systems[k] != NULL;
+    return n;
+}
+
+/* The text is read in pieces of STREAM_CHUNK, each window's system as one piece of its
+ * announced size: the memory held is the line's table, the parsed systems and the buffer
+ * of the largest window, never the whole text. */
+int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator *alloc, cat_line **out,
+                       char *err, size_t errlen)
+{
     parser P;
+    stream S;
     cat_line *L = NULL;
     int rc = CAT_OK, i, k, version, N, K;
     double ck, given;
@@ -702,11 +873,22 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
 
     if (out) *out = NULL;
     if (err && errlen) err[0] = '\0';
-    if (!text || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
-    parser_init(&P, text, len, err, errlen);
+    if (!src || !src->read || !out) { cat_fmt_err(err, errlen, "null argument"); return CAT_ERR_ARG; }
+    if (total > CAT_MAX_FILE_BYTES) {
+        cat_fmt_err(err, errlen, "%zu bytes is larger than a resource may be (%zu)", total, CAT_MAX_FILE_BYTES);
+        return CAT_ERR_FORMAT;
+    }
+    memset(&S, 0, sizeof S);
+    S.read = src->read; S.ctx = src->ctx; S.alloc = alloc; S.total = total;
+    S.cap = STREAM_CHUNK;
+    S.buf = cat_mem_calloc(alloc, S.cap + 1, 1);
+    if (!S.buf) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+    parser_init(&P, S.buf, 0, err, errlen);
+    P.src = &S;
     L = cat_mem_calloc(alloc, 1, sizeof *L);
-    if (!L) { cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
+    if (!L) { cat_mem_free(alloc, S.buf); cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
     if (alloc) L->alloc = *alloc;
+    L->src = *src;
 
     TRY(expect_line(&P, "CATENARY_WINDOWS"));
     TRY(read_int(&P, "format version", 0, 1000000, &version));
@@ -755,6 +937,7 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
         TRY(fail(&P, msg));
     }
     LNEW(L->systems, K);
+    LNEW(L->info, K);
     LNEW(L->messenger_dof, K);
     for (k = 0; k < K; k++) {
         int idx, bytes, m;
@@ -765,8 +948,18 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
         TRY(read_int(&P, "window index", k, k, &idx));
         TRY(read_int(&P, "window bytes", 1, 2000000000L, &bytes));
         TRY(expect_eol(&P, "the window record"));
-        if ((size_t)bytes > (size_t)(P.end - P.p)) {
-            snprintf(msg, sizeof msg, "window %d: %d bytes announced, %ld left in the file", k, bytes, (long)(P.end - P.p));
+        if ((size_t)bytes > bytes_left(&P)) {
+            snprintf(msg, sizeof msg, "window %d: %d bytes announced, %zu left in the file", k, bytes, bytes_left(&P));
+            TRY(fail(&P, msg));
+        }
+        if (refill(&P, (size_t)bytes)) {
+            cat_fmt_err(err, errlen, "line %ld: window %d: %s", P.line + 1, k, S.why);
+            rc = CAT_ERR_NOMEM;
+            goto out;
+        }
+        if ((size_t)(P.end - P.p) < (size_t)bytes) {
+            snprintf(msg, sizeof msg, "window %d: %d bytes announced, the file ends after %ld", k, bytes,
+                     (long)(P.end - P.p));
             TRY(fail(&P, msg));
         }
         first_line = P.line + 1;
@@ -775,25 +968,45 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
             cat_fmt_err(err, errlen, "window %d (its system starts at line %ld): %s", k, first_line, inner);
             goto out;
         }
+        {
+            const cat_system *W = L->systems[k];
+            cat_window_info *I = &L->info[k];
+            I->n_dof = W->n_dof;
+            I->n_wire_nodes = W->n_wire_nodes;
+            I->n_supports = W->n_supports;
+            I->state_size = cat_system_state_size(W);
+            I->length = W->wire_x[W->n_wire_nodes - 1] - W->wire_x[0];
+            I->offset = S.off + (size_t)(P.p - S.buf);
+            I->bytes = bytes;
+            I->first_line = first_line;
+            if (!(fabs(W->wire_x[0]) <= 1e-9)) {
+                snprintf(msg, sizeof msg, "window %d: its wire starts at x = %.17g m, not at 0 (window-local)", k,
+                         W->wire_x[0]);
+                TRY(fail(&P, msg));
+            }
+        }
         for (q = P.p; q < P.p + bytes; q++) if (*q == '\n') P.line++;
         P.p += bytes;
         m = L->systems[k]->n_wire_nodes;
+        if (src->seek) {                    /* parsed again when an integrator needs it */
+            cat_system_free(L->systems[k]);
+            L->systems[k] = NULL;
+        }
         TRY(expect_line(&P, "messenger_dof"));
         /* m is the n_wire_nodes of a system just loaded (bounded by its own checks) */
         LNEW(L->messenger_dof[k], m);
-        for (i = 0; i < m; i++) TRY(read_int(&P, "messenger_dof", -1, L->systems[k]->n_dof - 1, &L->messenger_dof[k][i]));
+        for (i = 0; i < m; i++) TRY(read_int(&P, "messenger_dof", -1, L->info[k].n_dof - 1, &L->messenger_dof[k][i]));
         TRY(expect_eol(&P, "the messenger_dof values"));
     }
     /* every placement's window must be as long as the spans it holds and have their masts */
     for (i = 0; i < N; i++) {
         const int *pl = L->placement + 5 * (size_t)i;
-        const cat_system *S = L->systems[pl[4]];
+        const cat_window_info *W = &L->info[pl[4]];
         const double len_pl = L->support_x[pl[1]] - L->support_x[pl[0]];
-        const double len_w = S->wire_x[S->n_wire_nodes - 1] - S->wire_x[0];
-        if (S->n_supports != pl[1] - pl[0] - 1 || !(fabs(len_pl - len_w) <= 1e-9 * (1.0 + len_pl))
-            || !(fabs(S->wire_x[0]) <= 1e-9)) {
+        const double len_w = W->length;
+        if (W->n_supports != pl[1] - pl[0] - 1 || !(fabs(len_pl - len_w) <= 1e-9 * (1.0 + len_pl))) {
             cat_fmt_err(err, errlen, "placement of span %d: window %d (%d interior supports, %.17g m) does not hold "
-                        "spans %d..%d (%d interior masts, %.17g m)", i, pl[4], S->n_supports, len_w, pl[0], pl[1] - 1,
+                        "spans %d..%d (%d interior masts, %.17g m)", i, pl[4], W->n_supports, len_w, pl[0], pl[1] - 1,
                         pl[1] - pl[0] - 1, len_pl);
             rc = CAT_ERR_FORMAT;
             goto out;
@@ -803,6 +1016,7 @@ int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc
     TRY(expect_eol(&P, "END"));
     if (next_line(&P)) TRY(fail(&P, "content after END"));
 out:
+    cat_mem_free(alloc, S.buf);
     if (rc) { cat_line_free(L); return rc; }
     *out = L;
     return CAT_OK;

@@ -285,6 +285,12 @@ static bool on_wire(const CatenaryData *d, double x)
     return x >= x0 && x <= x1;
 }
 
+#if WINDOWED
+static size_t read_file(void *file, char *buf, size_t n) { return fread(buf, 1, n, (FILE *)file); }
+/* offsets stay below fmu_open_resource's 1 GiB limit: a long is enough everywhere */
+static int seek_file(void *file, size_t offset) { return fseek((FILE *)file, (long)offset, SEEK_SET) != 0; }
+#endif
+
 /* ===================================================================== model interface */
 
 Status model_instantiate(ModelInstance *comp)
@@ -299,15 +305,21 @@ Status model_instantiate(ModelInstance *comp)
     d->alloc.free_fn = host_free;
     d->alloc.ctx = comp;
 #if WINDOWED
-    text = fmu_read_resource(comp, WINDOWS_RESOURCE_NAME, &size);
-    if (text == NULL) return StatusError;
-    rc = cat_line_parse_with(text, size, &d->alloc, &d->line, err, sizeof err);
-    fmu_free(comp, text);
+    {
+        /* read in pieces, and kept open: a line's resource is tens of MB, its 64 parsed
+         * window systems ~30 MB, and a run needs only the few its integrators hold */
+        cat_source src;
+        FILE *file = fmu_open_resource(comp, WINDOWS_RESOURCE_NAME, &size);
+        if (file == NULL) return StatusError;
+        d->line_file = file;
+        src.read = read_file; src.seek = seek_file; src.ctx = file;
+        rc = cat_line_read_with(size, &src, &d->alloc, &d->line, err, sizeof err);
+    }
     if (rc != CAT_OK) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "resource %s: %s", WINDOWS_RESOURCE_NAME, err);
         return StatusError;
     }
-    d->sys = (cat_system *)cat_line_system(d->line, 0);
+    d->sys = NULL;                        /* the window's, once it is placed */
     d->rebase_save = (unsigned char *)fmu_calloc(comp, cat_line_state_size(d->line), 1);
     if (d->rebase_save == NULL) return StatusError;
     fmu_log(comp, StatusOK, FMU_LOG_EVENTS, "catenary line: %d spans, %.17g m, %d window systems", cat_line_n_spans(d->line),
@@ -341,13 +353,14 @@ void model_free(ModelInstance *comp)
     CatenaryData *d = data_of(comp);
     if (d == NULL) return;
     if (d->line) {
-        cat_window_free(d->win);          /* its integrators; the systems belong to the line */
+        cat_window_free(d->win);          /* its integrators (and the systems they held) */
         cat_line_free(d->line);
         fmu_free(comp, d->rebase_save);
     } else {
         cat_integrator_free(d->integ);
         cat_system_free(d->sys);
     }
+    if (d->line_file) fclose((FILE *)d->line_file);   /* also after a failed load */
     fmu_free(comp, d->uplift);
     fmu_free(comp, d);
     comp->model = NULL;
@@ -359,7 +372,7 @@ Status model_reset(ModelInstance *comp)
     if (d->line) {
         cat_window_free(d->win);
         d->win = NULL;
-        d->sys = (cat_system *)cat_line_system(d->line, 0);
+        d->sys = NULL;
     } else cat_integrator_free(d->integ);
     d->integ = NULL;
     d->static_valid = 0;

@@ -19,7 +19,7 @@
 #include <string.h>
 
 struct cat_window {
-    const cat_line *line;
+    cat_line *line;                /* its window systems acquired and released with the integrators */
     cat_params par;
     cat_allocator alloc;
     cat_integrator **integ;        /* per window key: made on demand, at most CAT_WINDOW_INTEGRATORS held */
@@ -36,7 +36,6 @@ struct cat_window {
 int cat_line_n_spans(const cat_line *L) { return L->n_spans; }
 double cat_line_length(const cat_line *L) { return L->support_x[L->n_spans] - L->support_x[0]; }
 double cat_line_support(const cat_line *L, int i) { return L->support_x[i < 0 ? 0 : i > L->n_spans ? L->n_spans : i]; }
-const cat_system *cat_line_system(const cat_line *L, int k) { return L->systems[k]; }
 
 int cat_line_span_of(const cat_line *L, double x)
 {
@@ -57,17 +56,14 @@ size_t cat_line_state_size(const cat_line *L)
 {
     size_t m = 0;
     int k;
-    for (k = 0; k < L->n_windows; k++) {
-        const size_t s = cat_system_state_size(L->systems[k]);
-        if (s > m) m = s;
-    }
+    for (k = 0; k < L->n_windows; k++) if (L->info[k].state_size > m) m = L->info[k].state_size;
     return m;
 }
 
 int cat_line_max_supports(const cat_line *L)
 {
     int k, m = 0;
-    for (k = 0; k < L->n_windows; k++) if (L->systems[k]->n_supports > m) m = L->systems[k]->n_supports;
+    for (k = 0; k < L->n_windows; k++) if (L->info[k].n_supports > m) m = L->info[k].n_supports;
     return m;
 }
 
@@ -75,8 +71,8 @@ int cat_line_max_dofs(const cat_line *L)
 {
     int k, m = 0;
     for (k = 0; k < L->n_windows; k++) {
-        if (L->systems[k]->n_dof > m) m = L->systems[k]->n_dof;
-        if (L->systems[k]->n_wire_nodes > m) m = L->systems[k]->n_wire_nodes;
+        if (L->info[k].n_dof > m) m = L->info[k].n_dof;
+        if (L->info[k].n_wire_nodes > m) m = L->info[k].n_wire_nodes;
     }
     return m;
 }
@@ -88,7 +84,11 @@ void cat_window_free(cat_window *w)
     if (!w) return;
     a = w->alloc;
     if (w->integ)
-        for (k = 0; k < w->line->n_windows; k++) cat_integrator_free(w->integ[k]);
+        for (k = 0; k < w->line->n_windows; k++)
+            if (w->integ[k]) {
+                cat_integrator_free(w->integ[k]);
+                cat_line_release(w->line, k);
+            }
     cat_mem_free(&a, w->integ);
     cat_mem_free(&a, w->used);
     cat_mem_free(&a, w->qa); cat_mem_free(&a, w->va); cat_mem_free(&a, w->aa);
@@ -97,7 +97,7 @@ void cat_window_free(cat_window *w)
     cat_mem_free(&a, w);
 }
 
-int cat_window_new(const cat_line *L, const cat_params *p, const cat_allocator *alloc, cat_window **out,
+int cat_window_new(cat_line *L, const cat_params *p, const cat_allocator *alloc, cat_window **out,
                    char *err, size_t errlen)
 {
     cat_window *w;
@@ -137,6 +137,7 @@ static int integrator_of(cat_window *w, int k, cat_integrator **I, char *err, si
 {
     if (!w->integ[k]) {
         char e[400];
+        const cat_system *S;
         int rc;
         if (w->n_held >= CAT_WINDOW_INTEGRATORS) {
             const int cur = w->row >= 0 ? row_of(w, w->row)[4] : -1;
@@ -145,12 +146,19 @@ static int integrator_of(cat_window *w, int k, cat_integrator **I, char *err, si
                 if (w->integ[j] && j != cur && (lru < 0 || w->used[j] < w->used[lru])) lru = j;
             if (lru >= 0) {
                 cat_integrator_free(w->integ[lru]);
+                cat_line_release(w->line, lru);    /* its system too (parsed again when needed) */
                 w->integ[lru] = NULL;
                 w->n_held--;
             }
         }
-        rc = cat_integrator_new_with(w->line->systems[k], &w->par, &w->alloc, &w->integ[k], e, sizeof e);
-        if (rc) { cat_fmt_err(err, errlen, "window %d: %s", k, e); w->integ[k] = NULL; return rc; }
+        if ((rc = cat_line_acquire(w->line, k, &S, err, errlen)) != CAT_OK) return rc;
+        rc = cat_integrator_new_with(S, &w->par, &w->alloc, &w->integ[k], e, sizeof e);
+        if (rc) {
+            cat_fmt_err(err, errlen, "window %d: %s", k, e);
+            w->integ[k] = NULL;
+            cat_line_release(w->line, k);
+            return rc;
+        }
         w->n_held++;
     }
     w->used[k] = ++w->clock;
@@ -248,7 +256,7 @@ int cat_window_place(cat_window *w, double x_trail, double t0, int *moved, char 
     }
     pa = row_of(w, w->row);
     Ia = w->integ[pa[4]];
-    A = L->systems[pa[4]]; B = L->systems[pb[4]];
+    A = Ia->sys; B = Ib->sys;
     off_a = L->support_x[pa[0]]; off_b = L->support_x[pb[0]];
     cat_get_motion(Ia, w->qa, w->va, w->aa);
     t = Ia->t;
@@ -310,7 +318,8 @@ void cat_window_reset(cat_window *w) { w->row = -1; }
 
 const cat_system *cat_window_system(const cat_window *w)
 {
-    return w->row >= 0 ? w->line->systems[row_of(w, w->row)[4]] : NULL;
+    const cat_integrator *I = cat_window_integrator(w);
+    return I ? I->sys : NULL;
 }
 
 int cat_window_moves(const cat_window *w, double x_trail, int *same_key)

@@ -3,7 +3,8 @@
  * catenary_model.window.MovingWindow's placement and transfer (docs/physics.md section 12,
  * docs/architecture.md "Moving window" and "Window resource format").
  *
- * A cat_line is the loaded catenary_windows.txt (immutable); a cat_window holds the
+ * A cat_line is the loaded catenary_windows.txt (its table, and each window system while an
+ * integrator holds it: parsed again from the resource when needed); a cat_window holds the
  * integrators of at most CAT_WINDOW_INTEGRATORS window keys (made on demand with their
  * factorisations, the least recently used freed) and the current placement.  Positions given to and returned by these functions are line
  * abscissae; the kernel's are window-local (line abscissa minus the offset of mast e0).
@@ -30,8 +31,31 @@
 typedef struct cat_line cat_line;
 typedef struct cat_window cat_window;
 
+/* The window resource from text in memory (need not be NUL-terminated). */
 int cat_line_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat_line **out,
                         char *err, size_t errlen);
+/* The same read in pieces from a source: read(ctx, buf, n) gives up to n next bytes (0 at
+ * the end) of a text of `total` bytes.  The whole text is never held (a line's resource
+ * is tens of MB): only the table and one window's text at a time.  Every window system
+ * is parsed (and checked) once at the load.  With a seek (ctx, offset: 0 on success) the
+ * systems are then let go and parsed again from the source when a window integrator needs
+ * them (cat_line_acquire), so the source must stay readable as long as the line lives;
+ * without one they are all held. */
+typedef size_t (*cat_read_fn)(void *ctx, char *buf, size_t n);
+typedef int (*cat_seek_fn)(void *ctx, size_t offset);
+typedef struct {
+    cat_read_fn read;
+    cat_seek_fn seek;            /* NULL: hold every system */
+    void *ctx;
+} cat_source;
+int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator *alloc, cat_line **out,
+                       char *err, size_t errlen);
+/* Window system k, parsed from the source if it is not held; held until as many
+ * cat_line_release(k).  A text that no longer matches what the load saw is an error. */
+int cat_line_acquire(cat_line *line, int k, const cat_system **out, char *err, size_t errlen);
+void cat_line_release(cat_line *line, int k);
+/* How many window systems are held now (memory tests). */
+int cat_line_systems_held(const cat_line *line);
 void cat_line_free(cat_line *line);
 int cat_line_n_spans(const cat_line *line);
 double cat_line_length(const cat_line *line);
@@ -44,11 +68,9 @@ size_t cat_line_state_size(const cat_line *line);
 /* Largest interior-support count and DOF count over the window systems. */
 int cat_line_max_supports(const cat_line *line);
 int cat_line_max_dofs(const cat_line *line);
-/* The first window system (its defaults line is the FMU's defaults). */
-const cat_system *cat_line_system(const cat_line *line, int k);
 
 /* A window over line with integrators of parameters p; no placement yet. */
-int cat_window_new(const cat_line *line, const cat_params *p, const cat_allocator *alloc, cat_window **out,
+int cat_window_new(cat_line *line, const cat_params *p, const cat_allocator *alloc, cat_window **out,
                    char *err, size_t errlen);
 void cat_window_free(cat_window *w);
 /* Place the window for the trailing pantograph at x_trail (line abscissa, in [0, length]).

@@ -27,6 +27,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
 
 #ifdef __cplusplus
 extern "C" {
@@ -239,6 +240,10 @@ bool fmu_all_finite(const void *p, size_t n);
 /* Read a whole resource file into a NUL-terminated buffer (fmu_free it).  Returns NULL
  * and logs why if comp->resource_dir is unknown or the file cannot be read. */
 char *fmu_read_resource(const ModelInstance *comp, const char *file_name, size_t *size);
+
+/* Open a resource file to be read in pieces (fread; fclose it): *size is its length in
+ * bytes.  NULL and logged as fmu_read_resource. */
+FILE *fmu_open_resource(const ModelInstance *comp, const char *file_name, size_t *size);
 
 /* ------------------------------------------------------------ implemented by each model */
 

@@ -572,16 +572,13 @@ static char *directory_path(ModelInstance *comp, const char *path)
  * section at 0.25 m elements). */
 #define MAX_RESOURCE_SIZE ((size_t)1 << 30)
 
-/* Read in growing chunks, without trusting fseek/ftell: for a directory in place of the
- * file ftell reports 2^63 - 1 on ext4 (an allocation of 8 EiB was attempted), for a pipe
- * nothing. */
-char *fmu_read_resource(const ModelInstance *comp, const char *file_name, size_t *size)
+/* Open a resource for reading: the path from the resource location, fopen'd as UTF-8;
+ * NULL and logged if it cannot be.  The returned path is fmu_free'd by the caller. */
+static FILE *open_resource(const ModelInstance *comp, const char *file_name, char **path_out)
 {
-    char *path, *buffer = NULL;
-    size_t capacity = 1u << 16, length = 0;
+    char *path;
     FILE *file;
-    bool ok = true;
-
+    *path_out = NULL;
     if (comp->resource_dir == NULL) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
                 "resource '%s' needed but the importer gave no usable resource location", file_name);
@@ -597,6 +594,23 @@ char *fmu_read_resource(const ModelInstance *comp, const char *file_name, size_t
     if (file == NULL) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "cannot open resource file '%s'", path);
         fmu_free(comp, path);
+        return NULL;
+    }
+    *path_out = path;
+    return file;
+}
+
+/* Read in growing chunks, without trusting fseek/ftell: for a directory in place of the
+ * file ftell reports 2^63 - 1 on ext4 (an allocation of 8 EiB was attempted), for a pipe
+ * nothing. */
+char *fmu_read_resource(const ModelInstance *comp, const char *file_name, size_t *size)
+{
+    char *path, *buffer = NULL;
+    size_t capacity = 1u << 16, length = 0;
+    FILE *file = open_resource(comp, file_name, &path);
+    bool ok = true;
+
+    if (file == NULL) {
         return NULL;
     }
     buffer = (char *)fmu_calloc(comp, capacity + 1, 1);
@@ -642,6 +656,35 @@ char *fmu_read_resource(const ModelInstance *comp, const char *file_name, size_t
         *size = length;
     }
     return buffer;
+}
+
+/* The size is counted by reading the file once through a small buffer (fseek/ftell are
+ * not trusted, as above), then the file is rewound for the caller. */
+FILE *fmu_open_resource(const ModelInstance *comp, const char *file_name, size_t *size)
+{
+    char *path, chunk[1 << 14];
+    size_t length = 0, n;
+    FILE *file = open_resource(comp, file_name, &path);
+    if (file == NULL) {
+        return NULL;
+    }
+    while ((n = fread(chunk, 1, sizeof chunk, file)) > 0 && length <= MAX_RESOURCE_SIZE) {
+        length += n;
+    }
+    if (ferror(file) || length > MAX_RESOURCE_SIZE || fseek(file, 0L, SEEK_SET) != 0) {
+        if (length > MAX_RESOURCE_SIZE) {
+            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "resource file '%s' is larger than %zu bytes", path,
+                    MAX_RESOURCE_SIZE);
+        } else {
+            fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "cannot read resource file '%s' (a directory?)", path);
+        }
+        fclose(file);
+        fmu_free(comp, path);
+        return NULL;
+    }
+    fmu_free(comp, path);
+    *size = length;
+    return file;
 }
 
 /* ===================================================================== life cycle */

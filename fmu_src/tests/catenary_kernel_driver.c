@@ -30,10 +30,19 @@
  * loads each file (and builds an integrator with its defaults) and prints one line per
  * file, "ok" or "error <code>: <message>": the loader fuzz test runs many files in one
  * process.
+ *   catenary_kernel_driver --check-line-load file...
+ * loads each file as a window resource (catenary_windows.txt) twice, read in pieces from
+ * the file as the FMU does (each window system parsed again from the file when acquired)
+ * and parsed from memory (all held), and prints one line per file: "ok" with the line's
+ * spans, windows and a sum over its systems' sizes (the same both ways), then "held F M":
+ * the systems still held after each was acquired and released (from the file none, from
+ * memory all), or
+ * "error <code>: <message>" (both ways the same message, else "differ: ...").
  * Exit codes: 0 ok, 1 usage, 2 load/parse error, 3 step failed, 4/5 self-check failed.
  */
 #define _POSIX_C_SOURCE 199309L
 #include "../catenary/kernel.h"
+#include "../catenary/window.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -46,6 +55,59 @@ static double now(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static size_t read_file(void *f, char *buf, size_t n) { return fread(buf, 1, n, (FILE *)f); }
+static int seek_file(void *f, size_t offset) { return fseek((FILE *)f, (long)offset, SEEK_SET) != 0; }
+
+/* "ok spans windows sum" of a loaded line: the sum of its systems' DOF, wire-node and
+ * support counts and state sizes, enough to tell two loads of the same text apart. */
+static void describe_line(cat_line *L, char *out, size_t n)
+{
+    double sum = 0.0;
+    char err[300];
+    int k;
+    for (k = 0; k < cat_line_n_windows(L); k++) {
+        const cat_system *s;
+        if (cat_line_acquire(L, k, &s, err, sizeof err)) { snprintf(out, n, "acquire %d: %s", k, err); return; }
+        sum += cat_system_n_dof(s) + 7.0 * cat_system_n_supports(s) + 1e-3 * (double)cat_system_state_size(s);
+        cat_line_release(L, k);
+    }
+    snprintf(out, n, "ok %d %d %.17g %.17g", cat_line_n_spans(L), cat_line_n_windows(L), sum, cat_line_length(L));
+}
+
+static void check_line_load(const char *path)
+{
+    char err_f[512] = "", err_m[512] = "", a[400] = "", b[400] = "";
+    cat_line *L = NULL;
+    size_t size = 0, n;
+    char *text = NULL, chunk[4096];
+    int rc_f, rc_m, held_f = -1, held_m = -1;
+    cat_source src;
+    FILE *f = fopen(path, "rb");
+    if (!f) { printf("error: cannot open %s\n", path); return; }
+    while ((n = fread(chunk, 1, sizeof chunk, f)) > 0) {
+        char *t = realloc(text, size + n + 1);
+        if (!t) { printf("error: out of memory\n"); free(text); fclose(f); return; }
+        text = t;
+        memcpy(text + size, chunk, n);
+        size += n;
+    }
+    rewind(f);
+    src.read = read_file; src.seek = seek_file; src.ctx = f;
+    rc_f = cat_line_read_with(size, &src, NULL, &L, err_f, sizeof err_f);
+    if (!rc_f) { describe_line(L, a, sizeof a); held_f = cat_line_systems_held(L); }
+    cat_line_free(L);
+    fclose(f);
+    L = NULL;
+    rc_m = cat_line_parse_with(text ? text : "", size, NULL, &L, err_m, sizeof err_m);
+    if (!rc_m) { describe_line(L, b, sizeof b); held_m = cat_line_systems_held(L); }
+    cat_line_free(L);
+    free(text);
+    if (rc_f != rc_m || strcmp(a, b) || strcmp(err_f, err_m))
+        printf("differ: file %d %s%s, memory %d %s%s\n", rc_f, a, err_f, rc_m, b, err_m);
+    else if (rc_f) printf("error %d: %s\n", rc_f, err_f);
+    else printf("%s held %d %d\n", a, held_f, held_m);
 }
 
 static int usage(void)
@@ -176,6 +238,10 @@ int main(int argc, char **argv)
     size_t ssz;
     int mid = 0, n_rollback_fail = 0, factorising = 0;
 
+    if (argc >= 2 && !strcmp(argv[1], "--check-line-load")) {
+        for (i = 2; i < argc; i++) check_line_load(argv[i]);
+        return 0;
+    }
     if (argc >= 2 && !strcmp(argv[1], "--check-load")) {
         for (i = 2; i < argc; i++) {
             rc = cat_load(argv[i], &sys, err, sizeof err);
