@@ -35,6 +35,13 @@ class LineDesign:
     def __post_init__(self):
         if self.sections < 1:
             raise ValueError(f"a line has at least one section, got {self.sections}")
+        enc = self.section.support_encumbrance
+        if self.sections > 1 and enc is not None and enc[0] != enc[-1]:
+            raise ValueError(f"support_encumbrance starts at {enc[0]!r} m and ends at {enc[-1]!r} m: on a line the "
+                             "two are the same mast (a join), so they must be equal")
+        if self.sections > 1 and self.section.steady_arms is not None:
+            raise ValueError("steady_arms per support on a line: the join masts would have none of them; give one "
+                             "steady arm for every support ([catenary.steady_arm] numbers)")
         if self.section.local_deflection == D.MOVING_LOAD:
             raise ValueError("local_deflection = 'moving-load' is available on a single section, not on a line "
                              "or in a moving window: use true or false for the line's section")
@@ -84,7 +91,9 @@ class LineDesign:
     @cached_property
     def _span_types(self) -> tuple[int, ...]:
         s = self.section
-        keys = [(s.span_lengths[i], s.dropper_positions[i], s.contact_presag[i]) for i in range(s.n_spans)]
+        enc = s.encumbrances()
+        keys = [(s.span_lengths[i], s.dropper_positions[i], s.contact_presag[i], enc[i], enc[i + 1])
+                for i in range(s.n_spans)]
         return tuple(keys.index(k) for k in keys)
 
     def spans_design(self, first: int, stop: int) -> CatenaryDesign:
@@ -93,9 +102,13 @@ class LineDesign:
             raise ValueError(f"spans {first}..{stop} are not inside the line's {self.n_spans} spans")
         s = self.section
         idx = [self.span_in_section(i) for i in range(first, stop)]
+        # per support: span i's left support, and the right one of the last span (a join is
+        # the same mast for both sections: their encumbrances are equal, __post_init__)
+        enc = None if s.support_encumbrance is None else (
+            tuple(s.support_encumbrance[i] for i in idx) + (s.support_encumbrance[idx[-1] + 1],))
         return replace(s, span_lengths=tuple(s.span_lengths[i] for i in idx),
                        dropper_positions=tuple(s.dropper_positions[i] for i in idx),
-                       contact_presag=tuple(s.contact_presag[i] for i in idx))
+                       contact_presag=tuple(s.contact_presag[i] for i in idx), support_encumbrance=enc)
 
     def whole(self) -> CatenaryDesign:
         """The whole line as one design (only for a line of one section: then it is

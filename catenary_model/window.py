@@ -164,12 +164,19 @@ def _slice_statics(line: LineDesign, s0: int, W: int, design, mesh, fine) -> Sta
     em = ext.mesh
     a, b = int(em.support_nodes[s0 - e0]), int(em.support_nodes[s0 - e0 + W])
     x0 = em.x[a]
-    if len(mesh.x) != b - a + 1 or not np.allclose(mesh.x, em.x[a:b + 1] - x0, atol=1e-9):
+    nodes = np.arange(a, b + 1)
+    if len(mesh.x) != b - a + 1 and design.stitch_wire is not None:
+        # the extended piece has the clamps of the stitch wires at the window's end masts
+        # (interior masts of the line, ends of the window, which carries none there): the
+        # window's nodes are the others
+        um = np.round(mesh.x * 1e6).astype(np.int64)
+        nodes = nodes[np.isin(np.round((em.x[a:b + 1] - x0) * 1e6).astype(np.int64), um)]
+    if len(mesh.x) != len(nodes) or not np.allclose(mesh.x, em.x[nodes] - x0, atol=1e-9):
         raise AssertionError("window mesh differs from the line's mesh over the same spans")
     dsel = (em.dropper_span >= s0 - e0) & (em.dropper_span < s0 - e0 + W)
     k0 = s0 - e0                 # ext interior support k0 + k is the window's interior support k
-    return StaticState(mesh=mesh, messenger_height=ext.messenger_height[a:b + 1],
-                       contact_height=ext.contact_height[a:b + 1],
+    return StaticState(mesh=mesh, messenger_height=ext.messenger_height[nodes],
+                       contact_height=ext.contact_height[nodes],
                        dropper_x=ext.dropper_x[dsel] - x0, dropper_force=ext.dropper_force[dsel],
                        dropper_length=ext.dropper_length[dsel],
                        steady_arm_force=ext.steady_arm_force[k0:k0 + W - 1],
@@ -266,7 +273,7 @@ def full_line_system(line: LineDesign) -> CatenarySystem:
 
 def dof_abscissae(sys: CatenarySystem) -> np.ndarray:
     xd = np.zeros(sys.n_dof)
-    for dmap in (sys.messenger_dof, sys.wire_dof):
+    for dmap in (sys.messenger_dof, sys.wire_dof) + (() if sys.stitch_dof is None else (sys.stitch_dof,)):
         ok = dmap >= 0
         xd[dmap[ok]] = sys.wire_x[ok]
     return xd
@@ -369,10 +376,18 @@ class MovingWindow:
         ka, kb = np.round(xa * 1e6).astype(np.int64), np.round(xb * 1e6).astype(np.int64)
         pos = np.clip(np.searchsorted(ka, kb), 0, len(ka) - 1)
         same = ka[pos] == kb                      # a node of both windows: copied exactly
-        for dmap_a, dmap_b in ((a.messenger_dof, b.messenger_dof), (a.wire_dof, b.wire_dof)):
+        # (map of a, what a node without it takes: the stitch wires' clamps and ends are
+        # messenger points, so their stitch-wire value is the messenger's there)
+        maps = [(a.messenger_dof, None, b.messenger_dof), (a.wire_dof, None, b.wire_dof)]
+        if b.stitch_dof is not None:
+            sa = a.stitch_dof if a.stitch_dof is not None else np.full(len(xa), -1)
+            maps.append((sa, a.messenger_dof, b.stitch_dof))
+        for dmap_a, fallback_a, dmap_b in maps:
             ok_b = dmap_b >= 0
             for v, w in zip(vectors, out):
                 node_vals = np.where(dmap_a >= 0, v[np.maximum(dmap_a, 0)], 0.0)
+                if fallback_a is not None:
+                    node_vals = np.where((dmap_a < 0) & (fallback_a >= 0), v[np.maximum(fallback_a, 0)], node_vals)
                 vals = np.interp(xb, xa, node_vals, left=0.0, right=0.0)
                 vals[same] = node_vals[pos[same]]
                 w[dmap_b[ok_b]] = vals[ok_b]

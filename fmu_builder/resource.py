@@ -104,6 +104,7 @@ def system_text(system: "CatenarySystem", options: "SolverOptions | None" = None
 # ---------------------------------------------------------------------------------------
 WINDOWS_RESOURCE = "catenary_windows.txt"
 WINDOWS_VERSION = 1
+WINDOWS_VERSION_STITCHED = 2        # ... with a stitch_dof record per window
 
 
 def window_placements(window) -> tuple[list[tuple[int, int, int, int, int]], list]:
@@ -129,13 +130,17 @@ def windows_text(window, options: "SolverOptions | None" = None) -> str:
     (``resources/catenary_windows.txt``, docs/architecture.md, "Window resource format"):
     the line's masts, the placement of the window for every span of the trailing pantograph,
     and one system per window key (a version 1 or 2 ``catenary_system.txt`` text embedded
-    by its byte length, followed by its messenger DOF per wire node)."""
+    by its byte length, followed by its messenger DOF per wire node, and with stitch wires
+    its stitch-wire DOF per node: version 2)."""
     rows, reps = window_placements(window)
     sup = window.line.support_positions_array
     out = _Records()
     lines, rec = out.lines, out.rec
 
-    lines.append(f"CATENARY_WINDOWS {WINDOWS_VERSION}")
+    # version 2: the windows carry stitch wires, each followed by its stitch-wire DOF per node
+    # too (the re-basing moves the stitch wires' state as the wires'); without, version 1
+    stitched = window.line.section.stitch_wire is not None
+    lines.append(f"CATENARY_WINDOWS {WINDOWS_VERSION_STITCHED if stitched else WINDOWS_VERSION}")
     lines.append(f"# {window.line.n_spans} spans, {len(reps)} window systems, written by fmu_builder.resource")
     rec("n_spans", len(sup) - 1)
     rec("supports", *sup)
@@ -149,4 +154,6 @@ def windows_text(window, options: "SolverOptions | None" = None) -> str:
         body = system_text(sys, options).encode("ascii")
         out += f"window {k} {len(body)}\n" + body.decode("ascii")
         out += "messenger_dof " + " ".join(str(int(d)) for d in sys.messenger_dof) + "\n"
+        if stitched:
+            out += "stitch_dof " + " ".join(str(int(d)) for d in sys.stitch_dof) + "\n"
     return out + "END\n"

@@ -79,7 +79,8 @@ def check_dropper_layout(path, dropper_positions, spans) -> None:
 
 def with_span_by_span(path, design, cat_raw: dict, found: dict, raw: dict):
     """The design with its per-support lists and stitch wire, checked: a list of the wrong
-    length, a stitch wire that does not fit the spans, either on a line of sections."""
+    length, a stitch wire that does not fit the spans; on a line of sections, steady arms per
+    support and an encumbrance whose ends differ."""
     n = design.n_spans
     kw = {}
     enc = found.get("catenary.encumbrance")
@@ -115,12 +116,19 @@ def with_span_by_span(path, design, cat_raw: dict, found: dict, raw: dict):
     sections = line.get("sections", 1) if isinstance(line, dict) else 1
     window = raw.get("moving_window")
     if sections != 1 or (isinstance(window, dict) and window.get("enabled", True) is not False):
-        what = ("catenary.stitch_wire" if "stitch_wire" in kw else
-                "catenary.encumbrance" if "support_encumbrance" in kw else "catenary.steady_arm")
-        raise ScenarioError(path, what, "(span-by-span form)" if "stitch_wire" not in kw else "(table)",
-                            "a single section (no [line] sections > 1, no [moving_window]): a line of "
-                            "sections repeats one equal-span section; stitch wires and per-support lists "
-                            "are not available on a line yet")
+        # a line repeats the section: a stitch wire runs at every mast, the joins included, and
+        # the per-support encumbrance is the same at a join for both sections; steady arms per
+        # support would leave the join masts without one
+        if arm_lists:
+            name = "mass" if "mass" in arm_lists else "stiffness"
+            raise ScenarioError(path, f"catenary.steady_arm.{name}", list(arm_lists[name]),
+                                "one number on a line of sections or in a moving window (a list names the "
+                                "section's interior supports, and the joins between sections would have none)")
+        enc = kw.get("support_encumbrance")
+        if enc is not None and enc[0] != enc[-1]:
+            raise ScenarioError(path, "catenary.encumbrance", list(enc),
+                                f"the same first and last value on a line of sections (the join of two sections "
+                                f"is one mast: {enc[0]:g} m and {enc[-1]:g} m given)")
     return design
 
 

@@ -119,6 +119,8 @@ def _scenario_file(tmp_path, edit) -> Path:
     raw = tomllib.loads((SCEN / "bench55_320.toml").read_text())
     raw["catenary"]["n_spans"] = 5
     edit(raw["catenary"])
+    if "_line" in raw["catenary"]:                  # (the edit asks for a line of sections)
+        raw["line"] = {"sections": raw["catenary"].pop("_line")}
     p = tmp_path / "case.toml"
     p.write_text(toml_dumps(raw))
     return p
@@ -153,6 +155,11 @@ def _spans(c, spans, positions=None):
     (lambda c: _spans(c, [55.0, 40.0], [[4.5, 27.5, 50.5], [4.5, 20.0, 20.0, 35.0]]),
      ("catenary.dropper_positions[1]", "strictly ascending")),
     (lambda c: _spans(c, [55.0, 40.0], [[4.5, 27.5, 50.5]] * 3), ("catenary.dropper_positions", "one list per span")),
+    # a line of sections: the join is one mast of both sections
+    (lambda c: (c.update(encumbrance=[1.2, 1.3, 1.4, 1.3, 1.2, 1.3]), c.setdefault("_line", 3)),
+     ("catenary.encumbrance", "same first and last value on a line", "1.2 m and 1.3 m")),
+    (lambda c: (c["steady_arm"].update(mass=[1.0, 2.0, 1.0, 2.0]), c.setdefault("_line", 3)),
+     ("catenary.steady_arm.mass", "one number on a line of sections", "the joins")),
 ])
 def test_gate_refuses_bad_span_by_span_geometry(tmp_path, edit, words):
     _refused(_scenario_file(tmp_path, edit), *words)

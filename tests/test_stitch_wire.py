@@ -10,7 +10,8 @@
   catenary FMU (FMI 2 and 3, compliance coupling; the kernel's non-fast band path) gives the
   Python monolithic solution on a stitched 5-span catenary to ≤ 1e-6 N at every sample;
 * the gate: a stitch wire too long for a span, not below the messenger's tension, a clamp on
-  a dropper, on a line of sections, hanging below the contact wire: exit 2, one line.
+  a dropper, hanging below the contact wire: exit 2, one line (a line of sections takes a
+  stitch wire at every mast: tests/test_window_fmu.py).
 """
 from __future__ import annotations
 
@@ -214,7 +215,6 @@ OK = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31}
     ({"length": 18.0, "tension": 3000.0}, None, ("catenary.stitch_wire.linear_mass", "required")),
     (dict(OK, colour="red"), None, ("catenary.stitch_wire.colour",)),
     (dict(OK, length=-1.0), None, ("catenary.stitch_wire.length", "-1")),
-    (OK, lambda raw: raw.update(line={"sections": 3}), ("catenary.stitch_wire", "single section")),
 ])
 def test_gate_refuses_bad_stitch_wires(tmp_path, stitch, extra, words):
     r = _schedule(_file(tmp_path, stitch, extra))

@@ -87,6 +87,8 @@ struct cat_line {
                                   * NULL while not held (a seekable source) */
     cat_window_info *info;       /* per window */
     int **messenger_dof;         /* per window: messenger DOF of each wire node (-1 fixed) */
+    int **stitch_dof;            /* per window: stitch-wire DOF of each node (-1 none); NULL
+                                  * without stitch wires (format version 1) */
     cat_source src;              /* seek == NULL: every system held from the load on */
     cat_allocator alloc;
 };

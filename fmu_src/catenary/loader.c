@@ -760,7 +760,10 @@ void cat_line_free(cat_line *L)
         for (k = 0; k < L->n_windows; k++) cat_system_free(L->systems[k]);
     if (L->messenger_dof)
         for (k = 0; k < L->n_windows; k++) cat_mem_free(&a, L->messenger_dof[k]);
+    if (L->stitch_dof)
+        for (k = 0; k < L->n_windows; k++) cat_mem_free(&a, L->stitch_dof[k]);
     cat_mem_free(&a, L->systems); cat_mem_free(&a, L->messenger_dof); cat_mem_free(&a, L->info);
+    cat_mem_free(&a, L->stitch_dof);
     cat_mem_free(&a, L->support_x); cat_mem_free(&a, L->placement);
     cat_mem_free(&a, L);
 }
@@ -893,8 +896,9 @@ int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator 
     TRY(expect_line(&P, "CATENARY_WINDOWS"));
     TRY(read_int(&P, "format version", 0, 1000000, &version));
     P.sum = 0.0;
-    if (version != 1) {
-        snprintf(msg, sizeof msg, "window format version %d not supported (this loader reads version 1)", version);
+    if (version != 1 && version != 2) {
+        snprintf(msg, sizeof msg, "window format version %d not supported (this loader reads versions 1 and 2)",
+                 version);
         TRY(fail(&P, msg));
     }
     TRY(expect_eol(&P, "the version"));
@@ -939,6 +943,7 @@ int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator 
     LNEW(L->systems, K);
     LNEW(L->info, K);
     LNEW(L->messenger_dof, K);
+    if (version == 2) LNEW(L->stitch_dof, K);
     for (k = 0; k < K; k++) {
         int idx, bytes, m;
         long first_line;
@@ -997,6 +1002,12 @@ int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator 
         LNEW(L->messenger_dof[k], m);
         for (i = 0; i < m; i++) TRY(read_int(&P, "messenger_dof", -1, L->info[k].n_dof - 1, &L->messenger_dof[k][i]));
         TRY(expect_eol(&P, "the messenger_dof values"));
+        if (version == 2) {                 /* the stitch-wire DOF of each node (-1: none) */
+            TRY(expect_line(&P, "stitch_dof"));
+            LNEW(L->stitch_dof[k], m);
+            for (i = 0; i < m; i++) TRY(read_int(&P, "stitch_dof", -1, L->info[k].n_dof - 1, &L->stitch_dof[k][i]));
+            TRY(expect_eol(&P, "the stitch_dof values"));
+        }
     }
     /* every placement's window must be as long as the spans it holds and have their masts */
     for (i = 0; i < N; i++) {

@@ -189,13 +189,18 @@ static long long micrometres(double x) { return (long long)nearbyint(x * 1e6); }
 
 /* One wire's node values of window a (dmap_a per node, vector v) as values at the nodes of
  * window b, written into out at b's DOFs (dmap_b). */
-static void transfer_wire(const cat_window *w, const cat_system *A, const int *dmap_a, double off_a,
-                          const cat_system *B, const int *dmap_b, double off_b, const double *v, double *out)
+static void transfer_wire(const cat_window *w, const cat_system *A, const int *dmap_a, const int *fallback_a,
+                          double off_a, const cat_system *B, const int *dmap_b, double off_b, const double *v,
+                          double *out)
 {
     const int ma = A->n_wire_nodes, mb = B->n_wire_nodes;
     double *na = w->node_a;
     int i, j = 0;
-    for (i = 0; i < ma; i++) na[i] = dmap_a[i] >= 0 ? v[dmap_a[i]] : 0.0;
+    /* a node without dmap_a takes fallback_a's value (NULL: 0), as the reference's transfer:
+     * a stitch wire's clamps and ends are messenger points */
+    for (i = 0; i < ma; i++)
+        na[i] = (dmap_a && dmap_a[i] >= 0) ? v[dmap_a[i]]
+              : (fallback_a && fallback_a[i] >= 0) ? v[fallback_a[i]] : 0.0;
     for (i = 0; i < mb; i++) {
         const double xb = B->wire_x[i] + off_b;
         const long long kb = micrometres(xb);
@@ -269,8 +274,12 @@ int cat_window_place(cat_window *w, double x_trail, double t0, int *moved, char 
         double *dst[3] = { w->qb, w->vb, w->ab };
         int k;
         for (k = 0; k < 3; k++) {
-            transfer_wire(w, A, L->messenger_dof[pa[4]], off_a, B, L->messenger_dof[pb[4]], off_b, src[k], dst[k]);
-            transfer_wire(w, A, A->wire_dof, off_a, B, B->wire_dof, off_b, src[k], dst[k]);
+            transfer_wire(w, A, L->messenger_dof[pa[4]], NULL, off_a, B, L->messenger_dof[pb[4]], off_b, src[k],
+                          dst[k]);
+            transfer_wire(w, A, A->wire_dof, NULL, off_a, B, B->wire_dof, off_b, src[k], dst[k]);
+            if (L->stitch_dof)
+                transfer_wire(w, A, L->stitch_dof[pa[4]], L->messenger_dof[pa[4]], off_a, B, L->stitch_dof[pb[4]],
+                              off_b, src[k], dst[k]);
         }
     }
     if ((rc = cat_set_motion(Ib, w->qb, w->vb, w->ab, t)) != CAT_OK) {

@@ -1,0 +1,114 @@
+"""Issue 22 on a line of sections: stitch wires and per-support system heights in the moving
+window, in the Python reference and in the catenary FMU.
+
+A line repeats its section: the stitch wire runs at every mast of the line, the joins
+between sections included (an ordinary mast), and a per-support encumbrance is the same at a
+join for both sections (the gate asks its first and last values to be equal).  A window
+carries the stitch wires at its interior masts; at a cut (a section join, beyond the
+absorbing layer) the window ends on a fixed mast without one.  The re-basing moves the
+stitch wires' state node by node like the wires' (a stitch wire's clamp is a messenger
+point: a node it gains between coarse clamps is interpolated from them), in
+``MovingWindow.transfer`` and its C twin (``window.c``, the resource's ``stitch_dof``
+records, format version 2).
+
+Small and coarse as tests/test_window_fmu.py: 3 sections of 3 spans (540 m, two joins), 1 m
+elements, one-span layers, but 3 active spans either side (SETTINGS); the same tolerances:
+the FMU against ``simulate_line`` to 1e-9 m and 1e-6 N every step (round-off of the same
+algorithm on the same systems), the window against the full line to 0.05 N on the raw force
+(measured 0.001 N).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catenary_model.design import StitchWire
+from catenary_model.line import LineDesign
+from catenary_model.window import MovingWindow, WindowSettings, full_line_system, resolve_settings, simulate_line
+from cosim.master import PantographSpec, run_cosim_fmus
+from fmu_builder.cache import build_line_fmus
+from fmu_builder.resource import windows_text
+from scenarios.scenario import load_scenario
+from simulation.case import former_default, pantograph_runs, solver_options
+from simulation.parameters import catenary_parameters, pantograph_parameters
+
+ROOT = Path(__file__).resolve().parents[1]
+# 3 active spans either side: a stitched line carries what the cut leaves out further than a
+# plain one (window against full line, raw force over 3.5 s, measured: 2 spans either side
+# and a one-span layer 3.0 N stitched, 0.16 N plain; two-span layers 0.17 N; 3 spans either
+# side 0.001 N stitched, 4e-7 N plain)
+SETTINGS = WindowSettings(3, 3, 1)
+T_END = 5.0
+# [likely] a Re 330-like stitch wire (as tests/test_stitch_wire.py): 18 m, 3 kN, Bz II 35
+STITCH = StitchWire(length=18.0, tension=3000.0, linear_mass=0.31, clamp_mass=0.2)
+
+
+@pytest.fixture(scope="module")
+def base():
+    return former_default(load_scenario(ROOT / "scenarios" / "en50318_300.toml"))
+
+
+@pytest.fixture(scope="module")
+def line(base):
+    c = base.catenary
+    sec = replace(c, span_lengths=(c.span_lengths[0],) * 3, dropper_positions=(c.dropper_positions[0],) * 3,
+                  contact_presag=(c.contact_presag[0],) * 3, element_length=1.0, stitch_wire=STITCH,
+                  support_encumbrance=(1.2, 1.35, 1.3, 1.2))
+    return LineDesign(sec, 3)
+
+
+def window_of(line, base):
+    return MovingWindow(line, resolve_settings(SETTINGS, line.section, base.run.speed), 0.0)
+
+
+def test_the_full_line_has_a_stitch_wire_at_every_mast(line):
+    full = full_line_system(line)
+    # 8 interior masts (2 of them joins), each a stitch wire with its own DOFs
+    runs = np.flatnonzero(np.diff(np.concatenate([[0], (full.stitch_dof >= 0).astype(int), [0]])) == 1)
+    assert len(runs) == line.n_spans - 1
+    # the section repeats: the droppers' static forces of the middle section are the first's
+    n_d = len(line.section.dropper_positions[0]) * 3
+    assert np.allclose(full.dropper_R0[n_d:2 * n_d], full.dropper_R0[:n_d], rtol=0.05)
+
+
+def test_line_refuses_what_a_join_cannot_have(line):
+    with pytest.raises(ValueError, match="equal"):
+        LineDesign(replace(line.section, support_encumbrance=(1.2, 1.35, 1.3, 1.25)), 3)
+
+
+@pytest.fixture(scope="module")
+def reference(line, base):
+    return simulate_line(line, pantograph_runs(base), solver_options(base), SETTINGS, t_end=T_END)
+
+
+def test_window_runs_close_to_the_full_stitched_line(line, base, reference):
+    full = simulate_line(line, pantograph_runs(base), solver_options(base), full=True, t_end=T_END)
+    assert reference.details["window"]["shifts"] >= 2
+    on = np.isfinite(full.force[0]) & (full.x[0] < 300.0)
+    err = np.nanmax(np.abs(full.force[0][on] - reference.force[0][on]))
+    assert err < 0.05, err
+    assert np.nanmean(reference.force[0]) == pytest.approx(np.nanmean(full.force[0]), abs=0.05)
+
+
+def test_stitched_window_resource_carries_the_stitch_dofs(line, base):
+    win = window_of(line, base)
+    text = windows_text(win, solver_options(base))
+    assert text.startswith("CATENARY_WINDOWS 2\n")
+    assert text.count("\nstitch_dof ") == text.count("\nwindow ") >= 2
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_fmu_window_equals_the_reference(tmp_path, line, base, reference, fmi):
+    cat, pan = build_line_fmus(window_of(line, base), solver_options(base), tmp_path, fmi)
+    p = base.pantographs[0]
+    spec = PantographSpec(p.design.name, 0.0, base.run.speed, dict(pantograph_parameters(base, p), x0=0.0))
+    r = run_cosim_fmus(cat, pan, [spec], catenary_parameters(base), T_END, 1e-3, "compliance",
+                       section=(0.0, line.length), support_x=line.support_positions_array[1:-1], line=True)
+    assert np.array_equal(np.isnan(r.force), np.isnan(reference.force))
+    dz = np.nanmax(np.abs(r.z_wire - reference.z_wire))
+    dF = np.nanmax(np.abs(r.force - reference.force))
+    assert dz <= 1e-9 and dF <= 1e-6, (dz, dF)
+    assert np.max(np.abs(r.uplift_max - reference.uplift_max)) <= 1e-9
