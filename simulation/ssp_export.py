@@ -9,7 +9,7 @@ from pathlib import Path
 from cosim.ssp import SspComponent, SspSystem, write_ssp
 from fmu_builder.cache import cached_fmus
 
-from .case import end_time, motions, section_system, solver_options
+from .case import end_time, is_line, line_design, line_length, line_window, motions, section_system, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
 
 __all__ = ["component_names", "scenario_system", "off_wire_warnings", "export_ssp"]
@@ -56,8 +56,10 @@ def off_wire_warnings(sc, system, t_end: float, step: float) -> list[str]:
     start of the first to the last step).  The catenary FMU refuses such a position
     (exitInitializationMode fails, doStep discards): a master has to hold the pantograph
     off the catenary there (F_contact_J = 0, x_J on the wire, z_wire = v_wire = 0), which
-    plain SSP connections cannot express."""
-    lo, hi = float(system.wire_x[0]), float(system.wire_x[-1])
+    plain SSP connections cannot express.  ``system``: the catenary system, or the wire's
+    (first, last) abscissae (a line's window FMU takes the whole line)."""
+    lo, hi = ((float(system[0]), float(system[1])) if isinstance(system, tuple)
+              else (float(system.wire_x[0]), float(system.wire_x[-1])))
     out = []
     for name, m in zip(component_names(sc), motions(sc)):
         first, last = m.position(0.0), m.position(t_end - step)
@@ -71,6 +73,16 @@ def off_wire_warnings(sc, system, t_end: float, step: float) -> list[str]:
     return out
 
 
+def _line_fmus(sc, fmi_version: int) -> tuple[Path, Path]:
+    from catenary_model.window import full_line_system
+    from fmu_builder.cache import cached_line_fmus
+    win = line_window(sc)
+    if sc.moving_window is None or win.covers_line:
+        return cached_fmus(full_line_system(line_design(sc)), solver_options(sc), fmi_version)
+    cat, pan, _ = cached_line_fmus(win, solver_options(sc), fmi_version)
+    return cat, pan
+
+
 def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = None,
                communication_step: float | None = None, fmus: tuple[Path, Path] | None = None,
                warn=None) -> Path:
@@ -78,9 +90,16 @@ def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = 
     warn(message) is called for every pantograph that leaves the wire during the default
     experiment (default: warnings.warn)."""
     import warnings
-    system = section_system(sc)          # with the moving-load kernel its design may ask for
-    if fmus is None:
-        fmus = cached_fmus(system, solver_options(sc), fmi_version)
+    if is_line(sc):
+        # the line's FMU: its moving window's (x_J over the whole line), or without
+        # [moving_window] the whole line as one system, as a run through the FMUs takes it
+        system = (0.0, float(line_length(sc)))
+        if fmus is None:
+            fmus = _line_fmus(sc, fmi_version)
+    else:
+        system = section_system(sc)      # with the moving-load kernel its design may ask for
+        if fmus is None:
+            fmus = cached_fmus(system, solver_options(sc), fmi_version)
     cat, pan = fmus
     ssp_system = scenario_system(sc, cat, pan, t_end, communication_step)
     for message in off_wire_warnings(sc, system, ssp_system.stop_time, ssp_system.step_size):

@@ -112,3 +112,71 @@ def test_fmu_window_equals_the_reference(tmp_path, line, base, reference, fmi):
     dF = np.nanmax(np.abs(r.force - reference.force))
     assert dz <= 1e-9 and dF <= 1e-6, (dz, dF)
     assert np.max(np.abs(r.uplift_max - reference.uplift_max)) <= 1e-9
+
+
+def test_a_stitched_line_file_runs_the_same_in_both_modes():
+    """The scenario-file form — ``[catenary.stitch_wire]``, ``encumbrance`` per support, ``[line]``
+    and ``[moving_window]`` — through the gate, the Python window and the FMUs: the same run
+    (≤ 1e-9 m, 1e-6 N) and the same per-section statistics."""
+    import tomllib
+
+    from simulation.run import run
+    from simulation.schema import scenario_from_data
+    from simulation.summary import summarize
+    raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
+    raw["catenary"]["local_deflection"] = True     # a line refuses the moving-load local deflection
+    raw["run"].update(time_step=1e-3, beta=0.25)   # the former default step (trapezoidal, 1 ms)
+    raw["cosim"]["communication_step"] = 1e-3
+    raw["catenary"].update(n_spans=2, element_length=2.0, encumbrance=[1.2, 1.4, 1.2])
+    raw["catenary"]["stitch_wire"] = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31, "clamp_mass": 0.2}
+    raw["evaluation"]["window"] = [120.0, 240.0]
+    raw["line"] = {"sections": 3}
+    raw["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    sc = scenario_from_data(raw, "line.toml", mode="cosim")
+    assert sc.catenary.stitch_wire is not None and sc.catenary.support_encumbrance == (1.2, 1.4, 1.2)
+    mono = run(sc, "monolithic")
+    co = run(sc, "cosim", coupling="compliance")
+    assert mono.details["window"]["shifts"] >= 2
+    assert np.array_equal(np.isnan(co.force), np.isnan(mono.force))
+    assert np.nanmax(np.abs(co.z_wire - mono.z_wire)) <= 1e-9
+    assert np.nanmax(np.abs(co.force - mono.force)) <= 1e-6
+    sm, sco = summarize(sc, mono), summarize(sc, co)
+    for a, b in zip(sm["line"]["per_section"], sco["line"]["per_section"]):
+        for pa, pb in zip(a["pantographs"], b["pantographs"]):
+            for k in ("mean_force_N", "std_force_N", "max_force_N", "stat_min_N"):
+                assert pa[k] == pytest.approx(pb[k], abs=1e-6), k
+
+
+def test_a_line_exports_its_line_fmu_as_ssp(tmp_path):
+    """``export-ssp`` of a line packs the line's catenary FMU (its moving window: x_J over the
+    whole line), not one section's — no pantograph leaves its wire — and it runs in libcosim."""
+    import io
+    import subprocess
+    import sys
+    import zipfile
+
+    import fmu_helpers
+    src = tmp_path / "line.toml"
+    raw = (ROOT / "scenarios" / "en50318_300.toml").read_text()
+    import tomllib
+
+    from sweeps.results import toml_dumps
+    d = tomllib.loads(raw)
+    d["catenary"].update(local_deflection=True, n_spans=2, element_length=2.0, encumbrance=[1.2, 1.4, 1.2])
+    d["catenary"]["stitch_wire"] = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31}
+    d["run"].update(time_step=1e-3, beta=0.25)
+    d["cosim"]["communication_step"] = 1e-3
+    d["evaluation"]["window"] = [120.0, 240.0]
+    d["line"] = {"sections": 3}
+    d["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    src.write_text(toml_dumps(d))
+    out = tmp_path / "line.ssp"
+    p = subprocess.run([sys.executable, "-m", "scenarios", "export-ssp", str(src), "--out", str(out)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "outside the contact wire" not in p.stderr, p.stderr
+    with zipfile.ZipFile(out) as z, zipfile.ZipFile(io.BytesIO(z.read("resources/catenary.fmu"))) as cat:
+        assert "resources/catenary_windows.txt" in cat.namelist()
+    res, _ = fmu_helpers.libcosim_run(out, 2.0, {"pantograph": ["F_contact", "x"]}, None, 1e-3)
+    assert res[("pantograph", "x")][-1] == pytest.approx(2.0 * 300 / 3.6, rel=1e-9)
+    assert 100.0 < float(np.mean(res[("pantograph", "F_contact")])) < 130.0
