@@ -227,7 +227,7 @@ def test_a_line_runs_in_the_memory_of_a_section(tmp_path):
     and 22 sections — beyond 50 interior masts, below which a line also records every mast's
     uplift series; benchmarks/README.md "Memory" has 20-span sections at 4, 8 and 50."""
     from benchmarks.bench_memory import peak_of_command, variant
-    fields = {"catenary.n_spans": 5, "catenary.element_length": 1.0, "run.time_step": 2e-3,
+    fields = {"catenary.n_spans": 5, "catenary.element_length": 2.0, "run.time_step": 2e-3,
               "cosim.communication_step": 2e-3, "cosim.coupling": '"compliance"'}
     base = (SCEN / "en50318_300_line30km.toml").read_text()
     env = {**os.environ, "CATENARY_COSIM_STREAM_STEPS": "1000"}
