@@ -340,3 +340,16 @@ def short_sweep_base(folder: Path) -> Path:
     p = Path(folder) / "short2.toml"
     p.write_text(text)
     return p
+
+
+def small_line(base, **section):
+    """The moving-window tests' line (tests/test_window_fmu.py, tests/test_stitched_line.py):
+    3 sections of 3 spans of ``base``'s first span (540 m, two joins), 1 m elements, with the
+    section's further ``section`` fields."""
+    from dataclasses import replace
+
+    from catenary_model.line import LineDesign
+    c = base.catenary
+    sec = replace(c, span_lengths=(c.span_lengths[0],) * 3, dropper_positions=(c.dropper_positions[0],) * 3,
+                  contact_presag=(c.contact_presag[0],) * 3, element_length=1.0, **section)
+    return LineDesign(sec, 3)

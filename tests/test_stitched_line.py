@@ -53,11 +53,8 @@ def base():
 
 @pytest.fixture(scope="module")
 def line(base):
-    c = base.catenary
-    sec = replace(c, span_lengths=(c.span_lengths[0],) * 3, dropper_positions=(c.dropper_positions[0],) * 3,
-                  contact_presag=(c.contact_presag[0],) * 3, element_length=1.0, stitch_wire=STITCH,
-                  support_encumbrance=(1.2, 1.35, 1.3, 1.2))
-    return LineDesign(sec, 3)
+    from fmu_helpers import small_line
+    return small_line(base, stitch_wire=STITCH, support_encumbrance=(1.2, 1.35, 1.3, 1.2))
 
 
 def window_of(line, base):

@@ -30,7 +30,6 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from catenary_model.line import LineDesign
 from catenary_model.window import MovingWindow, WindowSettings, resolve_settings, simulate_line
 from cosim.host import FmuInstance
 from cosim.master import PantographSpec, run_cosim_fmus
@@ -59,10 +58,8 @@ def base():
 
 @pytest.fixture(scope="module")
 def line(base):
-    c = base.catenary
-    sec = replace(c, span_lengths=(c.span_lengths[0],) * 3, dropper_positions=(c.dropper_positions[0],) * 3,
-                  contact_presag=(c.contact_presag[0],) * 3, element_length=1.0)
-    return LineDesign(sec, 3)
+    from fmu_helpers import small_line
+    return small_line(base)
 
 
 def window_of(line, base, separation):
