@@ -700,11 +700,17 @@ def check_combinations(sc: Scenario, path) -> None:
             raise ScenarioError(path, f"pantographs[{i}].start_position", p.start_position,
                                 f"a position before the end of the line (< {L:g} m; < 0: the pantograph enters later)")
     win = sc.evaluation.window
+    # the window evaluated (the default: the two central spans) must be run over by every
+    # pantograph, or the statistics after the run would have no samples
+    eff = win if win is not None else evaluation_window(sc)
+    lo = max(0.0, max(p.start_position for p in sc.pantographs))
+    if not (lo <= eff[0] and eff[1] <= L):
+        which = "" if win is not None else (" (the default window, the two central spans: a pantograph starts "
+                                            "beyond it; give [evaluation] window)")
+        raise ScenarioError(path, "evaluation.window", [float(v) for v in eff],
+                            f"an interval inside [{lo:g}, {L:g}] m, the part of the line every pantograph runs "
+                            f"over{which}")
     if win is not None:
-        lo = max(0.0, max(p.start_position for p in sc.pantographs))
-        if not (lo <= win[0] and win[1] <= L):
-            raise ScenarioError(path, "evaluation.window", list(win),
-                                f"an interval inside [{lo:g}, {L:g}] m, the part of the line every pantograph runs over")
         xs = line_support_positions(sc)[1:-1]
         if not any(win[0] - 1e-9 <= x <= win[1] + 1e-9 for x in xs):
             raise ScenarioError(path, "evaluation.window", list(win),
