@@ -58,15 +58,19 @@ class ContactWireIrregularity:
     rms: float | None = None
     seed: int = 0
     n_waves: int = 0
+    # [m] the abscissa of this design's first mast on the profile's axis: a piece of a line
+    # (LineDesign.spans_design) sees the line's profile from where it starts
+    offset: float = 0.0
 
     def __repr__(self):          # (in cache keys: the measured points by a digest, not in full)
+        at = f", from {self.offset!r} m" if self.offset else ""
         if self.kind == "profile":
             import hashlib
             h = hashlib.sha256(np.asarray(self.x, float).tobytes() + np.asarray(self.dz, float).tobytes())
-            return f"ContactWireIrregularity(profile, {len(self.x)} points, sha256 {h.hexdigest()[:16]})"
+            return f"ContactWireIrregularity(profile, {len(self.x)} points, sha256 {h.hexdigest()[:16]}{at})"
         return (f"ContactWireIrregularity(psd, {self.wavelength_min!r}..{self.wavelength_max!r} m, "
                 f"slope {self.slope!r}, level {self.level!r}, rms {self.rms!r}, seed {self.seed!r}, "
-                f"n_waves {self.n_waves!r})")
+                f"n_waves {self.n_waves!r}{at})")
 
     @property
     def band(self) -> tuple[float, float]:
@@ -114,8 +118,10 @@ class ContactWireIrregularity:
         return (self.rms if self.level is None else self.level) == 0.0
 
     def heights(self, x) -> np.ndarray:
-        """dz [m] at abscissae x [m] (from the section's first mast)."""
+        """dz [m] at abscissae x [m] (from the design's first mast; on a line, from the line's)."""
         x = np.asarray(x, float)
+        if self.offset:
+            x = x + self.offset
         if self.kind == "profile":
             xs, zs = np.asarray(self.x, float), np.asarray(self.dz, float)
             return np.interp(x, xs, zs, left=0.0, right=0.0)

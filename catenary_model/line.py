@@ -106,9 +106,20 @@ class LineDesign:
         # the same mast for both sections: their encumbrances are equal, __post_init__)
         enc = None if s.support_encumbrance is None else (
             tuple(s.support_encumbrance[i] for i in idx) + (s.support_encumbrance[idx[-1] + 1],))
+        # a deviation profile is along the line: the piece sees it from its first mast on
+        irr = s.contact_irregularity
+        if irr is not None and first > 0:
+            irr = replace(irr, offset=irr.offset + float(self.support_positions_array[first]))
         return replace(s, span_lengths=tuple(s.span_lengths[i] for i in idx),
                        dropper_positions=tuple(s.dropper_positions[i] for i in idx),
-                       contact_presag=tuple(s.contact_presag[i] for i in idx), support_encumbrance=enc)
+                       contact_presag=tuple(s.contact_presag[i] for i in idx), support_encumbrance=enc,
+                       contact_irregularity=irr)
+
+    @property
+    def repeats(self) -> bool:
+        """Whether the line is the same section after section (so are its windows): not with a
+        deviation profile, which runs along the whole line."""
+        return self.section.contact_irregularity is None
 
     def whole(self) -> CatenaryDesign:
         """The whole line as one design (only for a line of one section: then it is

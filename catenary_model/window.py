@@ -183,7 +183,8 @@ def _slice_statics(line: LineDesign, s0: int, W: int, design, mesh, fine) -> Sta
                        messenger_support_force=ext.messenger_support_force[s0 - e0:s0 - e0 + W + 1],
                        contact_anchor_force=np.zeros(2),
                        messenger_sag=ext.messenger_sag[s0 - e0:s0 - e0 + W],
-                       total_weight=float("nan"))
+                       total_weight=float("nan"),
+                       contact_deviation=None if ext.contact_deviation is None else ext.contact_deviation[nodes])
 
 
 def section_ea(section) -> float:
@@ -327,8 +328,10 @@ class MovingWindow:
     def key(self, pl):
         e0, e1, f0, f1 = pl
         ln = self.line
-        return (tuple(ln.span_type(i) for i in range(max(e0 - 1, 0), min(e1 + 1, ln.n_spans))),
-                e1 - e0, f0 - e0, f1 - e0, e0 > 0, e1 < ln.n_spans)
+        key = (tuple(ln.span_type(i) for i in range(max(e0 - 1, 0), min(e1 + 1, ln.n_spans))),
+               e1 - e0, f0 - e0, f1 - e0, e0 > 0, e1 < ln.n_spans)
+        # a deviation profile makes every place of the line its own window
+        return key if ln.repeats else key + (e0,)
 
     def system(self, pl) -> CatenarySystem:
         k = self.key(pl)
@@ -471,6 +474,8 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
             b["force"][J, k] = forces[i]
             b["z_head"][J, k] = pan.z[J][0]
             b["z_wire"][J, k] = float(system.wire_vector(xl) @ cat.q) + system.local_compliance(xl) * forces[i]
+            if system.wire_height is not None:       # the built height under the head (as monolithic.record)
+                b["z_wire"][J, k] += system.height_at(xl)
         u = cat.support_uplift()
         seg = slice(s0[0], s0[1] - 1)
         np.maximum(uplift_max[seg], u, out=uplift_max[seg])

@@ -225,11 +225,38 @@ def check(sc: Scenario, source, mode: str | None = None, max_memory: int | None 
         raise ScenarioError(source, step, sc.cosim.communication_step if mode == "cosim" else sc.run.time_step,
                             f"a step that gives at most {MAX_OUTPUT_STEPS:.0e} steps over the run "
                             f"({end_time(sc):.4g} s): this one gives {e['output_steps']:.3g}")
+    if mode != "monolithic" and sc.moving_window is not None and sc.catenary.contact_irregularity is not None:
+        n = distinct_windows(sc, MAX_DISTINCT_WINDOWS)
+        if n > MAX_DISTINCT_WINDOWS:
+            raise ScenarioError(source, "catenary.irregularity", "(table)",
+                                f"at most {MAX_DISTINCT_WINDOWS} distinct windows through the FMUs: a deviation "
+                                f"profile along a line gives every placement of the moving window its own window "
+                                f"system (more than {MAX_DISTINCT_WINDOWS} here), all formed into the catenary "
+                                f"FMU's resource (≈ 0.7 MB and 1 s each): a shorter line, or --mode monolithic "
+                                f"(the Python window forms them as it goes)")
     if mode == "cosim" and e["substeps_per_step"] > MAX_SUBSTEPS_PER_COMMUNICATION_STEP:
         raise ScenarioError(source, "cosim.communication_step", sc.cosim.communication_step,
                             f"at most {MAX_SUBSTEPS_PER_COMMUNICATION_STEP:.0e} internal steps of run.time_step = "
                             f"{sc.run.time_step:g} s per communication step")
     return e
+
+# A moving window over a line that does not repeat (a deviation profile along it) meets a window
+# system of its own at every placement; the catenary FMU's resource holds them all (≈ 0.7 MB of
+# text and ≈ 1 s of forming each for 20-span sections): at most this many.
+MAX_DISTINCT_WINDOWS = 400
+
+
+def distinct_windows(sc: Scenario, stop: int) -> int:
+    """Distinct placements of the scenario's moving window along its line (counting stops
+    above ``stop``)."""
+    win = _line_window(sc)
+    sup = win.line.support_positions_array
+    seen = set()
+    for span in range(win.line.n_spans):
+        seen.add(win.placement(float(sup[span])))
+        if len(seen) > stop:
+            break
+    return len(seen)
 
 # ============================================================================ work limits
 # Bounds on how much work one command may be asked to do, checked before any of it starts

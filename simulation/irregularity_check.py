@@ -42,10 +42,26 @@ def _profile_path(path, name: str) -> Path:
     return (base / p).resolve()
 
 
+# a deviation profile along a line: its statics as built are form-found over the whole line in
+# the gate (≈ 1 s per 1 000 spans), so the line is bounded (600 km of 60 m spans)
+MAX_IRREGULAR_LINE_SPANS = 10_000
+
+
 def with_irregularity(path, design, cat_raw: dict, raw: dict):
     """The design with its contact-wire irregularity, checked (None when absent or zero)."""
+    from catenary_model.line import LineDesign
+    line = raw.get("line")
+    sections = line.get("sections", 1) if isinstance(line, dict) else 1
+    sections = sections if isinstance(sections, int) and not isinstance(sections, bool) and sections >= 1 else 1
     if "irregularity" not in cat_raw:
         return design
+    if sections * design.n_spans > MAX_IRREGULAR_LINE_SPANS:
+        raise ScenarioError(path, "line.sections", sections,
+                            f"at most {MAX_IRREGULAR_LINE_SPANS} spans on a line with [catenary.irregularity] "
+                            f"({sections} x {design.n_spans} given): the statics as built are found over the "
+                            f"whole line before the run")
+    # on a line of sections the profile runs along the whole line (x from its first mast)
+    length, where = (design.length, "section") if sections == 1 else (sections * design.length, "line")
     t = _sub(path, cat_raw, TABLE)
     psd = [f for f in PSD_FIELDS if t[f] is not None]
     if t["profile"] is not None:
@@ -77,23 +93,17 @@ def with_irregularity(path, design, cat_raw: dict, raw: dict):
         irr = ContactWireIrregularity("psd", wavelength_min=t["wavelength_min"], wavelength_max=t["wavelength_max"],
                                       slope=t["slope"], level=t["level"], rms=t["rms"], seed=t["seed"],
                                       n_waves=t["n_waves"])
-        if irr.period < design.length:
+        if irr.period < length:
             k1, k2 = irr.band
-            need = int(-(-design.length * (k2 - k1) // (2 * 3.141592653589793)))
+            need = int(-(-length * (k2 - k1) // (2 * 3.141592653589793)))
             raise ScenarioError(path, f"{TABLE}.n_waves", t["n_waves"],
                                 f"at least {need} for this band: the profile repeats after {irr.period:.4g} m, "
-                                f"shorter than the section ({design.length:g} m)")
+                                f"shorter than the {where} ({length:g} m)")
     for i, p in enumerate(raw.get("pantographs") or []):
         if isinstance(p, dict) and p.get("contact_damping", 0.0) not in (0, 0.0):
             raise ScenarioError(path, f"pantographs[{i}].contact_damping", p["contact_damping"],
                                 "0 with [catenary.irregularity]: the deviation enters the contact spring; its "
                                 "rate (speed times slope) is not in the contact damper")
-    line = raw.get("line")
-    sections = line.get("sections", 1) if isinstance(line, dict) else 1
-    window = raw.get("moving_window")
-    if sections != 1 or (isinstance(window, dict) and window.get("enabled", True) is not False):
-        raise ScenarioError(path, TABLE, "(table)", "a single section (no [line] sections > 1, no "
-                            "[moving_window]): a deviation profile is not available on a line yet")
     if irr.is_zero():
         return design
     out = replace(design, contact_irregularity=irr)
@@ -103,7 +113,8 @@ def with_irregularity(path, design, cat_raw: dict, raw: dict):
     except (ValueError, ArithmeticError):
         return out                  # the design itself cannot be hung: the schema's check says so
     try:
-        form_find(out)
+        # on a line the profile runs along it (x from the line's first mast): hung over the line
+        form_find(out if sections == 1 else LineDesign(out, sections).spans_design(0, sections * out.n_spans))
     except (ValueError, ArithmeticError) as e:
         what = (f"{TABLE}.profile", t["profile"]) if t["profile"] is not None else \
             ((f"{TABLE}.rms", t["rms"]) if t["rms"] is not None else (f"{TABLE}.level", t["level"]))

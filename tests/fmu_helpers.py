@@ -342,14 +342,14 @@ def short_sweep_base(folder: Path) -> Path:
     return p
 
 
-def small_line(base, **section):
+def small_line(base, sections: int = 3, **section):
     """The moving-window tests' line (tests/test_window_fmu.py, tests/test_stitched_line.py):
-    3 sections of 3 spans of ``base``'s first span (540 m, two joins), 1 m elements, with the
-    section's further ``section`` fields."""
+    ``sections`` sections (3: 540 m, two joins) of 3 spans of ``base``'s first span, 1 m
+    elements, with the section's further ``section`` fields."""
     from dataclasses import replace
 
     from catenary_model.line import LineDesign
     c = base.catenary
     sec = replace(c, span_lengths=(c.span_lengths[0],) * 3, dropper_positions=(c.dropper_positions[0],) * 3,
                   contact_presag=(c.contact_presag[0],) * 3, element_length=1.0, **section)
-    return LineDesign(sec, 3)
+    return LineDesign(sec, sections)

@@ -283,10 +283,12 @@ def test_gate_refuses_contact_damping_and_a_line(tmp_path):
         raw["pantographs"][0]["contact_damping"] = 10.0
     _refused(_file(tmp_path, _raw(irregularity=PSD, edit=damped)), "pantographs[0].contact_damping", "rate")
 
+    # a line takes a profile along it (tests/test_irregular_line.py), up to 10 000 spans: its
+    # statics as built are found over the whole line in the gate
     def line(raw):
         raw["catenary"]["local_deflection"] = True
-        raw["line"] = {"sections": 2}
-    _refused(_file(tmp_path, _raw(irregularity=PSD, edit=line)), "catenary.irregularity", "single section")
+        raw["line"] = {"sections": 5000}
+    _refused(_file(tmp_path, _raw(irregularity=PSD, edit=line)), "line.sections", "at most 10000 spans")
 
 
 def test_python_api_scenario_with_a_deviation_goes_through_the_gate(tmp_path):

@@ -11,11 +11,11 @@ point: a node it gains between coarse clamps is interpolated from them), in
 ``MovingWindow.transfer`` and its C twin (``window.c``, the resource's ``stitch_dof``
 records, format version 2).
 
-Small and coarse as tests/test_window_fmu.py: 3 sections of 3 spans (540 m, two joins), 1 m
-elements, one-span layers, but 3 active spans either side (SETTINGS); the same tolerances:
-the FMU against ``simulate_line`` to 1e-9 m and 1e-6 N every step (round-off of the same
-algorithm on the same systems), the window against the full line to 0.05 N on the raw force
-(measured 0.001 N).
+Small and coarse as tests/test_window_fmu.py: 5 sections of 3 spans (900 m), 1 m elements,
+3 active spans either side and two-span layers (SETTINGS), 7 s (cuts ahead and behind); the
+same tolerances: the FMU against ``simulate_line`` to 1e-9 m and 1e-6 N every step
+(round-off of the same algorithm on the same systems), the window against the full line to
+0.4 N on the raw force (measured 0.28 N; the plain line's 0.064 N).
 """
 from __future__ import annotations
 
@@ -36,12 +36,12 @@ from simulation.case import former_default, pantograph_runs, solver_options
 from simulation.parameters import catenary_parameters, pantograph_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
-# 3 active spans either side: a stitched line carries what the cut leaves out further than a
-# plain one (window against full line, raw force over 3.5 s, measured: 2 spans either side
-# and a one-span layer 3.0 N stitched, 0.16 N plain; two-span layers 0.17 N; 3 spans either
-# side 0.001 N stitched, 4e-7 N plain)
-SETTINGS = WindowSettings(3, 3, 1)
-T_END = 5.0
+# A stitched line carries what a cut leaves out further than a plain one: window against full
+# line, raw force over 7 s on 5 sections of 3 spans (cuts ahead and behind), measured: 3 active
+# spans either side and one-span layers 0.18 N plain, 0.70 N stitched; two-span layers 0.064 N
+# plain, 0.28 N stitched.  So two-span layers here.
+SETTINGS = WindowSettings(3, 3, 2)
+T_END = 7.0                # 0 → 583 m at 300 km/h: windows cut ahead, then behind (the join at 180 m)
 # [likely] a Re 330-like stitch wire (as tests/test_stitch_wire.py): 18 m, 3 kN, Bz II 35
 STITCH = StitchWire(length=18.0, tension=3000.0, linear_mass=0.31, clamp_mass=0.2)
 
@@ -54,7 +54,7 @@ def base():
 @pytest.fixture(scope="module")
 def line(base):
     from fmu_helpers import small_line
-    return small_line(base, stitch_wire=STITCH, support_encumbrance=(1.2, 1.35, 1.3, 1.2))
+    return small_line(base, 5, stitch_wire=STITCH, support_encumbrance=(1.2, 1.35, 1.3, 1.2))
 
 
 def window_of(line, base):
@@ -84,9 +84,9 @@ def reference(line, base):
 def test_window_runs_close_to_the_full_stitched_line(line, base, reference):
     full = simulate_line(line, pantograph_runs(base), solver_options(base), full=True, t_end=T_END)
     assert reference.details["window"]["shifts"] >= 2
-    on = np.isfinite(full.force[0]) & (full.x[0] < 300.0)
+    on = np.isfinite(full.force[0]) & (full.x[0] < 540.0)
     err = np.nanmax(np.abs(full.force[0][on] - reference.force[0][on]))
-    assert err < 0.05, err
+    assert err < 0.4, err
     assert np.nanmean(reference.force[0]) == pytest.approx(np.nanmean(full.force[0]), abs=0.05)
 
 
@@ -108,7 +108,10 @@ def test_fmu_window_equals_the_reference(tmp_path, line, base, reference, fmi):
     dz = np.nanmax(np.abs(r.z_wire - reference.z_wire))
     dF = np.nanmax(np.abs(r.force - reference.force))
     assert dz <= 1e-9 and dF <= 1e-6, (dz, dF)
-    assert np.max(np.abs(r.uplift_max - reference.uplift_max)) <= 1e-9
+    # the masts the pantograph passed (the FMU's uplift outputs are the masts around it; the
+    # reference's window also holds masts further ahead, which move a little)
+    passed = line.support_positions_array[1:-1] <= np.nanmax(reference.x)
+    assert np.max(np.abs(r.uplift_max[passed] - reference.uplift_max[passed])) <= 1e-9
 
 
 def test_a_stitched_line_file_runs_the_same_in_both_modes():
