@@ -141,3 +141,34 @@ def test_the_gate_bounds_what_an_irregular_line_costs(tmp_path):
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
     line = _one_line(p)
     assert "at most 400 distinct windows" in line and "--mode monolithic" in line, line
+
+
+def test_everything_together_with_two_pantographs(tmp_path, base):
+    """Stitch wires, per-support encumbrance and the deviation profile on one line, two
+    pantographs 60 m apart (the window spans both): the FMU's window is the reference's
+    (≤ 1e-9 m, 1e-6 N every step, both pantographs)."""
+    from catenary_model.design import StitchWire
+    from fmu_helpers import small_line
+    line = small_line(base, 5, contact_irregularity=PSD, stitch_wire=StitchWire(18.0, 3000.0, 0.31, 0.2),
+                      support_encumbrance=(1.2, 1.35, 1.3, 1.2))
+    settings = WindowSettings(2, 2, 2)
+    starts = (60.0, 0.0)
+    runs = [replace(pantograph_runs(base)[0], x0=x0) for x0 in starts]
+    ref = simulate_line(line, runs, solver_options(base), settings, t_end=4.0)
+    assert ref.details["window"]["shifts"] >= 2
+    win = MovingWindow(line, resolve_settings(settings, line.section, base.run.speed), 60.0)
+    cat, pan = build_line_fmus(win, solver_options(base), tmp_path, 2)
+    p = base.pantographs[0]
+    specs = [PantographSpec(f"{p.design.name}{i}", x0, base.run.speed, dict(pantograph_parameters(base, p), x0=x0))
+             for i, x0 in enumerate(starts)]
+    # the coupling iterated to 1e-11 N: at the default tolerance the stitched pair stops 1.2e-5 N
+    # from the monolithic fixed point at the first step (2e-7 N without the stitch wires); iterated
+    # out, the FMU and the reference agree to 1.6e-9 N
+    r = run_cosim_fmus(cat, pan, specs, catenary_parameters(base), 4.0, 1e-3, "compliance",
+                       section=(0.0, line.length), support_x=line.support_positions_array[1:-1], line=True,
+                       tolerance=1e-11, max_iterations=200)
+    assert np.array_equal(np.isnan(r.force), np.isnan(ref.force))
+    for J in range(2):
+        dz = np.nanmax(np.abs(r.z_wire[J] - ref.z_wire[J]))
+        dF = np.nanmax(np.abs(r.force[J] - ref.force[J]))
+        assert dz <= 1e-9 and dF <= 1e-6, (J, dz, dF)
