@@ -12,7 +12,7 @@ from fmu_builder.cache import cached_fmus
 from .case import end_time, is_line, line_design, line_length, line_window, motions, section_system, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
 
-__all__ = ["component_names", "scenario_system", "off_wire_warnings", "export_ssp"]
+__all__ = ["component_names", "scenario_system", "off_wire_warnings", "line_fmus", "export_ssp"]
 
 
 def component_names(sc) -> list[str]:
@@ -73,7 +73,9 @@ def off_wire_warnings(sc, system, t_end: float, step: float) -> list[str]:
     return out
 
 
-def _line_fmus(sc, fmi_version: int) -> tuple[Path, Path]:
+def line_fmus(sc, fmi_version: int) -> tuple[Path, Path]:
+    """The catenary and pantograph FMUs a run of the line takes (built on first use): its moving
+    window's, or without one (or one covering the line) the whole line as one system."""
     from catenary_model.window import full_line_system
     from fmu_builder.cache import cached_line_fmus
     win = line_window(sc)
@@ -95,7 +97,7 @@ def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = 
         # [moving_window] the whole line as one system, as a run through the FMUs takes it
         system = (0.0, float(line_length(sc)))
         if fmus is None:
-            fmus = _line_fmus(sc, fmi_version)
+            fmus = line_fmus(sc, fmi_version)
     else:
         system = section_system(sc)      # with the moving-load kernel its design may ask for
         if fmus is None:

@@ -144,16 +144,26 @@ def run_case(data: dict, source: str, mode: str, coupling: str | None = None,
     t0 = time.perf_counter()
     from catenary_model.discretise import with_droppers
     from simulation.run import run_cosim, run_monolithic
-    from simulation.summary import summarize, timeseries_columns
     sc = check_case(data, source, mode)
+    from simulation.case import is_line
+    if mode not in ("monolithic", "cosim"):
+        raise ValueError(f"mode must be cosim or monolithic, got {mode!r}")
+    if is_line(sc):
+        # a line of sections or a moving window: the line's own paths (its windows, the line's
+        # FMUs from the on-disk cache), never the section's system, whose wire the pantograph leaves
+        r = run_monolithic(sc) if mode == "monolithic" else run_cosim(sc, coupling=coupling)
+        return _finish(sc, r, keep_timeseries, t0)
     dr = sc.catenary.droppers
     system = with_droppers(_system(sc), dr.kappa, dr.law)     # the cached system of the design, this κ
     if mode == "monolithic":
         r = run_monolithic(sc, system=system)
     elif mode == "cosim":
         r = run_cosim(sc, coupling=coupling, system=system, fmus=fmus_for(sc, system))
-    else:
-        raise ValueError(f"mode must be cosim or monolithic, got {mode!r}")
+    return _finish(sc, r, keep_timeseries, t0)
+
+
+def _finish(sc, r, keep_timeseries: bool, t0: float) -> dict:
+    from simulation.summary import summarize, timeseries_columns
     summary = summarize(sc, r)
     cols = timeseries_columns(sc, r) if keep_timeseries else None
     if cols is not None:
@@ -173,6 +183,9 @@ def prebuild_fmus(data: dict, source: str) -> tuple[Path, Path]:
     """Put the FMUs that ``catenary-cosim run`` of this case would build into the on-disk cache
     (keyed by the design *and* its solver defaults, unlike this module's per-worker cache)."""
     from fmu_builder.cache import cached_fmus
-    from simulation.case import section_system, solver_options
+    from simulation.case import is_line, section_system, solver_options
     sc = check_case(data, source)
+    if is_line(sc):
+        from simulation.ssp_export import line_fmus
+        return line_fmus(sc, sc.cosim.fmi_version)
     return cached_fmus(section_system(sc), solver_options(sc), sc.cosim.fmi_version)

@@ -180,3 +180,28 @@ def test_a_line_exports_its_line_fmu_as_ssp(tmp_path):
     res, _ = fmu_helpers.libcosim_run(out, 2.0, {"pantograph": ["F_contact", "x"]}, None, 1e-3)
     assert res[("pantograph", "x")][-1] == pytest.approx(2.0 * 300 / 3.6, rel=1e-9)
     assert 100.0 < float(np.mean(res[("pantograph", "F_contact")])) < 130.0
+
+
+def test_a_sweep_case_on_a_line_runs_the_line():
+    """A sweep's case of a line scenario runs the line (its window, the line's FMUs), as
+    ``catenary-cosim run`` does — not the section's system, whose wire the pantograph left (every
+    such case failed with an empty evaluation window): the same summary in both modes."""
+    import tomllib
+
+    from scenarios.runner import run_scenario
+    from simulation.schema import scenario_from_data
+    from sweeps.run_case import run_case
+    raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
+    raw["catenary"].update(local_deflection=True, n_spans=2, element_length=2.0)
+    raw["catenary"]["stitch_wire"] = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31}
+    raw["run"].update(time_step=1e-3, beta=0.25)
+    raw["cosim"]["communication_step"] = 1e-3
+    raw["evaluation"]["window"] = [120.0, 240.0]
+    raw["line"] = {"sections": 3}
+    raw["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    for mode in ("monolithic", "cosim"):
+        case = run_case(raw, "line.toml", mode)["summary"]
+        _, direct = run_scenario(scenario_from_data(raw, "line.toml", mode=mode), mode, progress=False)
+        for k in ("mean_force_N", "std_force_N", "max_force_N", "stat_min_N"):
+            assert case["pantographs"][0][k] == direct["pantographs"][0][k], (mode, k)
+        assert case["line"]["per_section"] == direct["line"]["per_section"], mode
