@@ -153,7 +153,7 @@ def plot_line_std(out_dir: Path, sc, r, summary_line: dict | None = None) -> Pat
     ax.set_xlabel("centre of the two-span window [km] (grey: section joins)")
     ax.set_ylabel("σ of the filtered contact force [N]")
     ax.set_title(f"{sc.name}: σ along the line ({ln['sections']} sections, {ln['spans']} spans)")
-    ax.grid(True, alpha=0.5); ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.5); ax.legend(fontsize=8, loc="upper right")   # ("best" is slow, and says so, on long lines)
     fig.tight_layout()
     f = Path(out_dir) / "std_along_line.png"
     return save_figure(fig, f)
