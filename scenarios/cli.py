@@ -128,6 +128,12 @@ def _schedule(args) -> int:
     sc = load_scenario(scenario_path(args.scenario))
     st = form_find(sc.catenary)
     print(f"Dropper schedule of {sc.name}")
+    if sc.line_sections > 1:
+        # a line repeats the section; a deviation profile along it makes each section's cut differ
+        print(f"(one section of the line's {sc.line_sections}: "
+              + ("every section is cut alike)" if sc.catenary.contact_irregularity is None else
+                 "the first; the deviation profile runs along the line, so each section's droppers are cut "
+                 "to its own part of it)"))
     print(dropper_schedule(st))
     print("messenger sag per span [m]: " + ", ".join(f"{s:.4f}" for s in st.messenger_sag))
     print("steady-arm loads [N]: " + ", ".join(f"{s:.1f}" for s in st.steady_arm_force))
