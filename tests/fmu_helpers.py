@@ -353,3 +353,48 @@ def small_line(base, sections: int = 3, **section):
     sec = replace(c, span_lengths=(c.span_lengths[0],) * 3, dropper_positions=(c.dropper_positions[0],) * 3,
                   contact_presag=(c.contact_presag[0],) * 3, element_length=1.0, **section)
     return LineDesign(sec, sections)
+
+
+def line_scenario_raw(sections: int = 3, **catenary) -> dict:
+    """en50318_300.toml as data for the line tests' scenario files: 2-span sections at 2 m
+    elements, the former default step (trapezoidal, 1 ms; a line refuses the moving-load local
+    deflection), ``sections`` sections, a 1-1-1 moving window, the window 120..240 m; the
+    further ``catenary`` fields set (tables as dicts)."""
+    import tomllib
+    raw = tomllib.loads((_ROOT / "scenarios" / "en50318_300.toml").read_text())
+    raw["catenary"].update({"local_deflection": True, "n_spans": 2, "element_length": 2.0, **catenary})
+    raw["run"].update(time_step=1e-3, beta=0.25)
+    raw["cosim"]["communication_step"] = 1e-3
+    raw["evaluation"]["window"] = [120.0, 240.0]
+    raw["line"] = {"sections": sections}
+    raw["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    return raw
+
+
+def line_window_against_full(line, base, settings, t_end: float, x_max: float):
+    """(window run, largest |ΔF| [N] of the raw force against the full line over x < x_max) of
+    one pantograph from x = 0 (catenary_model.window.simulate_line)."""
+    import numpy as np
+
+    from catenary_model.window import simulate_line
+    from simulation.case import pantograph_runs, solver_options
+    win = simulate_line(line, pantograph_runs(base), solver_options(base), settings, t_end=t_end)
+    full = simulate_line(line, pantograph_runs(base), solver_options(base), full=True, t_end=t_end)
+    on = np.isfinite(full.force[0]) & (full.x[0] < x_max)
+    return win, float(np.nanmax(np.abs(full.force[0][on] - win.force[0][on])))
+
+
+def line_fmu_run(line, base, settings, folder: Path, fmi: int, t_end: float, separation: float = 0.0):
+    """One pantograph from x = 0 through the line's window FMU (built into ``folder``), the
+    compliance coupling at 1 ms: the RunResult."""
+    from catenary_model.window import MovingWindow, resolve_settings
+    from cosim.master import PantographSpec, run_cosim_fmus
+    from fmu_builder.cache import build_line_fmus
+    from simulation.case import solver_options
+    from simulation.parameters import catenary_parameters, pantograph_parameters
+    win = MovingWindow(line, resolve_settings(settings, line.section, base.run.speed), separation)
+    cat, pan = build_line_fmus(win, solver_options(base), folder, fmi)
+    p = base.pantographs[0]
+    spec = PantographSpec(p.design.name, 0.0, base.run.speed, dict(pantograph_parameters(base, p), x0=0.0))
+    return run_cosim_fmus(cat, pan, [spec], catenary_parameters(base), t_end, 1e-3, "compliance",
+                          section=(0.0, line.length), support_x=line.support_positions_array[1:-1], line=True)

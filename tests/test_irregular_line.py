@@ -75,31 +75,28 @@ def test_every_place_is_its_own_window(line, base):
 
 
 @pytest.fixture(scope="module")
-def reference(line, base):
-    return simulate_line(line, pantograph_runs(base), solver_options(base), SETTINGS, t_end=T_END)
+def against_full(line, base):
+    from fmu_helpers import line_window_against_full
+    return line_window_against_full(line, base, SETTINGS, T_END, 540.0)
 
 
-def test_window_runs_close_to_the_full_irregular_line(line, base, reference):
-    full = simulate_line(line, pantograph_runs(base), solver_options(base), full=True, t_end=T_END)
+def test_window_runs_close_to_the_full_irregular_line(line, base, against_full):
+    reference, err = against_full
     assert reference.details["window"]["shifts"] >= 2
-    on = np.isfinite(full.force[0]) & (full.x[0] < 540.0)
-    err = np.nanmax(np.abs(full.force[0][on] - reference.force[0][on]))
     # the window's own approximation: the plain line's is 0.18 N here (0.20 N with the profile;
     # with two-span layers 0.064 N and 0.073 N)
     assert err < 0.3, err
     # and the profile is felt: the same line without it runs differently
     plain = simulate_line(LineDesign(replace(line.section, contact_irregularity=None), 5), pantograph_runs(base),
                           solver_options(base), SETTINGS, t_end=T_END)
+    on = np.isfinite(plain.force[0]) & (plain.x[0] < 540.0)
     assert np.nanmax(np.abs(plain.force[0][on] - reference.force[0][on])) > 1.0
 
 
-def test_fmu_window_equals_the_reference(tmp_path, line, base, reference):
-    win = MovingWindow(line, resolve_settings(SETTINGS, line.section, base.run.speed), 0.0)
-    cat, pan = build_line_fmus(win, solver_options(base), tmp_path, 2)
-    p = base.pantographs[0]
-    spec = PantographSpec(p.design.name, 0.0, base.run.speed, dict(pantograph_parameters(base, p), x0=0.0))
-    r = run_cosim_fmus(cat, pan, [spec], catenary_parameters(base), T_END, 1e-3, "compliance",
-                       section=(0.0, line.length), support_x=line.support_positions_array[1:-1], line=True)
+def test_fmu_window_equals_the_reference(tmp_path, line, base, against_full):
+    from fmu_helpers import line_fmu_run
+    reference = against_full[0]
+    r = line_fmu_run(line, base, SETTINGS, tmp_path, 2, T_END)
     assert np.array_equal(np.isnan(r.force), np.isnan(reference.force))
     dz = np.nanmax(np.abs(r.z_wire - reference.z_wire))
     dF = np.nanmax(np.abs(r.force - reference.force))
@@ -107,17 +104,11 @@ def test_fmu_window_equals_the_reference(tmp_path, line, base, reference):
 
 
 def _file(tmp_path, sections: int, n_waves: int = 2048) -> Path:
-    import tomllib
-
+    from fmu_helpers import line_scenario_raw
     from sweeps.results import toml_dumps
-    d = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
-    d["catenary"].update(local_deflection=True, n_spans=3, element_length=2.0)
-    d["catenary"]["irregularity"] = {"rms": 0.002, "wavelength_min": 5.0, "wavelength_max": 120.0, "seed": 3,
-                                     "n_waves": n_waves}
-    d["run"].update(time_step=1e-3, beta=0.25)
-    d["cosim"]["communication_step"] = 1e-3
-    d["line"] = {"sections": sections}
-    d["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    d = line_scenario_raw(sections, n_spans=3, irregularity={"rms": 0.002, "wavelength_min": 5.0,
+                                                            "wavelength_max": 120.0, "seed": 3, "n_waves": n_waves})
+    del d["evaluation"]["window"]
     f = tmp_path / f"line{sections}.toml"
     f.write_text(toml_dumps(d))
     return f

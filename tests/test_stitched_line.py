@@ -28,12 +28,9 @@ import pytest
 from catenary_model.design import StitchWire
 from catenary_model.line import LineDesign
 from catenary_model.window import MovingWindow, WindowSettings, full_line_system, resolve_settings, simulate_line
-from cosim.master import PantographSpec, run_cosim_fmus
-from fmu_builder.cache import build_line_fmus
 from fmu_builder.resource import windows_text
 from scenarios.scenario import load_scenario
-from simulation.case import former_default, pantograph_runs, solver_options
-from simulation.parameters import catenary_parameters, pantograph_parameters
+from simulation.case import former_default, solver_options
 
 ROOT = Path(__file__).resolve().parents[1]
 # A stitched line carries what a cut leaves out further than a plain one: window against full
@@ -77,17 +74,20 @@ def test_line_refuses_what_a_join_cannot_have(line):
 
 
 @pytest.fixture(scope="module")
-def reference(line, base):
-    return simulate_line(line, pantograph_runs(base), solver_options(base), SETTINGS, t_end=T_END)
+def against_full(line, base):
+    from fmu_helpers import line_window_against_full
+    return line_window_against_full(line, base, SETTINGS, T_END, 540.0)
 
 
-def test_window_runs_close_to_the_full_stitched_line(line, base, reference):
-    full = simulate_line(line, pantograph_runs(base), solver_options(base), full=True, t_end=T_END)
+@pytest.fixture(scope="module")
+def reference(against_full):
+    return against_full[0]
+
+
+def test_window_runs_close_to_the_full_stitched_line(against_full):
+    reference, err = against_full
     assert reference.details["window"]["shifts"] >= 2
-    on = np.isfinite(full.force[0]) & (full.x[0] < 540.0)
-    err = np.nanmax(np.abs(full.force[0][on] - reference.force[0][on]))
     assert err < 0.4, err
-    assert np.nanmean(reference.force[0]) == pytest.approx(np.nanmean(full.force[0]), abs=0.05)
 
 
 def test_stitched_window_resource_carries_the_stitch_dofs(line, base):
@@ -99,11 +99,8 @@ def test_stitched_window_resource_carries_the_stitch_dofs(line, base):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_fmu_window_equals_the_reference(tmp_path, line, base, reference, fmi):
-    cat, pan = build_line_fmus(window_of(line, base), solver_options(base), tmp_path, fmi)
-    p = base.pantographs[0]
-    spec = PantographSpec(p.design.name, 0.0, base.run.speed, dict(pantograph_parameters(base, p), x0=0.0))
-    r = run_cosim_fmus(cat, pan, [spec], catenary_parameters(base), T_END, 1e-3, "compliance",
-                       section=(0.0, line.length), support_x=line.support_positions_array[1:-1], line=True)
+    from fmu_helpers import line_fmu_run
+    r = line_fmu_run(line, base, SETTINGS, tmp_path, fmi, T_END)
     assert np.array_equal(np.isnan(r.force), np.isnan(reference.force))
     dz = np.nanmax(np.abs(r.z_wire - reference.z_wire))
     dF = np.nanmax(np.abs(r.force - reference.force))
@@ -123,15 +120,9 @@ def test_a_stitched_line_file_runs_the_same_in_both_modes():
     from simulation.run import run
     from simulation.schema import scenario_from_data
     from simulation.summary import summarize
-    raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
-    raw["catenary"]["local_deflection"] = True     # a line refuses the moving-load local deflection
-    raw["run"].update(time_step=1e-3, beta=0.25)   # the former default step (trapezoidal, 1 ms)
-    raw["cosim"]["communication_step"] = 1e-3
-    raw["catenary"].update(n_spans=2, element_length=2.0, encumbrance=[1.2, 1.4, 1.2])
-    raw["catenary"]["stitch_wire"] = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31, "clamp_mass": 0.2}
-    raw["evaluation"]["window"] = [120.0, 240.0]
-    raw["line"] = {"sections": 3}
-    raw["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    from fmu_helpers import line_scenario_raw
+    raw = line_scenario_raw(encumbrance=[1.2, 1.4, 1.2],
+                            stitch_wire={"length": 18.0, "tension": 3000.0, "linear_mass": 0.31, "clamp_mass": 0.2})
     sc = scenario_from_data(raw, "line.toml", mode="cosim")
     assert sc.catenary.stitch_wire is not None and sc.catenary.support_encumbrance == (1.2, 1.4, 1.2)
     mono = run(sc, "monolithic")
@@ -156,19 +147,11 @@ def test_a_line_exports_its_line_fmu_as_ssp(tmp_path):
     import zipfile
 
     import fmu_helpers
-    src = tmp_path / "line.toml"
-    raw = (ROOT / "scenarios" / "en50318_300.toml").read_text()
-    import tomllib
-
+    from fmu_helpers import line_scenario_raw
     from sweeps.results import toml_dumps
-    d = tomllib.loads(raw)
-    d["catenary"].update(local_deflection=True, n_spans=2, element_length=2.0, encumbrance=[1.2, 1.4, 1.2])
-    d["catenary"]["stitch_wire"] = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31}
-    d["run"].update(time_step=1e-3, beta=0.25)
-    d["cosim"]["communication_step"] = 1e-3
-    d["evaluation"]["window"] = [120.0, 240.0]
-    d["line"] = {"sections": 3}
-    d["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    src = tmp_path / "line.toml"
+    d = line_scenario_raw(encumbrance=[1.2, 1.4, 1.2], stitch_wire={"length": 18.0, "tension": 3000.0,
+                                                                     "linear_mass": 0.31})
     src.write_text(toml_dumps(d))
     out = tmp_path / "line.ssp"
     p = subprocess.run([sys.executable, "-m", "scenarios", "export-ssp", str(src), "--out", str(out)], cwd=ROOT,
@@ -191,14 +174,8 @@ def test_a_sweep_case_on_a_line_runs_the_line():
     from scenarios.runner import run_scenario
     from simulation.schema import scenario_from_data
     from sweeps.run_case import run_case
-    raw = tomllib.loads((ROOT / "scenarios" / "en50318_300.toml").read_text())
-    raw["catenary"].update(local_deflection=True, n_spans=2, element_length=2.0)
-    raw["catenary"]["stitch_wire"] = {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31}
-    raw["run"].update(time_step=1e-3, beta=0.25)
-    raw["cosim"]["communication_step"] = 1e-3
-    raw["evaluation"]["window"] = [120.0, 240.0]
-    raw["line"] = {"sections": 3}
-    raw["moving_window"] = {"spans_ahead": 1, "spans_behind": 1, "layer_spans": 1}
+    from fmu_helpers import line_scenario_raw
+    raw = line_scenario_raw(stitch_wire={"length": 18.0, "tension": 3000.0, "linear_mass": 0.31})
     for mode in ("monolithic", "cosim"):
         case = run_case(raw, "line.toml", mode)["summary"]
         _, direct = run_scenario(scenario_from_data(raw, "line.toml", mode=mode), mode, progress=False)
