@@ -398,3 +398,28 @@ def line_fmu_run(line, base, settings, folder: Path, fmi: int, t_end: float, sep
     spec = PantographSpec(p.design.name, 0.0, base.run.speed, dict(pantograph_parameters(base, p), x0=0.0))
     return run_cosim_fmus(cat, pan, [spec], catenary_parameters(base), t_end, 1e-3, "compliance",
                           section=(0.0, line.length), support_x=line.support_positions_array[1:-1], line=True)
+
+
+def resource_model_spec():
+    """fmu_src/tests/resource_model (tests/test_fmi_layer.py, tests/test_platforms.py): outputs
+    counted from a resource (like the catenary's supports), String/Integer/Boolean/tunable
+    variables, a step that can be discarded."""
+    from fmu_builder.build import FMU_SRC, ModelSpec, Variable
+
+    def variables(resources):
+        n = len(resources["table.txt"].split())
+        table = [
+            Variable("label", "String", "parameter", "fixed", "a name", start="none"),
+            Variable("scale", "Integer", "parameter", "fixed", "integer factor", start=1),
+            Variable("gain", "Real", "parameter", "tunable", "tunable factor", start=1.0),
+            Variable("fail_step", "Boolean", "input", "discrete", "discard the next step", start=False),
+            Variable("u", "Real", "input", "continuous", "offset", start=0.0, unit="m"),
+        ]
+        table += [Variable(f"value_{i + 1}", "Real", "output", "continuous", unit="m", group="value",
+                           dependencies=("u",)) for i in range(n)]
+        table += [Variable("label_out", "String", "output", "discrete", dependencies=()),
+                  Variable("steps", "Integer", "output", "discrete", dependencies=())]
+        return table
+
+    return ModelSpec("resource_model", "test model of the FMI layer", variables,
+                     source_dir=FMU_SRC / "tests" / "resource_model")

@@ -23,6 +23,7 @@ from fmu_builder.build import (
 )
 from cosim.host import FmuInstance
 from fmu_builder.pantograph_fmu import SPEC
+from fmu_helpers import resource_model_spec
 
 VERSIONS = (2, 3)
 
@@ -308,27 +309,6 @@ def test_sanitizer_driver(version, tmp_path):
 
 # ------------------------------------------------------------------- a second model
 
-def resource_model_spec() -> ModelSpec:
-    """fmu_src/tests/resource_model: outputs counted from a resource (like the catenary's
-    supports), String/Integer/Boolean/tunable variables, a step that can be discarded."""
-
-    def variables(resources):
-        n = len(resources["table.txt"].split())
-        table = [
-            Variable("label", "String", "parameter", "fixed", "a name", start="none"),
-            Variable("scale", "Integer", "parameter", "fixed", "integer factor", start=1),
-            Variable("gain", "Real", "parameter", "tunable", "tunable factor", start=1.0),
-            Variable("fail_step", "Boolean", "input", "discrete", "discard the next step", start=False),
-            Variable("u", "Real", "input", "continuous", "offset", start=0.0, unit="m"),
-        ]
-        table += [Variable(f"value_{i + 1}", "Real", "output", "continuous", unit="m", group="value",
-                           dependencies=("u",)) for i in range(n)]
-        table += [Variable("label_out", "String", "output", "discrete", dependencies=()),
-                  Variable("steps", "Integer", "output", "discrete", dependencies=())]
-        return table
-
-    return ModelSpec("resource_model", "test model of the FMI layer", variables,
-                     source_dir=FMU_SRC / "tests" / "resource_model")
 
 
 @pytest.mark.parametrize("version", VERSIONS)

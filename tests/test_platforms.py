@@ -39,6 +39,7 @@ import pytest
 from catenary_model.discretise import discretise
 from fmu_builder.resource import system_text
 from fmu_builder.build import FMU_SRC, BuildError, build_fmu, fmi_include_dir
+from fmu_helpers import resource_model_spec
 from fmu_builder.platforms import ALL, PLATFORMS, resolve_platforms, zig_available, zig_command
 from fmu_builder.catenary_fmu import RESOURCE
 from simulation.case import solver_options
@@ -469,27 +470,6 @@ def test_cli_build_fmus_platforms(tmp_path, capsys):
 NON_ASCII = "Łódź é-ü"          # a space, Polish and Latin-1 letters: outside any ANSI code page's reach
 
 
-def _resource_model_spec():
-    """fmu_src/tests/resource_model: value_i = the i-th number of resources/table.txt."""
-    from fmu_builder.build import ModelSpec, Variable
-
-    def variables(resources):
-        n = len(resources["table.txt"].split())
-        table = [Variable("label", "String", "parameter", "fixed", "a name", start="none"),
-                 Variable("scale", "Integer", "parameter", "fixed", "integer factor", start=1),
-                 Variable("gain", "Real", "parameter", "tunable", "tunable factor", start=1.0),
-                 Variable("fail_step", "Boolean", "input", "discrete", "discard the next step", start=False),
-                 Variable("u", "Real", "input", "continuous", "offset", start=0.0, unit="m")]
-        table += [Variable(f"value_{i + 1}", "Real", "output", "continuous", unit="m", group="value",
-                           dependencies=("u",)) for i in range(n)]
-        table += [Variable("label_out", "String", "output", "discrete", dependencies=()),
-                  Variable("steps", "Integer", "output", "discrete", dependencies=())]
-        return table
-
-    return ModelSpec("resource_model", "test model of the FMI layer", variables,
-                     source_dir=FMU_SRC / "tests" / "resource_model")
-
-
 @needs_zig
 def test_windows_resource_paths_with_non_ascii_characters(wine_prefix, tmp_path):
     """The Windows DLL under Wine reads its resource from a folder named "Łódź é-ü": FMI 2
@@ -510,7 +490,7 @@ def test_windows_resource_paths_with_non_ascii_characters(wine_prefix, tmp_path)
     native = {2: folder.as_uri(), 3: str(folder) + "/"}
     for version, forms in cases.items():
         out = tmp_path / f"fmi{version}"
-        fmu = build_fmu(_resource_model_spec(), out, version, resources={"table.txt": table},
+        fmu = build_fmu(resource_model_spec(), out, version, resources={"table.txt": table},
                         platforms=["x86_64-windows", "x86_64-linux"])
         root = out / "unzipped"
         with zipfile.ZipFile(fmu) as zf:

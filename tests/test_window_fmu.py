@@ -265,21 +265,29 @@ def drive(inst, n, t0, shift=0.0, h=1e-3):
     return np.array(rows, float)
 
 
-@pytest.mark.parametrize("fmi", (2, 3))
-def test_state_restored_across_a_rebasing_continues_bit_identically(fmus, fmi):
-    """x_1 from 150 m: the window re-bases at 180 m (t ≈ 0.36 s, into a window over two
-    sections) and at 240 m; a state saved before them continues bit for bit."""
-    fmu = fmus[(fmi, 0.0)] / "catenary.fmu"
+def runs_from_a_saved_state(fmu, n: int, serialized: bool = False) -> list:
+    """From x_1 = 150 m: 300 steps, the state saved at 0.3 s, then n steps from it — first as
+    they come, then after restoring the state (and with ``serialized`` once more after restoring
+    it through its bytes); the output rows of each."""
     with FmuInstance(fmu) as inst:
         start(inst)
         drive(inst, 300, 0.0)
         state = inst.get_state()
-        first = drive(inst, 900, 0.3)
+        out = [drive(inst, n, 0.3)]
         inst.set_state(state)
-        again = drive(inst, 900, 0.3)
-        inst.set_state(inst.deserialize(inst.serialize(state)))
-        third = drive(inst, 900, 0.3)
+        out.append(drive(inst, n, 0.3))
+        if serialized:
+            inst.set_state(inst.deserialize(inst.serialize(state)))
+            out.append(drive(inst, n, 0.3))
         inst.free_state(state)
+    return out
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_state_restored_across_a_rebasing_continues_bit_identically(fmus, fmi):
+    """x_1 from 150 m: the window re-bases at 180 m (t ≈ 0.36 s, into a window over two
+    sections) and at 240 m; a state saved before them continues bit for bit."""
+    first, again, third = runs_from_a_saved_state(fmus[(fmi, 0.0)] / "catenary.fmu", 900, serialized=True)
     assert np.array_equal(first, again) and np.array_equal(first, third)
     masts = first[:, 5:8]                                   # uplift_x_1_k: the masts around x_1
     assert set(masts[:, 0]) == {120.0, 180.0, 240.0}                # re-based at 180 m and 240 m
@@ -300,14 +308,7 @@ def test_state_restored_into_a_freshly_made_window_integrator(fmus, line, base):
     x0, x1 = load(0.3)["x_1"], load(3.3)["x_1"]
     keys = [rows[s][4] for s in range(span(x0), span(x1) + 1)]
     assert len(set(keys)) > WINDOW_INTEGRATORS and keys[0] not in keys[1:]    # the state's own was freed
-    with FmuInstance(fmu) as inst:
-        start(inst)
-        drive(inst, 300, 0.0)
-        state = inst.get_state()
-        first = drive(inst, 3000, 0.3)
-        inst.set_state(state)
-        again = drive(inst, 3000, 0.3)
-        inst.free_state(state)
+    first, again = runs_from_a_saved_state(fmu, 3000)
     assert np.array_equal(first, again)
     assert len(set(first[:, 5])) >= len(set(keys))                  # it did re-base through them
 
