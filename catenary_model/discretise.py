@@ -65,11 +65,22 @@ class CatenarySystem:
     def bandwidth(self) -> int:
         return self.M.shape[0] - 1
 
+    @property
+    def x_range(self) -> tuple[float, float]:
+        """[m] where the contact wire runs (the section's first and last mast)."""
+        return float(self.wire_x[0]), float(self.wire_x[-1])
+
+    def wires_at(self, x: float) -> tuple[int, ...]:
+        """The contact wires over x: the one of this section (a line with overlaps has two in
+        an overlap: ``overlap_system.MultiWireSystem``).  Every contact-wire method takes the
+        wire's index (here 0)."""
+        return (0,)
+
     def _element(self, x: float) -> int:
         """The contact-wire element holding x (the last one at the section's end)."""
         return min(int(np.searchsorted(self.wire_x, x, side="right")) - 1, len(self.wire_x) - 2)
 
-    def wire_interpolation(self, x: float):
+    def wire_interpolation(self, x: float, wire: int = 0):
         """(dofs, weights) of the contact-wire displacement at abscissa x (linear element)."""
         xs = self.wire_x
         if not (xs[0] <= x <= xs[-1]):
@@ -78,7 +89,7 @@ class CatenarySystem:
         t = (x - xs[e]) / (xs[e + 1] - xs[e])
         return (int(self.wire_dof[e]), int(self.wire_dof[e + 1])), (1.0 - t, t)
 
-    def local_compliance(self, x: float) -> float:
+    def local_compliance(self, x: float, wire: int = 0) -> float:
         """Deflection per unit force under a point load at x, beyond the nodal interpolation.
 
         A linear string element loaded at an inner point deflects there by F·a·b/(T·l)
@@ -93,7 +104,7 @@ class CatenarySystem:
         a, b = x - xs[e], xs[e + 1] - x
         return a * b / (self.contact_tension * (a + b))
 
-    def kernel_weight(self, x: float) -> float:
+    def kernel_weight(self, x: float, wire: int = 0) -> float:
         """The share of the moving-load local deflection (``contact_kernel``) at x: 1, except on an
         element next to an anchored node, where it falls linearly to 0 at the anchor — the
         kernel is the missing compliance of a free wire, and the anchor holds the wire (fmu_src/
@@ -107,7 +118,7 @@ class CatenarySystem:
             return float(1.0 - t)
         return 1.0
 
-    def height_at(self, x: float) -> float:
+    def height_at(self, x: float, wire: int = 0) -> float:
         """The built height change under a contact point at x (``wire_height`` interpolated as
         the displacement is; 0.0 without an irregularity).  fmu_src/catenary/integrator.c
         (cat_wire_height) computes the same."""
@@ -118,7 +129,7 @@ class CatenarySystem:
         t = (x - xs[e]) / (xs[e + 1] - xs[e])
         return float((1.0 - t) * self.wire_height[e] + t * self.wire_height[e + 1])
 
-    def wire_vector(self, x: float) -> np.ndarray:
+    def wire_vector(self, x: float, wire: int = 0) -> np.ndarray:
         """N(x): nodal load vector of a unit upward force at x on the contact wire."""
         v = np.zeros(self.n_dof)
         for d, w in zip(*self.wire_interpolation(x)):

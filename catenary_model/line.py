@@ -71,6 +71,19 @@ class LineDesign:
         """Abscissae of the section ends (joins and the two line ends), sections + 1 values."""
         return self.support_positions_array[:: self.spans_per_section]
 
+    @property
+    def section_count(self) -> int:
+        return self.sections
+
+    def section_windows(self) -> list[tuple[float, float]]:
+        """Each section's stretch of the line, mast to mast (its statistics are taken over it)."""
+        s = self.section_starts()
+        return [(float(s[k]), float(s[k + 1])) for k in range(self.sections)]
+
+    def overlaps(self) -> list:
+        """None: the sections are joined at ordinary masts (``catenary_model.overlap``: with overlaps)."""
+        return []
+
     def span_in_section(self, i: int) -> int:
         return i % self.spans_per_section
 

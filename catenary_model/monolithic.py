@@ -115,42 +115,59 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
     """One Newmark step of the catenary with the pantographs ``on`` the line in contact at
     ``x_on`` (the system's abscissae): each head's prediction and compliance, the contact
     spring-damper with its history term, the unilateral contact solved exactly inside every
-    dropper iteration.  ``wire_offset`` (per pantograph on the line, m) is added to the wire
+    dropper iteration.  A contact is a pantograph and one contact wire under it
+    (``system.wires_at``: one, or two in an overlap, each with a contact spring of its own; the
+    head carries their sum).  ``wire_offset`` (per pantograph on the line, m) is added to the wire
     displacement the contact spring sees and ``local_compliance`` (per pantograph on the line, m/N)
     replaces the system's static local compliance: the moving-load kernel's history part and its
     first tap (``_LocalDeflection``), taken like the static local deflection — its rate enters the
-    contact damping only through the step's own compliance.  Returns (q, StepInfo, {J: ((z0, zF), F_J)})."""
-    Nmat = np.column_stack([system.wire_vector(x) for x in x_on])
+    contact damping only through the step's own compliance.  Returns (q, StepInfo, {J: ((z0, zF), F_J)});
+    ``StepInfo.forces`` are per pantograph on the line, ``StepInfo.wire_forces`` per contact
+    (``contacts``: (i, wire) pairs, i the index in ``on``)."""
+    contacts = [(i, w) for i, x in enumerate(x_on) for w in system.wires_at(x)]
+    ci = np.array([i for i, _ in contacts], int)
+    single = len(contacts) == len(on)           # one wire under every head: as without overlaps
+    Nmat = np.column_stack([system.wire_vector(x_on[i], w) for i, w in contacts])
     preds = {J: pan.prediction(J, c) for J in on}
-    ks = np.array([runs[J].design.contact_stiffness for J in on])
-    cs = np.array([runs[J].design.contact_damping for J in on])
+    ks = np.array([runs[J].design.contact_stiffness for J in on])[ci]
+    cs = np.array([runs[J].design.contact_damping for J in on])[ci]
     keff = ks + c.a1 * cs
-    Fs = np.array([runs[J].design.static_force for J in on])
-    p = np.array([preds[J][0][0] for J in on])
-    wp = np.array([-preds[J][1][0] for J in on])       # head compliance (> 0)
-    cb = (np.array([system.local_compliance(x) for x in x_on]) if local_compliance is None
-          else np.asarray(local_compliance, float))
+    Fs = np.array([runs[J].design.static_force for J in on])[ci]
+    p = np.array([preds[J][0][0] for J in on])[ci]
+    wp = np.array([-preds[J][1][0] for J in on])[ci]       # head compliance (> 0)
+    cb = (np.array([system.local_compliance(x_on[i], w) for i, w in contacts]) if local_compliance is None
+          else np.asarray(local_compliance, float)[ci])
     # history part of the relative velocity for contact damping
     w_n = Nmat.T @ cat.q; wv_n = Nmat.T @ cat.v; wa_n = Nmat.T @ cat.a
-    zh_n = np.array([pan.z[J][0] for J in on]); vh_n = np.array([pan.v[J][0] for J in on])
-    ah_n = np.array([pan.a[J][0] for J in on])
+    zh_n = np.array([pan.z[J][0] for J in on])[ci]; vh_n = np.array([pan.v[J][0] for J in on])[ci]
+    ah_n = np.array([pan.a[J][0] for J in on])[ci]
     hist = -c.a1 * (zh_n - w_n) - c.a4 * (vh_n - wv_n) - c.a5 * (ah_n - wa_n)
-    # a contact-wire irregularity: the wire under the head is higher by h(x) than its
-    # displacement from the static state (docs/physics.md section 14)
-    h_built = None if system.wire_height is None else np.array([system.height_at(x) for x in x_on])
+    # a contact-wire irregularity (or a wire rising out of running in an overlap): the wire under
+    # the head is higher by h(x) than its displacement from the static state (docs/physics.md §14)
+    h_built = None if system.wire_height is None else np.array([system.height_at(x_on[i], w) for i, w in contacts])
+    head = np.diag(wp + cb)
+    if not single:                  # two springs on one head: each sees the other's force on it
+        head = head + wp[:, None] * ((ci[:, None] == ci[None, :]) & ~np.eye(len(ci), dtype=bool))
+    off = None if wire_offset is None else np.asarray(wire_offset, float)[ci]
 
     def interface(u0, A):
         w0 = Nmat.T @ u0
         G = Nmat.T @ A
         g0 = Fs + keff * (p - w0) + cs * hist
-        if wire_offset is not None:
-            g0 = g0 - keff * wire_offset
+        if off is not None:
+            g0 = g0 - keff * off
         if h_built is not None:          # the built height change under the head (no rate: the gate
             g0 = g0 - ks * h_built       # refuses contact damping with an irregularity)
-        Kw = keff[:, None] * (np.diag(wp + cb) + G)
+        Kw = keff[:, None] * (head + G)
         return _contact_lcp(g0, Kw)
 
     q, info = solve_step(cat.factors(c), opts, rhs, Nmat, interface)
+    if single:
+        info.wire_forces = info.forces
+    else:
+        info.wire_forces = info.forces
+        info.forces = np.bincount(ci, weights=info.wire_forces, minlength=len(on))
+    info.contacts = contacts
     return q, info, {J: (preds[J], info.forces[i]) for i, J in enumerate(on)}
 
 
@@ -194,13 +211,31 @@ class _LocalDeflection:
         self.past[on, 0] = np.asarray(forces, float)
 
 
+def wire_under_head(system: CatenarySystem, q: np.ndarray, x: float, i: int, info) -> tuple[float, float]:
+    """(the contact-wire height under head ``i`` of the step's ``on`` — its displacement, local
+    deflection and built height —, the force on the later section's wire) on a line with
+    overlaps: where two wires run side by side, the wire that carries more of the force (the
+    lower one when neither touches); elsewhere the one wire and 0 N."""
+    best, split = None, 0.0
+    for c, (ic, w) in enumerate(info.contacts or ()):
+        if ic != i:
+            continue
+        F = float(info.wire_forces[c])
+        z = float(system.wire_vector(x, w) @ q) + system.local_compliance(x, w) * F + system.height_at(x, w)
+        if best is None or F > best[0] or (F == best[0] and z < best[1]):
+            best = (F, z)
+        if w > min(system.wires_at(x)):
+            split = F
+    return (best[1] if best is not None else float("nan")), split
+
+
 def simulate(system: CatenarySystem, pantographs, options: SolverOptions = SolverOptions(),
              t_end: float | None = None, extra_time: float = 0.0, progress=None) -> RunResult:
     """Run the pantographs over the section.  Default end (``numerics.kinematics.end_time``):
     the last pantograph reaches the end of the section; ``extra_time`` adds free vibration."""
     runs = tuple(pantographs)
     P = len(runs)
-    x_lo, x_hi = float(system.wire_x[0]), float(system.wire_x[-1])
+    x_lo, x_hi = system.x_range
     if t_end is None:
         t_end = end_time([r.motion for r in runs], x_hi, extra_time)
     h = options.h
@@ -209,7 +244,10 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
     pan = _Pantographs(runs)
     motions = [r.motion for r in runs]
 
-    rec = series_recording(nt, P, len(system.support_x), h)
+    # a line with overlaps: the force on the later section's wire where two run side by side
+    split = hasattr(system, "parts")
+    rec = series_recording(nt, P, len(system.support_x), h,
+                           extra={"force_split": (P, float, np.nan)} if split else None)
     b = rec.buf
 
     local = _LocalDeflection(system, P, h) if system.design.local_deflection == D.MOVING_LOAD else None
@@ -232,12 +270,15 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] for J in on], c, rhs, opts, **extra)
         return q, info, xs, on, parts
 
-    def record(n, xs, on, forces, iterations=0):
+    def record(n, xs, on, forces, iterations=0, info=None):
         k = rec.col(n)
         b["x"][:, k] = xs
         for i, J in enumerate(on):
             b["force"][J, k] = forces[i]
             b["z_head"][J, k] = pan.z[J][0]
+            if split:
+                b["z_wire"][J, k], b["force_split"][J, k] = wire_under_head(system, cat.q, xs[J], i, info)
+                continue
             b["z_wire"][J, k] = float(system.wire_vector(xs[J]) @ cat.q) + (
                 local.after(J, forces[i], system.kernel_weight(xs[J])) if local is not None
                 else system.local_compliance(xs[J]) * forces[i])
@@ -255,7 +296,7 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
     pan.advance(sc, on, parts, static=True)
     if local is not None:
         local.fill(on, info.forces)
-    record(0, xs, on, info.forces)
+    record(0, xs, on, info.forces, info=info)
 
     c = coefficients(h, options.beta, options.gamma)
     for n in range(1, nt):
@@ -269,12 +310,15 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         pan.advance(c, on, parts)
         if local is not None:
             local.push(on, info.forces)
-        record(n, xs, on, info.forces, info.iterations)
+        record(n, xs, on, info.forces, info.iterations, info)
         if progress is not None and n % 100 == 0:
             progress(t, t_end, time.perf_counter() - wall0)
     wall = time.perf_counter() - wall0
-    return series_result(rec, nt, wall, support_x=system.support_x,
-                         details={"options": options, "system": system, "pantographs": runs})
+    r = series_result(rec, nt, wall, support_x=system.support_x,
+                      details={"options": options, "system": system, "pantographs": runs})
+    if split:
+        r.force_split = rec.store.array("force_split") if rec.store is not None else rec.buf["force_split"]
+    return r
 
 
 def series_recording(nt: int, P: int, S: int, h: float, extra: dict | None = None) -> Recording:

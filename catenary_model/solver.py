@@ -55,6 +55,10 @@ class StepInfo:
     iterations: int
     slack: np.ndarray
     forces: np.ndarray
+    # a step with contact (monolithic.contact_step): the force of each contact (a pantograph
+    # and one wire under it) and those (index in ``on``, wire) pairs
+    wire_forces: np.ndarray | None = None
+    contacts: list | None = None
 
 
 def solve_step(factors: _Factors, options: SolverOptions, rhs: np.ndarray,

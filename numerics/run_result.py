@@ -244,6 +244,9 @@ class RunResult:
     details: dict = field(default_factory=dict)    # mode-specific: options, system, coupling, ...
     uplift_max: np.ndarray | None = None           # (S,) largest uplift per support over the run
                                                    #   (moving-window runs; None: take it from uplift)
+    force_split: np.ndarray | None = None          # (P, nt) a line with overlaps: the force on the
+                                                   #   later section's wire where two run side by
+                                                   #   side (0 N elsewhere; None: no overlaps)
     store: SeriesStore | None = None               # a long run: its series on disk (the arrays
                                                    #   above are memory maps of it); see the top
 

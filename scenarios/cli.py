@@ -125,21 +125,38 @@ def _validate(args) -> int:
 
 def _schedule(args) -> int:
     from catenary_model.statics import dropper_schedule, form_find
+    from simulation.case import has_overlaps, line_design
     sc = load_scenario(scenario_path(args.scenario))
-    st = form_find(sc.catenary)
     print(f"Dropper schedule of {sc.name}")
+    if has_overlaps(sc):
+        # each section is anchored on its own and its wire rises out of running in the overlaps:
+        # every section's schedule as built (dz: the rise and any deviation, at each dropper)
+        line = line_design(sc)
+        for k in range(line.section_count):
+            d = line.section_design(k)
+            x0 = line.section_x0(k)
+            print(f"\nsection {k + 1} of {line.section_count}: masts {x0:g} to {x0 + d.length:g} m of the line "
+                  f"(x below from its first mast; overlaps of {line.geometry.spans} spans, rise "
+                  f"{line.geometry.rise:g} m at the anchors)")
+            _print_schedule(form_find(d), dropper_schedule)
+        return 0
+    st = form_find(sc.catenary)
     if sc.line_sections > 1:
         # a line repeats the section; a deviation profile along it makes each section's cut differ
         print(f"(one section of the line's {sc.line_sections}: "
               + ("every section is cut alike)" if sc.catenary.contact_irregularity is None else
                  "the first; the deviation profile runs along the line, so each section's droppers are cut "
                  "to its own part of it)"))
+    _print_schedule(st, dropper_schedule)
+    return 0
+
+
+def _print_schedule(st, dropper_schedule) -> None:
     print(dropper_schedule(st))
     print("messenger sag per span [m]: " + ", ".join(f"{s:.4f}" for s in st.messenger_sag))
     print("steady-arm loads [N]: " + ", ".join(f"{s:.1f}" for s in st.steady_arm_force))
     print("messenger support reactions [N]: " + ", ".join(f"{s:.1f}" for s in st.messenger_support_force))
     print(f"total weight carried [N]: {st.total_weight:.2f}")
-    return 0
 
 
 def _build(args) -> int:
@@ -156,6 +173,8 @@ def _build(args) -> int:
     except BuildError as e:
         raise ScenarioError("", "--platforms", args.platforms, str(e)) from None
     sc = load_scenario(scenario_path(args.scenario))
+    from simulation.overlap_check import check_mode
+    check_mode(sc, sc.path, "cosim")        # what the FMUs take
     versions = [args.fmi] if args.fmi else [2, 3]
     window, system = None, None
     if is_line(sc):          # a line: its moving window (or, without [moving_window], the whole line)
@@ -195,6 +214,8 @@ def _export_ssp(args) -> int:
     check_output_file(out, "--output")
     from simulation.ssp_export import export_ssp
     sc = load_scenario(scenario_path(args.scenario), _overrides(args, {"communication_step": "cosim.communication_step"}))
+    from simulation.overlap_check import check_mode
+    check_mode(sc, sc.path, "cosim")        # what the FMUs take
     out = export_ssp(sc, args.output, args.fmi, args.t_end, None,
                      warn=lambda m: print(f"warning: {m}", file=sys.stderr))
     print(out)

@@ -67,7 +67,8 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
     if is_line(sc):
         # a tick per tensioning section, at most MAX_SECTION_TICKS of them (every k-th section's
         # start): each tick costs ~0.17 MB when drawn, a 600 km line has 500 sections
-        starts = list(line_design(sc).section_starts())
+        windows = line_design(sc).section_windows()
+        starts = [w[0] for w in windows] + [windows[-1][1]]
         span_edges = starts[::max(1, -(-len(starts) // MAX_SECTION_TICKS))]
     cutoff_hz = sc.evaluation.cutoff_hz
     full = r
@@ -134,7 +135,51 @@ def plot_run(out_dir: Path, sc, r) -> list[Path]:
     files.append(save_figure(fig, f))
     if is_line(sc):
         files.append(plot_line_std(out_dir, sc, full))
+        if getattr(full, "force_split", None) is not None:
+            files.append(plot_overlaps(out_dir, sc, full))
     return files
+
+
+MAX_OVERLAP_PANELS = 12
+
+
+def plot_overlaps(out_dir: Path, sc, r) -> Path:
+    """The contact force through each overlap (issue 22 item 4; at most ``MAX_OVERLAP_PANELS``,
+    the first ones): per pantograph the raw and filtered force and the part each wire carries,
+    the overlap shaded and its crossing point marked."""
+    from evaluation.statistics import filtered_force
+    from simulation.case import line_design
+    plt = _plt()
+    ovs = line_design(sc).overlaps()[:MAX_OVERLAP_PANELS]
+    P = len(sc.pantographs)
+    fig, axes = plt.subplots(len(ovs), P, figsize=(5.5 * P + 1.0, 2.8 * len(ovs) + 0.6), squeeze=False)
+    for J, p in enumerate(sc.pantographs):
+        x, F, S = np.asarray(r.x[J]), np.asarray(r.force[J]), np.asarray(r.force_split[J])
+        filt = filtered_force(r.t, F, sc.evaluation.cutoff_hz, sc.evaluation.filter)
+        for i, o in enumerate(ovs):
+            ax = axes[i, J]
+            pad = 0.5 * (o.end - o.start)
+            sel = (x >= o.start - pad) & (x <= o.end + pad) & np.isfinite(F)
+            ax.plot(x[sel], F[sel], lw=0.5, color="0.6", label="raw")
+            ax.plot(x[sel], filt[sel], lw=1.2, color="C0", label=f"low-pass {sc.evaluation.cutoff_hz:g} Hz")
+            # each wire's part: inside the overlap as shared, before it the leaving wire carries all
+            # and after it the entering one
+            inside = (x >= o.start) & (x <= o.end)
+            leaving = np.where(inside, F - S, np.where(x < o.start, F, 0.0))
+            entering = np.where(inside, S, np.where(x > o.end, F, 0.0))
+            ax.plot(x[sel], leaving[sel], lw=0.8, color="C1", label=f"on section {o.left + 1}'s wire")
+            ax.plot(x[sel], entering[sel], lw=0.8, color="C3", label=f"on section {o.left + 2}'s wire")
+            ax.axvspan(o.start, o.end, color="C2", alpha=0.10)
+            ax.axvline(o.crossing, color="k", lw=0.6, ls="--")
+            ax.set_title(f"{p.design.name}: overlap {o.left + 1} ({o.start:g}–{o.end:g} m, crossing "
+                         f"{o.crossing:g} m)", fontsize=9)
+            ax.set_ylabel("force [N]")
+            ax.grid(True, alpha=0.5)
+            if i == 0:
+                ax.legend(fontsize=7, loc="upper left")
+        axes[-1, J].set_xlabel("pantograph position [m]")
+    fig.tight_layout()
+    return save_figure(fig, Path(out_dir) / "contact_force_overlaps.png")
 
 
 def plot_line_std(out_dir: Path, sc, r, summary_line: dict | None = None) -> Path:

@@ -69,6 +69,9 @@ class Scenario:
     cosim: CosimOptions
     line_sections: int = 1                 # [line] sections: identical tensioning sections
     moving_window: object | None = None    # [moving_window]: catenary_model.window.WindowSettings
+    line_joins: str = "mast"               # [line] joins: "mast" (continuous wires) or "overlap"
+    line_overlap: object | None = None     # [line.overlap]: catenary_model.overlap.OverlapGeometry
+    line_designs: tuple | None = None      # [[line.sections]]: each section's design (None: [catenary])
 
 
 def solver_options(sc: Scenario, **overrides) -> "SolverOptions":
@@ -144,11 +147,21 @@ def evaluation_window(sc: Scenario) -> tuple[float, float]:
 # -- a line of sections (issue 12) --------------------------------------------------------
 def is_line(sc: Scenario) -> bool:
     """True when the scenario has [line] sections > 1 or a [moving_window]: it runs through
-    ``catenary_model.window.simulate_line``; otherwise it is today's single section."""
+    ``catenary_model.window.simulate_line`` (joined by overlaps: the whole line's system,
+    ``catenary_model.overlap_system``); otherwise it is today's single section."""
     return sc.line_sections > 1 or sc.moving_window is not None
 
 
+def has_overlaps(sc: Scenario) -> bool:
+    return sc.line_joins == "overlap"
+
+
 def line_design(sc: Scenario):
+    """``catenary_model.line.LineDesign`` (identical sections joined at masts) or, joined by
+    overlaps, ``catenary_model.overlap.OverlapLine``."""
+    if has_overlaps(sc):
+        from catenary_model.overlap import OverlapLine
+        return OverlapLine(sc.line_designs or (sc.catenary,) * sc.line_sections, sc.line_overlap)
     from catenary_model.line import LineDesign
     return LineDesign(sc.catenary, sc.line_sections)
 

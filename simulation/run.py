@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from numerics.defaults import MODES
 from numerics.run_result import RunResult
 
-from .case import (Scenario, end_time, is_line, kernel_speeds, line_design, line_window, pantograph_runs,
+from .case import (Scenario, end_time, has_overlaps, is_line, kernel_speeds, line_design, line_window, pantograph_runs,
                    section_system, solver_options, with_kernel)
 from .parameters import catenary_parameters, pantograph_parameters
 from .schema import check_scenario
@@ -38,8 +38,17 @@ def run_monolithic(sc: Scenario, progress=None, system: "CatenarySystem | None" 
 
 
 def run_line_monolithic(sc: Scenario, progress=None, **solver_overrides) -> RunResult:
-    """A line of sections and/or a moving window (issue 12): ``catenary_model.window``."""
-    from catenary_model.window import WindowSettings, simulate_line
+    """A line of sections and/or a moving window (issue 12): ``catenary_model.window``; a line
+    with overlaps (issue 22): its whole system, ``catenary_model.overlap_system``."""
+    from catenary_model.window import WindowSettings, simulate_line, uplift_maxima
+    if has_overlaps(sc):
+        from catenary_model.monolithic import simulate
+        from catenary_model.overlap_system import overlap_line_system
+        r = simulate(overlap_line_system(line_design(sc)), pantograph_runs(sc), solver_options(sc, **solver_overrides),
+                     t_end=end_time(sc), progress=progress)
+        r.uplift_max = uplift_maxima(r)
+        r.details["window"] = None
+        return r
     return simulate_line(line_design(sc), pantograph_runs(sc), solver_options(sc, **solver_overrides),
                          sc.moving_window or WindowSettings(), t_end=end_time(sc), progress=progress,
                          full=sc.moving_window is None)

@@ -173,7 +173,12 @@ SCHEMA: dict[str, list[tuple]] = {
               ("max_coupling_iterations", "int", (1, 1000, False, False), D.MAX_COUPLING_ITERATIONS)],
     # a line of identical tensioning sections and its moving window (issue 12, docs/physics.md
     # section 12); both optional: without them the scenario is the one section of [catenary]
-    "line": [("sections", "int", (1, 100000, False, False), 1)],
+    "line": [("sections", "int", (1, 100000, False, False), 1),
+             ("joins", "str", ("mast", "overlap"), "mast")],
+    # the overlaps between sections (issue 22 item 4; simulation.overlap_check, catenary_model.overlap)
+    "line.overlap": [("spans", "int", (2, 3, False, False), 3),
+                     ("crossing", "float", (0.0, 1.0, True, True), 0.5),
+                     ("rise", "float", (0.0, 2.0, True, False, "m above the working height at the anchor"), 0.5)],
     "moving_window": [("spans_ahead", "int", (1, 1000, False, False), None),
                       ("spans_behind", "int", (1, 1000, False, False), None),
                       ("layer_spans", "int", (0, 100, False, False), None),
@@ -330,37 +335,10 @@ def check_field(field_path: str, value, source: str):
     raise KeyError(field_path)
 
 
-def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = None, mode: str | None = None,
-                       max_memory: int | None = None, memory_origin: str | None = None) -> Scenario:
-    """The scenario of already-parsed TOML data; `path` names where the data came from in
-    every error (a file, or e.g. "sweep.toml, case 3").  ``overrides`` maps field paths to
-    (value, origin) — e.g. {"run.time_step": (1e-4, "option --time-step")}: they are set
-    before the checks, and an error in one of them names its origin.  ``mode`` and
-    ``max_memory`` (bytes; default half of the machine's) set the resource budget the run must
-    fit in (``simulation.budget``); ``mode=None`` (the scenario as such, no run yet) checks
-    what holds for either mode."""
-    if overrides:
-        origin = {}
-        for fp, (value, where) in overrides.items():
-            try:
-                raw = set_field(raw, fp, value)
-            except ScenarioError as e:
-                raise ScenarioError(where, e.field, e.value, e.allowed) from None
-            origin[fp] = where
-        try:
-            return scenario_from_data(raw, path, mode=mode, max_memory=max_memory, memory_origin=memory_origin)
-        except ScenarioError as e:
-            if e.field in origin:
-                raise ScenarioError(f"{path}, {origin[e.field]}", e.field, e.value, e.allowed) from None
-            raise
-    path = Path(path)
-    for k in raw:
-        if k not in TABLES:
-            raise ScenarioError(path, k, raw[k], f"one of the tables {sorted(TABLES)}")
-    sc = _table(path, raw.get("scenario", {}), "scenario")
-    cat_raw = raw.get("catenary")
-    if not isinstance(cat_raw, dict):
-        raise ScenarioError(path, "catenary", cat_raw, "a [catenary] table")
+def catenary_design(path, cat_raw: dict, raw: dict):
+    """[catenary] (or one section of a ``[[line.sections]]`` list, merged over it) as a
+    ``CatenaryDesign``, checked: (design, the field that gave the spans, its value).  ``raw``:
+    the whole scenario data (the per-support and deviation checks look at its [line])."""
     from . import span_geometry     # the list forms of the per-support fields (issue 22)
     cat_raw, per_support = span_geometry.per_support_forms(path, cat_raw)
     cat = _table(path, cat_raw, "catenary")
@@ -405,6 +383,46 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
     design = span_geometry.with_span_by_span(path, design, cat_raw, per_support, raw)
     from .irregularity_check import with_irregularity     # [catenary.irregularity] (issue 22)
     design = with_irregularity(path, design, cat_raw, raw)
+
+    return design, spans_field, (cat["n_spans"] if spans_field.endswith("n_spans") else list(spans))
+
+
+def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = None, mode: str | None = None,
+                       max_memory: int | None = None, memory_origin: str | None = None) -> Scenario:
+    """The scenario of already-parsed TOML data; `path` names where the data came from in
+    every error (a file, or e.g. "sweep.toml, case 3").  ``overrides`` maps field paths to
+    (value, origin) — e.g. {"run.time_step": (1e-4, "option --time-step")}: they are set
+    before the checks, and an error in one of them names its origin.  ``mode`` and
+    ``max_memory`` (bytes; default half of the machine's) set the resource budget the run must
+    fit in (``simulation.budget``); ``mode=None`` (the scenario as such, no run yet) checks
+    what holds for either mode."""
+    if overrides:
+        origin = {}
+        for fp, (value, where) in overrides.items():
+            try:
+                raw = set_field(raw, fp, value)
+            except ScenarioError as e:
+                raise ScenarioError(where, e.field, e.value, e.allowed) from None
+            origin[fp] = where
+        try:
+            return scenario_from_data(raw, path, mode=mode, max_memory=max_memory, memory_origin=memory_origin)
+        except ScenarioError as e:
+            if e.field in origin:
+                raise ScenarioError(f"{path}, {origin[e.field]}", e.field, e.value, e.allowed) from None
+            raise
+    path = Path(path)
+    for k in raw:
+        if k not in TABLES:
+            raise ScenarioError(path, k, raw[k], f"one of the tables {sorted(TABLES)}")
+    sc = _table(path, raw.get("scenario", {}), "scenario")
+    cat_raw = raw.get("catenary")
+    if not isinstance(cat_raw, dict):
+        raise ScenarioError(path, "catenary", cat_raw, "a [catenary] table")
+    ln = _line_tables(path, raw)
+    from . import overlap_check         # [line] joins = "overlap", [[line.sections]] (issue 22 item 4)
+    cat_scope = overlap_check.section_scope(raw, ln)
+    design, spans_field, spans_given = catenary_design(path, cat_raw, cat_scope)
+    line_designs = overlap_check.section_designs(path, cat_raw, cat_scope, ln, design)
 
     pans_raw = raw.get("pantographs")
     if not isinstance(pans_raw, list) or not pans_raw:
@@ -452,15 +470,16 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
     if ev["window"] is not None and (len(ev["window"]) != 2 or ev["window"][0] >= ev["window"][1]):
         raise ScenarioError(path, "evaluation.window", ev["window"], "[x_start, x_end] in m, ascending")
     cs = _table(path, raw.get("cosim", {}), "cosim")
-    line, window = _line_tables(path, raw)
     scenario = Scenario(path=path, name=sc["name"], description=sc["description"], catenary=design,
                         pantographs=tuple(pans), run=RunOptions(speed=speed, **run),
                         evaluation=EvaluationOptions(tuple(ev["window"]) if ev["window"] else None,
                                                      ev["cutoff_hz"], ev["filter"], ev["speed_class_kmh"]),
-                        cosim=CosimOptions(**cs), line_sections=line, moving_window=window)
+                        cosim=CosimOptions(**cs), line_sections=ln.sections, moving_window=ln.window,
+                        line_joins=ln.joins, line_overlap=ln.overlap, line_designs=line_designs)
+    overlap_check.check_line(scenario, path)
     check_combinations(scenario, path)
     if len(line_support_positions(scenario)) < 3:
-        raise ScenarioError(path, spans_field, cat["n_spans"] if spans_field.endswith("n_spans") else list(spans),
+        raise ScenarioError(path, spans_field, spans_given,
                             "at least 2 spans on the line: the evaluation takes the uplift at an interior "
                             "support (the default window is the two central spans)")
     check_mode(scenario, path, mode)
@@ -581,6 +600,8 @@ def check_mode(sc: Scenario, path, mode: str | None) -> None:
     masses.  ``mode=None`` (no run: the scenario as such): nothing to check here."""
     if mode is None:
         return
+    from .overlap_check import check_mode as check_overlap_mode
+    check_overlap_mode(sc, path, mode)
     if mode == "cosim":
         from fmu_builder.catenary_fmu import MAX_PANTOGRAPHS      # (imported by the run anyway)
         MAX_MASSES = FMU_MAX_MASSES
@@ -717,10 +738,8 @@ def check_combinations(sc: Scenario, path) -> None:
                                 "an interval holding at least one interior support (the uplift is taken there)")
 
 
-def scenario_data(sc: Scenario) -> dict:
-    """The scenario as scenario-file data (the inverse of ``scenario_from_data``), so that a
-    ``Scenario`` made or changed in Python goes through the same checks as a file."""
-    c = sc.catenary
+def catenary_data(c) -> dict:
+    """A design as its [catenary] table (the inverse of ``catenary_design``)."""
     cat = {"span_lengths": list(c.span_lengths), "encumbrance": c.encumbrance,
            "dropper_positions": [list(p) for p in c.dropper_positions],
            "contact_presag": [list(p) for p in c.contact_presag], "element_length": c.element_length,
@@ -737,6 +756,13 @@ def scenario_data(sc: Scenario) -> dict:
     cat.update(span_by_span_data(c))
     from .irregularity_check import irregularity_data
     cat.update(irregularity_data(c))
+    return cat
+
+
+def scenario_data(sc: Scenario) -> dict:
+    """The scenario as scenario-file data (the inverse of ``scenario_from_data``), so that a
+    ``Scenario`` made or changed in Python goes through the same checks as a file."""
+    cat = catenary_data(sc.catenary)
     pans = []
     for p in sc.pantographs:
         d = p.design
@@ -757,8 +783,8 @@ def scenario_data(sc: Scenario) -> dict:
         ev["speed_class_kmh"] = sc.evaluation.speed_class_kmh
     out = {"scenario": {"name": sc.name, "description": sc.description}, "catenary": cat, "pantographs": pans,
            "run": run, "evaluation": ev, "cosim": vars_of(sc.cosim)}
-    if sc.line_sections != 1:
-        out["line"] = {"sections": sc.line_sections}
+    from .overlap_check import line_data
+    out.update(line_data(sc))
     if sc.moving_window is not None:
         out["moving_window"] = {k: v for k, v in vars(sc.moving_window).items() if v is not None}
     return out
@@ -776,16 +802,16 @@ def check_scenario(sc: Scenario, source: str = "Python API", mode: str | None = 
 
 
 def _line_tables(path, raw: dict):
-    """[line] and [moving_window]: (number of sections, WindowSettings or None).  Absent
-    tables give (1, None): the single section of [catenary], run as today."""
+    """[line] and [moving_window] (``overlap_check.LineTables``).  Absent tables give one section
+    and no window: the single section of [catenary], run as today."""
+    from .overlap_check import line_tables
     for key in ("line", "moving_window"):
         if key in raw and not isinstance(raw[key], dict):
             raise ScenarioError(path, key, raw[key], "a table")
-    ln = _table(path, raw.get("line", {}), "line")
-    if "moving_window" not in raw:
-        return ln["sections"], None
-    mw = _table(path, raw["moving_window"], "moving_window")
-    if not mw.pop("enabled"):
-        return ln["sections"], None
-    from catenary_model.window import WindowSettings     # (the window brings the solver's imports)
-    return ln["sections"], WindowSettings(**mw)
+    window = None
+    if "moving_window" in raw:
+        mw = _table(path, raw["moving_window"], "moving_window")
+        if mw.pop("enabled"):
+            from catenary_model.window import WindowSettings     # (the window brings the solver's imports)
+            window = WindowSettings(**mw)
+    return line_tables(path, raw.get("line", {}), window)

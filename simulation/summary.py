@@ -53,15 +53,55 @@ def statistics_table(summary: dict) -> str:
             lines.append(f"{label:<32}{summary[key]:>14.2f}")
         else:
             lines.append(f"{label:<32}" + "".join(f"{p[key]:>14.2f}" for p in summary["pantographs"]))
+    lines.extend(line_tables(summary))
     lines.append(f"simulated {summary['simulated_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall "
                  f"(real-time factor {summary['simulated_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}), "
                  f"{summary['mean_iterations_per_step']:.2f} iterations/step")
     return "\n".join(lines)
 
 
+MAX_SECTION_ROWS = 60        # a longer line's per-section rows are in summary.json only
+
+
+def line_tables(summary: dict) -> list[str]:
+    """A line's per-section and per-overlap rows (σ, max, min of the filtered force and the loss
+    of contact per pantograph, the largest uplift), as summary.json holds them."""
+    ln = summary.get("line")
+    if not ln:
+        return []
+    names = [p["name"] for p in summary["pantographs"]]
+
+    def cells(stats):
+        return "".join(f"{'—':>30}" if p is None else
+                       f"{p['std_force_N']:>8.2f}{p['max_force_N']:>8.1f}{p['min_force_N']:>8.1f}"
+                       f"{p['loss_of_contact_percent']:>6.2f}" for p in stats)
+
+    head = "".join(f"{n[:28]:>30}" for n in names)
+    units = "".join(f"{'σ [N]':>8}{'max':>8}{'min':>8}{'loss%':>6}" for _ in names)
+    out = []
+    rows = ln["per_section"]
+    if len(rows) <= MAX_SECTION_ROWS:
+        out.append(f"{'':<32}" + head)
+        out.append(f"{'section':<10}{'from–to [m]':<22}" + units + f"{'uplift [mm]':>12}")
+        for row in rows:
+            span = f"{row['window_m'][0]:.0f}–{row['window_m'][1]:.0f}"
+            u = row["max_uplift_at_support_mm"]
+            out.append(f"{row['section']:<10}{span:<22}" + cells(row["pantographs"])
+                       + (f"{u:>12.2f}" if u is not None else f"{'—':>12}"))
+    else:
+        out.append(f"({len(rows)} sections: their statistics are in summary.json, line.per_section)")
+    if ln.get("per_overlap"):
+        out.append(f"{'overlap':<10}{'from–to [m]':<22}" + units + f"{'crossing [m]':>14}")
+        for row in ln["per_overlap"]:
+            span = f"{row['start_m']:.0f}–{row['end_m']:.0f}"
+            out.append(f"{row['overlap']:<10}{span:<22}" + cells(row["pantographs"]) + f"{row['crossing_m']:>14.1f}")
+    return out
+
+
 def timeseries_columns(sc: Scenario, r: RunResult) -> dict:
     """timeseries.csv: the time, per pantograph its position, contact force, head and wire
-    displacement, and the uplift at every support."""
+    displacement (on a line with overlaps also the force on the later section's wire, 0 N
+    outside the overlaps), and the uplift at every support."""
     def col(name, row, array):       # a long run: read from its store as the file is written
         return StoredSeries(r.store, name, row) if r.store is not None else array
     cols = {"time_s": col("t", 0, r.t)}
@@ -71,6 +111,8 @@ def timeseries_columns(sc: Scenario, r: RunResult) -> dict:
         cols[f"{n}_contact_force_N"] = col("force", J, r.force[J])
         cols[f"{n}_z_head_m"] = col("z_head", J, r.z_head[J])
         cols[f"{n}_z_wire_m"] = col("z_wire", J, r.z_wire[J])
+        if r.force_split is not None:    # a line with overlaps: the part on the later section's wire
+            cols[f"{n}_force_on_later_wire_N"] = col("force_split", J, r.force_split[J])
     for k in range(r.uplift.shape[0]):
         cols[f"uplift_support_{k + 1}_m"] = col("uplift", k, r.uplift[k])
     return cols
@@ -113,19 +155,22 @@ def line_summary(sc: Scenario, r: RunResult) -> dict:
     along the line, per pantograph; the moving window's facts."""
     line = line_design(sc)
     names = [p.design.name for p in sc.pantographs]
-    starts = line.section_starts()
     uplift = _uplift(r)
     st = streamed_statistics(sc, r) if r.store is not None else None
-    sections = []
-    for k in range(line.sections):
-        w = (float(starts[k]), float(starts[k + 1]))
-        row = {"section": k + 1, "window_m": list(w), "pantographs": []}
+
+    def per_pantograph(w):
+        out = []
         for J, n in enumerate(names):
             try:
-                row["pantographs"].append((st.contact(J, w) if st is not None else contact_statistics(
+                out.append((st.contact(J, w) if st is not None else contact_statistics(
                     n, r.t, r.x[J], r.force[J], w, sc.evaluation.cutoff_hz, sc.evaluation.filter)).as_dict())
             except ValueError:
-                row["pantographs"].append(None)
+                out.append(None)
+        return out
+
+    sections = []
+    for k, w in enumerate(line.section_windows()):
+        row = {"section": k + 1, "window_m": list(w), "pantographs": per_pantograph(w)}
         row["max_uplift_at_support_mm"] = 1e3 * max_uplift_at_supports(r.support_x, uplift, w) \
             if len(line.support_positions_array) > 2 else None
         sections.append(row)
@@ -142,14 +187,42 @@ def line_summary(sc: Scenario, r: RunResult) -> dict:
             sig.append(float(np.std(filt[sel])) if sel.sum() >= 10 else None)
         along[f"{n}_std_force_N"] = sig
     wd = r.details.get("window")
-    out = {"line": {"sections": line.sections, "spans": line.n_spans, "length_m": line.length,
+    out = {"line": {"sections": line.section_count, "spans": line.n_spans, "length_m": line.length,
                     "per_section": sections, "two_span_std_along_line": along}}
+    if line.overlaps():
+        out["line"]["joins"] = "overlap"
+        out["line"]["per_overlap"] = overlap_rows(line, r, per_pantograph)
     if wd is not None:
         out["line"]["moving_window"] = {"spans": wd["spans"], "dofs": wd["dofs"], "shifts": wd["shifts"],
                                         "systems_built": wd["systems"],
                                         "settings": {k: getattr(wd["settings"], k) for k in
                                                      ("spans_ahead", "spans_behind", "layer_spans", "layer_damping")}}
     return out
+
+
+def overlap_rows(line, r: RunResult, per_pantograph) -> list[dict]:
+    """Per overlap (issue 22 item 4): where it is, the contact force's statistics over it per
+    pantograph (the 20 Hz filtered force's max, min, σ and the loss of contact, as per section)
+    and how the force passed from the leaving wire to the entering one: the largest force on
+    each wire at once (both in contact) and the stretch where both carried force."""
+    rows = []
+    for o in line.overlaps():
+        w = (o.start, o.end)
+        row = {"overlap": o.left + 1, "sections": [o.left + 1, o.left + 2], "start_m": o.start, "end_m": o.end,
+               "crossing_m": o.crossing, "pantographs": per_pantograph(w), "transfer": []}
+        for J in range(r.x.shape[0]):
+            x, F = np.asarray(r.x[J]), np.asarray(r.force[J])
+            S = np.asarray(r.force_split[J]) if r.force_split is not None else np.zeros_like(F)
+            sel = (x >= o.start) & (x <= o.end) & np.isfinite(F)
+            both = sel & (S > 0.0) & (F - S > 0.0)
+            xs = x[both]
+            row["transfer"].append({
+                "both_wires_from_m": float(xs.min()) if xs.size else None,
+                "both_wires_to_m": float(xs.max()) if xs.size else None,
+                "max_force_entering_wire_N": float(S[sel].max()) if sel.any() else None,
+                "max_force_leaving_wire_N": float((F - S)[sel].max()) if sel.any() else None})
+        rows.append(row)
+    return rows
 
 
 def write_csv(path: Path, columns: dict) -> None:

@@ -90,7 +90,7 @@ def _field_path(table: str, name: str) -> str:
 
 
 # valid content of the tables en50318_300 has not (a new optional table needs its entry here)
-VALID_TABLES = {"line": {}, "moving_window": {}, "catenary.messenger_support": {}, "catenary.irregularity": {},
+VALID_TABLES = {"line": {}, "line.overlap": {}, "moving_window": {}, "catenary.messenger_support": {}, "catenary.irregularity": {},
                 "catenary.stitch_wire": {"length": 18.0, "tension": 3000.0, "linear_mass": 0.5}}
 
 
