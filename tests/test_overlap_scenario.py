@@ -145,3 +145,54 @@ def test_the_fmus_refuse_it_in_one_line(run_folder, tmp_path, command):
     line = one_error(cli(*args, timeout=60))
     assert "'line.joins' = 'overlap'" in line and "--mode monolithic" in line
     assert not (tmp_path / "x.ssp").exists() and not (tmp_path / "fmus").exists()
+
+
+def test_everything_together_on_a_line_with_overlaps():
+    """Sections of their own designs (the middle one stitched, with a shorter span and its own
+    system heights), a deviation profile along the line and two pantographs 200 m apart: the
+    statics as built put each wire at rise + deviation − pre-sag at every dropper (exact: held
+    points), the run passes both pantographs through both overlaps from wire to wire, and the
+    sections share no DOF (a run of section 1 alone is the line's until a head reaches the first
+    overlap's entering wire)."""
+    from catenary_model.irregularity import ContactWireIrregularity  # noqa: F401 (the kind built)
+    from catenary_model.monolithic import simulate
+    from catenary_model.overlap_system import overlap_line_system
+    from catenary_model.statics import form_find
+    from simulation.case import line_design, pantograph_runs, solver_options
+    d9 = [4.5, 10.875, 17.25, 23.625, 30.0, 36.375, 42.75, 49.125, 55.5]
+    raw = raw_line(sections=[{}, {"span_lengths": [60.0, 60.0, 50.0, 60.0, 60.0],
+                                  "dropper_positions": [d9, d9, [5.0, 12.5, 20.0, 27.5, 35.0, 42.5], d9, d9],
+                                  "contact_presag": [[0.0] * 9, [0.0] * 9, [0.0] * 6, [0.0] * 9, [0.0] * 9],
+                                  "encumbrance": [1.2, 1.3, 1.3, 1.3, 1.3, 1.2],
+                                  "stitch_wire": {"length": 18.0, "tension": 3000.0, "linear_mass": 0.31}},
+                             {}])
+    raw["catenary"]["irregularity"] = {"rms": 0.003, "wavelength_min": 5.0, "wavelength_max": 60.0, "seed": 3}
+    p2 = copy.deepcopy(raw["pantographs"][0])
+    p2.update(name="trailing", start_position=-200.0)
+    raw["pantographs"].append(p2)
+    raw["evaluation"]["window"] = [240.0, 360.0]
+    sc = scenario_from_data(raw, "overlaps.toml", mode="monolithic")
+    line = line_design(sc)
+    assert line.sections[1].stitch_wire is not None and line.sections[0].stitch_wire is None
+    irr = sc.catenary.contact_irregularity
+    for k in range(3):
+        d = line.section_design(k)
+        st = form_find(d)
+        x0 = line.section_x0(k)
+        xd = st.dropper_x
+        presag = np.concatenate([np.asarray(p) for p in d.contact_presag])
+        rise = d.contact_irregularity.heights(xd) - irr.heights(xd + x0)     # the rise alone
+        assert rise.min() >= 0.0 and (rise.max() > 0.1)
+        np.testing.assert_allclose(st.contact_height[st.mesh.dropper_nodes],
+                                   rise + irr.heights(xd + x0) - presag, atol=1e-12)
+    system = overlap_line_system(line)
+    t_end = (line.length + 200.0 - 40.0) / sc.run.speed
+    r = simulate(system, pantograph_runs(sc), solver_options(sc), t_end=t_end)
+    for J in range(2):
+        x, F, S = r.x[J], r.force[J], r.force_split[J]
+        for o in line.overlaps():
+            both = (x >= o.start) & (x <= o.end) & (S > 0) & (F - S > 0)
+            assert both.any() and x[both].min() < o.crossing < x[both].max(), (J, o)
+    touch = int(np.argmax(r.force_split[0] > 0.0))
+    one = simulate(system.parts[0], pantograph_runs(sc), solver_options(sc), t_end=r.t[touch - 1])
+    np.testing.assert_allclose(r.force[:, :touch], one.force, atol=1e-9, rtol=0, equal_nan=True)
