@@ -396,7 +396,7 @@ def _load_sweep(path: Path) -> Sweep:
     if isinstance(irr, dict) and isinstance(irr.get("profile"), str) and not Path(irr["profile"]).is_absolute():
         irr["profile"] = str((base_path.parent / irr["profile"]).resolve())
     try:
-        base_sc = run_case.check_case(copy.deepcopy(base), str(base_path))
+        base_sc = run_case.check_case(copy.deepcopy(base), str(base_path), mode)
     except ScenarioError as e:
         raise SweepError(f"{where}: base scenario: {e}") from None
     tables = run_case.scenario_tables()
@@ -452,7 +452,7 @@ def _load_sweep(path: Path) -> Sweep:
             data.setdefault("cosim", {})["coupling"] = coupling
         invalid, sclass = None, None
         try:
-            sclass = run_case.speed_class(run_case.check_case(data, source))
+            sclass = run_case.speed_class(run_case.check_case(data, source, mode))
         except ScenarioError as e:
             if on_invalid == "error":
                 raise SweepError(str(e)) from None

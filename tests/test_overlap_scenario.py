@@ -196,3 +196,17 @@ def test_everything_together_on_a_line_with_overlaps():
     touch = int(np.argmax(r.force_split[0] > 0.0))
     one = simulate(system.parts[0], pantograph_runs(sc), solver_options(sc), t_end=r.t[touch - 1])
     np.testing.assert_allclose(r.force[:, :touch], one.force, atol=1e-9, rtol=0, equal_nan=True)
+
+
+def test_a_monolithic_sweep_takes_a_line_with_overlaps(tmp_path):
+    """A sweep's cases are checked in the sweep's mode: a monolithic sweep over the overlap's
+    rise is read (a cosim one is refused for the FMUs, in one line)."""
+    from sweeps import spec
+    (tmp_path / "overlaps.toml").write_text(toml_text(raw_line()))
+    f = tmp_path / "sweep.toml"
+    f.write_text('[sweep]\nscenario = "overlaps.toml"\nmode = "monolithic"\n\n[grid]\n"line.overlap.rise" = [0.4, 0.6]\n')
+    sw = spec.load_sweep(f)
+    assert len(sw.cases) == 2
+    f.write_text(f.read_text().replace('mode = "monolithic"', 'mode = "cosim"'))
+    with pytest.raises(spec.SweepError, match="'line.joins' = 'overlap'"):
+        spec.load_sweep(f)
