@@ -21,7 +21,6 @@ from functools import cached_property
 
 import numpy as np
 
-from numerics import defaults as D
 from .design import CatenaryDesign
 
 
@@ -42,9 +41,6 @@ class LineDesign:
         if self.sections > 1 and self.section.steady_arms is not None:
             raise ValueError("steady_arms per support on a line: the join masts would have none of them; give one "
                              "steady arm for every support ([catenary.steady_arm] numbers)")
-        if self.section.local_deflection == D.MOVING_LOAD:
-            raise ValueError("local_deflection = 'moving-load' is available on a single section, not on a line "
-                             "or in a moving window: use true or false for the line's section")
 
     @property
     def spans_per_section(self) -> int:

@@ -200,6 +200,14 @@ class _LocalDeflection:
         """The local deflection of pantograph J after the step just recorded with ``force``."""
         return weight * float(self.g[J, 0] * force + self.g[J, 1:] @ self.past[J, 1:])
 
+    def step_terms(self, system: CatenarySystem, on, x_on, static: bool = False) -> dict:
+        """``contact_step``'s ``wire_offset`` and ``local_compliance`` for the coming step of the
+        pantographs ``on`` at ``x_on`` (the system's abscissae); the static state: the kernel's
+        sum, no history part."""
+        w = [system.kernel_weight(x) for x in x_on]
+        cb, r = (np.asarray(w) * self.g[on].sum(axis=1), np.zeros(len(on))) if static else self.coming(on, w)
+        return {"wire_offset": r, "local_compliance": cb}
+
     def fill(self, on, forces):
         """The static state: the same force for ever before."""
         self.past[:] = 0.0
@@ -262,11 +270,7 @@ def simulate(system: CatenarySystem, pantographs, options: SolverOptions = Solve
         if not on:
             q, info = solve_step(cat.factors(c), opts, rhs)
             return q, info, xs, on, {}
-        extra = {}
-        if local is not None:            # the static state: the kernel's sum, no history part
-            w = [system.kernel_weight(xs[J]) for J in on]
-            cb, r = (np.asarray(w) * local.g[on].sum(axis=1), np.zeros(len(on))) if static else local.coming(on, w)
-            extra = {"wire_offset": r, "local_compliance": cb}
+        extra = {} if local is None else local.step_terms(system, on, [xs[J] for J in on], static)
         q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] for J in on], c, rhs, opts, **extra)
         return q, info, xs, on, parts
 

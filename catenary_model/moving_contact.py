@@ -208,6 +208,14 @@ def with_contact_kernel(system, speeds, h: float, cache_root=None):
                          f"> 0 m/s, got {speeds}")
     if not (np.isfinite(h) and h > 0.0):
         raise ValueError(f"local_deflection = 'moving-load': the kernel needs the Newmark step h > 0 s, got {h!r}")
-    wire = UniformWire.of_design(system.design)
-    by_speed = {v: cached_contact_kernel(wire, v, system.design.element_length, h, cache_root) for v in set(speeds)}
-    return replace(system, contact_kernel=np.vstack([by_speed[v] for v in speeds]), contact_kernel_step=float(h))
+    return replace(system, contact_kernel=kernel_taps(system.design, speeds, h, cache_root), contact_kernel_step=float(h))
+
+
+def kernel_taps(design, speeds, h: float, cache_root=None) -> np.ndarray:
+    """The kernel of each pantograph's speed (rows) for the design's contact wire and element
+    length at the step h: what ``with_contact_kernel`` puts on a system — the same for every
+    piece of a line (a moving window's systems: ``catenary_model.window.MovingWindow.set_kernel``)."""
+    wire = UniformWire.of_design(design)
+    speeds = [float(v) for v in speeds]
+    by_speed = {v: cached_contact_kernel(wire, v, design.element_length, h, cache_root) for v in set(speeds)}
+    return np.vstack([by_speed[v] for v in speeds])

@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from numerics import defaults as D
 from numerics.kinematics import end_time, on_line
 from numerics.newmark import NewmarkCoefficients, coefficients, static_coefficients
 from numerics.run_result import RunResult
@@ -314,6 +315,23 @@ class MovingWindow:
         self._keys_built: set = set()
         self._c_section = None
         self.build_time = 0.0          # [s] spent building window systems (once per key)
+        # the moving-load kernel every window system carries (local_deflection = "moving-load":
+        # set_kernel), sampled at kernel_step for the pantographs' kernel_speeds; None: none
+        self.kernel = None
+        self.kernel_step = 0.0
+        self.kernel_speeds = None
+
+    def set_kernel(self, speeds, h: float, cache_root=None) -> None:
+        """The moving-load local deflection (catenary_model.moving_contact) on every window
+        system: its kernel depends on the contact wire, the element length, the speed and h
+        only, so it is one for the whole line (and the pantographs' history of forces, which it
+        convolves, goes on through every re-basing)."""
+        from .moving_contact import kernel_taps
+        if self._systems:
+            raise RuntimeError("set_kernel before the first window system is made")
+        self.kernel = kernel_taps(self.line.section, speeds, h, cache_root)
+        self.kernel_step = float(h)
+        self.kernel_speeds = tuple(float(v) for v in speeds)
 
     def placement(self, x_trail: float) -> tuple[int, int, int, int]:
         ln = self.line
@@ -342,9 +360,11 @@ class MovingWindow:
             if self._c_section is None:
                 self._c_section = section_ea(self.line.section)
             e0, e1, f0, f1 = pl
-            self._systems[k] = window_system(self.line, e0, e1 - e0, self.settings.layer_spans,
-                                             self.settings.layer_damping, self._c_section,
-                                             fine=(f0 - e0, f1 - e0))
+            sys = window_system(self.line, e0, e1 - e0, self.settings.layer_spans,
+                                self.settings.layer_damping, self._c_section, fine=(f0 - e0, f1 - e0))
+            if self.kernel is not None:
+                sys = replace(sys, contact_kernel=self.kernel, contact_kernel_step=self.kernel_step)
+            self._systems[k] = sys
             self.build_time += time.perf_counter() - t0
             if k not in self._keys_built:
                 self._keys_built.add(k)
@@ -409,7 +429,7 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     of at most ``uplift_series_masts`` interior masts (else none: 0 rows, so that nothing
     grows with the line but two numbers per mast).  A window that covers
     the line runs the full model (today's ``simulate``, bit-identical)."""
-    from .monolithic import _Pantographs, contact_step, series_recording, series_result, simulate
+    from .monolithic import _LocalDeflection, _Pantographs, contact_step, series_recording, series_result, simulate
     from .solver import SolverError, solve_step
     runs = tuple(pantographs)
     P = len(runs)
@@ -421,8 +441,16 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     ws = resolve_settings(settings, line.section, vmax)
     sep = max(r.x0 for r in runs) - min(r.x0 for r in runs)
     win = MovingWindow(line, ws, sep, held=WINDOW_SYSTEMS_HELD)
+    if line.section.local_deflection == D.MOVING_LOAD:
+        if any(r.speed_profile is not None for r in runs):
+            raise ValueError("local_deflection = 'moving-load' needs each pantograph's constant speed (the kernel "
+                             "is made for one speed): not with a speed profile")
+        win.set_kernel([r.speed for r in runs], options.h)
     if full or win.covers_line:
-        r = simulate(full_line_system(line), runs, options, t_end=t_end, progress=progress)
+        system = full_line_system(line)
+        if win.kernel is not None:
+            system = replace(system, contact_kernel=win.kernel, contact_kernel_step=win.kernel_step)
+        r = simulate(system, runs, options, t_end=t_end, progress=progress)
         r.uplift_max = uplift_maxima(r)
         r.details["window"] = None
         return r
@@ -437,6 +465,9 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     b = rec.buf
     uplift_max = np.zeros(S)
     cur = {"s0": None, "cat": None, "sys": None, "off": 0.0}
+    # the moving-load kernel's history is the pantographs' (their past forces): it goes on
+    # through every re-basing
+    local = _LocalDeflection(win.system(win.placement(0.0)), P, h) if win.kernel is not None else None
 
     def place(t: float):
         xs = np.array([m.position(t) for m in motions])
@@ -451,7 +482,7 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
             cur.update(s0=s0, cat=cat, sys=cat.system, off=win.offset(s0))
         return xs
 
-    def coupled(c: NewmarkCoefficients, t: float, xs, rhs_fn, opts: SolverOptions):
+    def coupled(c: NewmarkCoefficients, t: float, xs, rhs_fn, opts: SolverOptions, static: bool = False):
         system, cat, off = cur["sys"], cur["cat"], cur["off"]
         rhs = rhs_fn(cat)
         pan.speeds = [m.speed_at(t) for m in motions]
@@ -462,7 +493,9 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
         if not on:
             q, info = solve_step(cat.factors(c), opts, rhs)
             return q, info, on, {}
-        q, info, parts = contact_step(system, cat, pan, runs, on, [xs[J] - off for J in on], c, rhs, opts)
+        x_on = [xs[J] - off for J in on]
+        extra = {} if local is None else local.step_terms(system, on, x_on, static)
+        q, info, parts = contact_step(system, cat, pan, runs, on, x_on, c, rhs, opts, **extra)
         return q, info, on, parts
 
     def record(n, xs, on, forces, iterations=0):
@@ -473,7 +506,9 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
             xl = xs[J] - off
             b["force"][J, k] = forces[i]
             b["z_head"][J, k] = pan.z[J][0]
-            b["z_wire"][J, k] = float(system.wire_vector(xl) @ cat.q) + system.local_compliance(xl) * forces[i]
+            b["z_wire"][J, k] = float(system.wire_vector(xl) @ cat.q) + (
+                local.after(J, forces[i], system.kernel_weight(xl)) if local is not None
+                else system.local_compliance(xl) * forces[i])
             if system.wire_height is not None:       # the built height under the head (as monolithic.record)
                 b["z_wire"][J, k] += system.height_at(xl)
         u = cat.support_uplift()
@@ -489,10 +524,12 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
     sc = static_coefficients()
     xs = place(0.0)
     q, info, on, parts = coupled(sc, 0.0, xs, lambda cat: np.zeros(cat.system.n_dof),
-                                 replace(options, algorithm="MK"))
+                                 replace(options, algorithm="MK"), static=True)
     cat = cur["cat"]
     cat.q = q; cat.v = np.zeros_like(q); cat.a = np.zeros_like(q); cat.slack = info.slack
     pan.advance(sc, on, parts, static=True)
+    if local is not None:
+        local.fill(on, info.forces)
     record(0, xs, on, info.forces)
 
     c = coefficients(h, options.beta, options.gamma)
@@ -510,6 +547,8 @@ def simulate_line(line: LineDesign, pantographs, options: SolverOptions = Solver
         cat.advance(c, q)
         cat.slack = info.slack
         pan.advance(c, on, parts)
+        if local is not None:
+            local.push(on, info.forces)
         record(n, xs, on, info.forces, info.iterations)
         if progress is not None and n % 100 == 0:
             progress(t, t_end, time.perf_counter() - wall0)

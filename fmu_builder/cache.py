@@ -333,6 +333,9 @@ def cached_line_fmus(window, options: "SolverOptions", fmi_version: int = 2,
     root = cache_folder(cache_root)
     ident = (f"{_source_digest()}\0{window.line!r}\0{window.settings!r}\0{window.width}\0{options!r}"
              f"\0fmi{fmi_version}\0line")
+    if window.kernel is not None:        # the moving-load kernel: made for these speeds and h
+        from catenary_model.moving_contact import KERNEL_FORMAT
+        ident += f"\0kernel{KERNEL_FORMAT}{list(window.kernel_speeds)!r}{window.kernel_step!r}"
     key = hashlib.sha256(ident.encode()).hexdigest()[:20]
 
     def build(first: bool) -> dict:          # (first use is said by _cached_build)

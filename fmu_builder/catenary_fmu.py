@@ -57,6 +57,8 @@ def _windows_info(text: bytes, info: dict) -> dict:
         if line.startswith("supports "):
             t = line.split()
             info.update(x_first=float(t[1]), x_last=float(t[-1]), n_spans=len(t) - 2)
+        elif line.startswith("contact_kernel "):      # the first system's: every window has the same
+            info["kernel_loads"] = int(line.split()[1])
         elif line.startswith("defaults "):
             t = line.split()
             info.update(kappa=float(t[1]), law=t[2], algorithm=t[3], h=float(t[4]), beta=float(t[5]),

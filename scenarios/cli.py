@@ -161,7 +161,7 @@ def _print_schedule(st, dropper_schedule) -> None:
 
 def _build(args) -> int:
     from fmu_builder.cache import build_fmus, build_line_fmus
-    from simulation.case import is_line, line_design, line_window, section_system, solver_options
+    from simulation.case import is_line, line_fmu_source, section_system, solver_options
 
     from fmu_builder.build import BuildError
     from fmu_builder.platforms import resolve_platforms
@@ -178,10 +178,7 @@ def _build(args) -> int:
     versions = [args.fmi] if args.fmi else [2, 3]
     window, system = None, None
     if is_line(sc):          # a line: its moving window (or, without [moving_window], the whole line)
-        from catenary_model.window import full_line_system
-        window = line_window(sc)
-        if sc.moving_window is None or window.covers_line:
-            system, window = full_line_system(line_design(sc)), None
+        window, system = line_fmu_source(sc)
     else:
         system = section_system(sc)
     try:

@@ -175,7 +175,22 @@ def line_window(sc: Scenario):
     ws = resolve_settings(sc.moving_window or WindowSettings(), sc.catenary, vmax)
     x0 = [p.start_position for p in sc.pantographs]
     sep = max(x0) - min(x0)
-    return MovingWindow(line_design(sc), ws, sep)
+    win = MovingWindow(line_design(sc), ws, sep)
+    speeds = kernel_speeds(sc)
+    if speeds is not None:          # the moving-load local deflection: the run's kernel on every window
+        win.set_kernel(speeds, solver_options(sc).h)
+    return win
+
+
+def line_fmu_source(sc: Scenario):
+    """What the FMUs of a line are built from: (its moving window, None), or without one (or
+    with one that covers the line) (None, the whole line as one system); either with the
+    moving-load kernel the design may ask for."""
+    from catenary_model.window import full_line_system
+    win = line_window(sc)
+    if sc.moving_window is None or win.covers_line:
+        return None, with_kernel(sc, full_line_system(line_design(sc)), solver_options(sc))
+    return win, None
 
 
 def line_length(sc: Scenario) -> float:

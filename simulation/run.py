@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 from numerics.defaults import MODES
 from numerics.run_result import RunResult
 
-from .case import (Scenario, end_time, has_overlaps, is_line, kernel_speeds, line_design, line_window, pantograph_runs,
-                   section_system, solver_options, with_kernel)
+from .case import (Scenario, end_time, has_overlaps, is_line, kernel_speeds, line_design, line_fmu_source,
+                   pantograph_runs, section_system, solver_options, with_kernel)
 from .parameters import catenary_parameters, pantograph_parameters
 from .schema import check_scenario
 
@@ -99,7 +99,7 @@ def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int |
     system (as ``run_line_monolithic``'s full model).  A window that covers the line is the
     full model, as in the reference."""
     import numpy as np
-    from catenary_model.window import full_line_system, uplift_maxima
+    from catenary_model.window import uplift_maxima
     from cosim.master import PantographSpec, run_cosim_fmus
     from fmu_builder.cache import cached_fmus, cached_line_fmus
     coupling = coupling or sc.cosim.coupling
@@ -107,14 +107,12 @@ def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int |
     H = communication_step or sc.cosim.communication_step
     line = line_design(sc)
     options = solver_options(sc)
-    win = line_window(sc)
-    ws = win.settings
+    win, system = line_fmu_source(sc)
     pans = [PantographSpec(p.design.name, p.start_position, sc.run.speed, pantograph_parameters(sc, p),
                            sc.run.speed_profile) for p in sc.pantographs]
     kw = dict(tolerance=sc.cosim.coupling_tolerance, max_iterations=sc.cosim.max_coupling_iterations,
               progress=progress)
-    if sc.moving_window is None or win.covers_line:
-        system = full_line_system(line)
+    if system is not None:
         cat_fmu, pan_fmu = cached_fmus(system, options, fmi_version)
         r = run_cosim_fmus(cat_fmu, pan_fmu, pans, catenary_parameters(sc), end_time(sc), H, coupling,
                            section=(float(system.wire_x[0]), float(system.wire_x[-1])),
@@ -122,6 +120,7 @@ def run_line_cosim(sc: Scenario, coupling: str | None = None, fmi_version: int |
         r.uplift_max = uplift_maxima(r)
         r.details.update(fmi_version=fmi_version, system=system, window=None)
         return r
+    ws = win.settings
     cat_fmu, pan_fmu, meta = cached_line_fmus(win, options, fmi_version)
     r = run_cosim_fmus(cat_fmu, pan_fmu, pans, catenary_parameters(sc), end_time(sc), H, coupling,
                        section=tuple(meta["section"]), support_x=np.asarray(meta["support_x"]), line=True, **kw)

@@ -700,16 +700,16 @@ def check_combinations(sc: Scenario, path) -> None:
     """The values that are each allowed but must also fit together: pantograph positions on
     the line, the evaluation window inside the part of the line every pantograph runs over
     and holding a support."""
-    from .case import is_line, line_length, line_support_positions
+    from .case import line_length, line_support_positions
     if sc.catenary.local_deflection == D.MOVING_LOAD:
         # the kernel is made for one speed and sampled at the Newmark step (catenary_model.moving_contact)
         where = "catenary.local_deflection"
         if sc.run.speed_profile is not None:
             raise ScenarioError(path, where, D.MOVING_LOAD, "true or false with [run] speed_profile_kmh: the "
                                 "moving-load kernel is made for one constant speed")
-        if is_line(sc):
-            raise ScenarioError(path, where, D.MOVING_LOAD, "true or false on a [line] or with a [moving_window]: "
-                                "the moving-load kernel is available on a single section")
+        if sc.line_joins == "overlap":
+            raise ScenarioError(path, where, D.MOVING_LOAD, "true or false on a line with overlaps: the moving-load "
+                                "kernel is for one contact wire under each head")
         ratio = sc.cosim.communication_step / sc.run.time_step
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             raise ScenarioError(path, "cosim.communication_step", sc.cosim.communication_step,

@@ -9,7 +9,7 @@ from pathlib import Path
 from cosim.ssp import SspComponent, SspSystem, write_ssp
 from fmu_builder.cache import cached_fmus
 
-from .case import end_time, is_line, line_design, line_length, line_window, motions, section_system, solver_options
+from .case import end_time, is_line, line_fmu_source, line_length, motions, section_system, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
 
 __all__ = ["component_names", "scenario_system", "off_wire_warnings", "line_fmus", "export_ssp"]
@@ -76,11 +76,10 @@ def off_wire_warnings(sc, system, t_end: float, step: float) -> list[str]:
 def line_fmus(sc, fmi_version: int) -> tuple[Path, Path]:
     """The catenary and pantograph FMUs a run of the line takes (built on first use): its moving
     window's, or without one (or one covering the line) the whole line as one system."""
-    from catenary_model.window import full_line_system
     from fmu_builder.cache import cached_line_fmus
-    win = line_window(sc)
-    if sc.moving_window is None or win.covers_line:
-        return cached_fmus(full_line_system(line_design(sc)), solver_options(sc), fmi_version)
+    win, system = line_fmu_source(sc)
+    if system is not None:
+        return cached_fmus(system, solver_options(sc), fmi_version)
     cat, pan, _ = cached_line_fmus(win, solver_options(sc), fmi_version)
     return cat, pan
 

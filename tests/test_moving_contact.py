@@ -155,8 +155,9 @@ def test_inputs_it_refuses():
         check_scenario(replace(sc, run=replace(sc.run, speed_profile=((0.0, 80.0), (1.0, 83.3)))))
     with pytest.raises(ScenarioError, match="communication_step.*whole multiple"):
         check_scenario(replace(sc, cosim=replace(sc.cosim, communication_step=1e-3)))
-    with pytest.raises(ScenarioError, match="single section"):
-        check_scenario(replace(sc, line_sections=3))
+    from catenary_model.overlap import OverlapGeometry
+    with pytest.raises(ScenarioError, match="one contact wire under each head"):
+        check_scenario(replace(sc, line_sections=3, line_joins="overlap", line_overlap=OverlapGeometry()))
     with pytest.raises(ScenarioError, match="true, false or 'moving-load'"):
         check_scenario(replace(sc, catenary=replace(sc.catenary, local_deflection="dynamic")))
     with pytest.raises(ValueError, match="must be true, false or 'moving-load'"):

@@ -115,6 +115,18 @@ double cat_kernel_after(const cat_integrator *I, int J, double w, double F)
     return I->khist ? cat_kernel_first(I, J, w) * F + w * history_part(I, J, 0) : 0.0;
 }
 
+int cat_kernel_copy(cat_integrator *to, const cat_integrator *from)
+{
+    const cat_system *A = from->sys, *B = to->sys;
+    if (!to->khist && !from->khist) return CAT_OK;
+    if (!to->khist || !from->khist || A->kernel_loads != B->kernel_loads || A->kernel_taps != B->kernel_taps)
+        return cat_seterr(to, CAT_ERR_STATE, "re-basing: the two windows' moving-load kernels differ (%d x %d "
+                          "and %d x %d taps)", A->kernel_loads, A->kernel_taps, B->kernel_loads, B->kernel_taps);
+    memcpy(to->khist, from->khist, (size_t)A->kernel_loads * A->kernel_taps * sizeof *to->khist);
+    to->khead = from->khead;
+    return CAT_OK;
+}
+
 void cat_kernel_keep(cat_integrator *I, int save)
 {
     const size_t n = (size_t)I->sys->kernel_loads * I->sys->kernel_taps * sizeof *I->khist;

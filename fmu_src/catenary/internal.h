@@ -381,6 +381,9 @@ double cat_kernel_first(const cat_integrator *I, int J, double w);   /* w g_J0 *
 double cat_kernel_coming(const cat_integrator *I, int J, double w);  /* w times the coming step's history part */
 double cat_kernel_after(const cat_integrator *I, int J, double w, double F);   /* the local deflection after
                                                                  * the last step */
+/* the history of `from` into `to` (a moving window's re-basing: the history is the loads',
+ * not the window's); an error when only one has a kernel or their sizes differ */
+int cat_kernel_copy(cat_integrator *to, const cat_integrator *from);
 void cat_kernel_keep(cat_integrator *I, int save);            /* 1: history -> saved, 0: back */
 
 /* history vectors: n doubles after I->pad zeros */

@@ -282,7 +282,8 @@ int cat_window_place(cat_window *w, double x_trail, double t0, int *moved, char 
                               off_b, src[k], dst[k]);
         }
     }
-    if ((rc = cat_set_motion(Ib, w->qb, w->vb, w->ab, t)) != CAT_OK) {
+    if ((rc = cat_set_motion(Ib, w->qb, w->vb, w->ab, t)) != CAT_OK
+        || (rc = cat_kernel_copy(Ib, Ia)) != CAT_OK) {      /* the loads' past forces go on */
         cat_fmt_err(err, errlen, "re-basing to spans %d..%d: %s", pb[0], pb[1] - 1, cat_error(Ib));
         return rc;
     }
