@@ -308,37 +308,65 @@ static int valid_decimal(const char *s, size_t n)
     return i == n;
 }
 
-/* Read a real number token; it counts towards the checksum unless nosum. */
-static int read_real(parser *P, const char *what, double *out, int nosum)
+/* The number of token t[0, n): 0 and *out set, 1 if it is not a decimal number, 2 if it is
+ * not finite.  "0" (a third of a window system's numbers) is taken as it is; every other
+ * token goes through strtod with the locale's decimal point (the same double as before). */
+static int convert_real(const parser *P, const char *t, size_t n, double *out)
 {
-    const char *t;
-    size_t n = next_token(P, &t), i, k = 0;
-    char buf[MAX_TOKEN + 8], ex[40], msg[160];
+    size_t i, k = 0;
+    char buf[MAX_TOKEN + 8];
     char *endp;
     double v;
-    if (!n) {
-        snprintf(msg, sizeof msg, "missing %s", what);
-        return fail(P, msg);
-    }
-    if (n > MAX_TOKEN || !valid_decimal(t, n)) {
-        excerpt(t, n, ex, sizeof ex);
-        snprintf(msg, sizeof msg, "%s: '%s' is not a decimal number", what, ex);
-        return fail(P, msg);
-    }
+    if (n == 1 && t[0] == '0') { *out = 0.0; return 0; }
+    if (n > MAX_TOKEN || !valid_decimal(t, n)) return 1;
     for (i = 0; i < n; i++) {
         if (t[i] == '.') { memcpy(buf + k, P->dp, P->dplen); k += P->dplen; }
         else buf[k++] = t[i];
     }
     buf[k] = '\0';
     v = strtod(buf, &endp);
-    if (*endp != '\0' || !isfinite(v)) {
+    if (*endp != '\0' || !isfinite(v)) return 2;
+    *out = v;
+    return 0;
+}
+
+/* Read a real number token; it counts towards the checksum unless nosum. */
+static int read_real(parser *P, const char *what, double *out, int nosum)
+{
+    const char *t;
+    size_t n = next_token(P, &t);
+    char ex[40], msg[160];
+    double v = 0.0;
+    int bad;
+    if (!n) {
+        snprintf(msg, sizeof msg, "missing %s", what);
+        return fail(P, msg);
+    }
+    bad = convert_real(P, t, n, &v);
+    if (bad) {
         excerpt(t, n, ex, sizeof ex);
-        snprintf(msg, sizeof msg, "%s: '%s' is not a finite number", what, ex);
+        snprintf(msg, sizeof msg, bad == 1 ? "%s: '%s' is not a decimal number" : "%s: '%s' is not a finite number",
+                 what, ex);
         return fail(P, msg);
     }
     if (!nosum) P->sum += fabs(v);
     *out = v;
     return CAT_OK;
+}
+
+/* read_real without its message: 0 when the next token is a number (read, summed), else
+ * nonzero with nothing consumed -- the caller then names the value and calls read_real for
+ * the error (the per-value message is formatted only for a bad value: formatting it for
+ * every value took a third of a window system's parse). */
+static int read_real_quiet(parser *P, double *out)
+{
+    const char *save = P->tp, *t;
+    const size_t n = next_token(P, &t);
+    double v;
+    if (!n || convert_real(P, t, n, &v)) { P->tp = save; return 1; }
+    P->sum += fabs(v);
+    *out = v;
+    return 0;
 }
 
 static int read_int(parser *P, const char *what, long lo, long hi, int *out)
@@ -445,6 +473,7 @@ static int read_matrix(parser *P, const char *name, int n, int b, double *A)
         for (j = 0; j < n - d; j++) {
             const char *save = P->tp;
             const char *t;
+            if (!read_real_quiet(P, &A[(size_t)d * (size_t)n + (size_t)j])) continue;
             if (next_token(P, &t) == 0) {
                 char msg[160];
                 snprintf(msg, sizeof msg, "matrix %s diagonal %d: expected %d values, found %d", name, d, n - d, j);
@@ -472,6 +501,7 @@ static int read_ea_term(parser *P, int n, double *c, double *g, char *err, size_
     if ((rc = expect_eol(P, "ea_coefficient")) != 0) return rc;
     if ((rc = expect_line(P, "ea_vector")) != 0) return rc;
     for (i = 0; i < n; i++) {
+        if (!read_real_quiet(P, &g[i])) continue;
         snprintf(msg, sizeof msg, "ea_vector value %d of %d", i, n);
         if ((rc = read_real(P, msg, &g[i], 0)) != 0) return rc;
     }
@@ -612,7 +642,8 @@ int cat_parse_with(const char *text, size_t len, const cat_allocator *alloc, cat
         for (J = 0; J < s->kernel_loads; J++) {
             TRY(expect_line(&P, "kernel_taps"));
             for (k = 0; k < s->kernel_taps; k++)
-                TRY(read_real(&P, "kernel tap", &s->kernel_g[(size_t)J * s->kernel_taps + k], 0));
+                if (read_real_quiet(&P, &s->kernel_g[(size_t)J * s->kernel_taps + k]))
+                    TRY(read_real(&P, "kernel tap", &s->kernel_g[(size_t)J * s->kernel_taps + k], 0));
             TRY(expect_eol(&P, "the kernel_taps record"));
         }
     }
@@ -910,8 +941,10 @@ int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator 
     TRY(expect_line(&P, "supports"));
     LNEW(L->support_x, (size_t)N + 1);
     for (i = 0; i <= N; i++) {
-        snprintf(msg, sizeof msg, "supports value %d of %d", i, N + 1);
-        TRY(read_real(&P, msg, &L->support_x[i], 0));
+        if (read_real_quiet(&P, &L->support_x[i])) {
+            snprintf(msg, sizeof msg, "supports value %d of %d", i, N + 1);
+            TRY(read_real(&P, msg, &L->support_x[i], 0));
+        }
         if (i > 0 && !(L->support_x[i] > L->support_x[i - 1])) TRY(fail(&P, "supports not strictly ascending"));
     }
     TRY(expect_eol(&P, "the supports values"));
