@@ -518,8 +518,9 @@ def test_line_loader_reads_in_pieces(build, asan_driver, tmp_path):
     assert p.returncode == 0 and "runtime error" not in p.stderr and "Sanitizer" not in p.stderr, p.stderr[-2000:]
     lines = p.stdout.splitlines()
     assert len(lines) == len(files) and not any(ln.startswith("differ") for ln in lines), p.stdout[-2000:]
-    # the same line both ways; read from the file no window system stays held once released
-    assert lines[0].startswith("ok 6 4 ") and lines[0].endswith(" held 0 4"), lines[0]
+    # the same line both ways; read from the file without a cache no window system stays held
+    # once released, with the cache (CAT_LINE_CACHE_BYTES) all 4, with half its bytes 2
+    assert lines[0].startswith("ok 6 4 ") and lines[0].endswith(" held 0 4 cached 4 2"), lines[0]
     assert product.stdout.strip() == lines[0], (product.stdout, lines[0])
     for f, ln in zip(files[1:], lines[1:]):
         if f.name.startswith("cut") and f.name != f"cut{len(text) - 1}.txt":
@@ -529,6 +530,51 @@ def test_line_loader_reads_in_pieces(build, asan_driver, tmp_path):
     n_lines = text.count(b"\n")
     assert lines[-1] == f"error 2: line {n_lines + 1}: content after END", lines[-1]
     assert sum(ln.startswith("ok") for ln in lines) < len(files) / 4      # corruption is mostly caught
+
+
+def test_line_resource_changed_under_a_loaded_line(asan_driver, tmp_path):
+    """A window system parsed again (cat_line_acquire) from a resource truncated or corrupted
+    after the load: an error of that acquisition naming the window (CAT_ERR_STATE, 8), never
+    a crash (ASan/UBSan, 3-byte pieces); the windows before a cut still parse; a system kept
+    in the line's cache is served from it whatever the file became (it is the one loaded)."""
+    import re
+    from fmu_helpers import load_script
+    text = load_script("fuzz_fmus").fuzz_line_resource()
+    good = tmp_path / "line.txt"
+    good.write_bytes(text)
+    starts = [m.end() for m in re.finditer(rb"(?m)^window \d+ \d+\n", text)]
+    assert len(starts) == 4
+    rng = random.Random(7)
+    files, cuts = [], []
+    for cut in [0, starts[0] + 10, starts[1] + 5000, starts[2] - 1, starts[3] + 1, len(text) - 100]:
+        files.append(tmp_path / f"cut{cut}.txt")
+        files[-1].write_bytes(text[:cut])
+        cuts.append(cut)
+    for trial in range(30):
+        b = bytearray(text)
+        for _ in range(rng.randint(1, 3)):
+            b[rng.randrange(starts[0], len(b))] = rng.randrange(256)
+        files.append(tmp_path / f"flip{trial}.txt")
+        files[-1].write_bytes(bytes(b))
+        cuts.append(None)
+    p = subprocess.run([str(asan_driver), "--check-line-changed", str(good), *map(str, files)],
+                       capture_output=True, text=True, errors="replace", timeout=300)
+    assert p.returncode == 0 and "runtime error" not in p.stderr and "Sanitizer" not in p.stderr, p.stderr[-2000:]
+    lines = p.stdout.splitlines()
+    assert len(lines) == len(files), p.stdout[-2000:]
+    n_failed = 0
+    for f, cut, ln in zip(files, cuts, lines):
+        m = re.fullmatch(r"nocache ((?:\d )+)cached ((?:\d )+)\| (.*)", ln)
+        assert m, (f.name, ln)
+        nocache, cached, first = [int(c) for c in m[1].split()], [int(c) for c in m[2].split()], m[3]
+        assert cached == [0, 0, 0, 0], (f.name, ln)
+        assert set(nocache) <= {0, 8}, (f.name, ln)
+        assert (first == "") == (nocache == [0, 0, 0, 0]) and (not first or first.startswith("window ")), ln
+        if cut is not None:          # a window whose text the cut leaves whole parses, the others fail
+            ends = [s + int(re.search(rb"window \d+ (\d+)\n", text[:s][-40:])[1]) for s in starts]
+            assert nocache == [0 if e <= cut else 8 for e in ends], (f.name, ln)
+        n_failed += any(nocache)
+    assert n_failed > 30 / 2, p.stdout      # corruption is mostly caught
 
 
 def test_kernel_under_sanitizers(asan_driver, system_file, tmp_path):

@@ -72,12 +72,16 @@ typedef struct {
     int bytes;
     long first_line;             /* of its text in the resource, for messages */
     int users;                   /* cat_line_acquire count */
+    size_t sys_bytes;            /* memory of its parsed system (cat_system_bytes) */
+    unsigned long long released; /* when it was last released (the cache's least recent) */
 } cat_window_info;
 
 /* The window resource of a line (catenary_windows.txt, loader.c; used by window.c).  Read
  * from a source that can seek, a window's system is parsed when an integrator needs it
- * (cat_line_acquire) and freed when the last one lets it go (cat_line_release): a long
- * line's 64 window systems are ~30 MB, its run needs 3 of them at a time. */
+ * (cat_line_acquire); when the last one lets it go (cat_line_release) it stays parsed in
+ * a cache of at most cache_bound bytes of released systems (the least recently released
+ * freed first): a long line's 64 window systems are ~30 MB, its run needs 3 of them at a
+ * time, and the keys of its sections recur in a cycle the cache holds. */
 struct cat_line {
     int n_spans;
     double *support_x;           /* n_spans + 1 mast abscissae of the line, ends included */
@@ -90,6 +94,9 @@ struct cat_line {
     int **stitch_dof;            /* per window: stitch-wire DOF of each node (-1 none); NULL
                                   * without stitch wires (format version 1) */
     cat_source src;              /* seek == NULL: every system held from the load on */
+    size_t cache_bound;          /* bytes of released systems kept parsed (CAT_LINE_CACHE_BYTES) */
+    size_t cached_bytes;         /* bytes of the released systems kept now */
+    unsigned long long clock;    /* releases so far */
     cat_allocator alloc;
 };
 

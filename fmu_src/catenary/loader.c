@@ -430,6 +430,20 @@ void cat_system_free(cat_system *s)
     cat_mem_free(&a, s);
 }
 
+/* The memory of a parsed system (its arrays; the cache of a line counts it). */
+static size_t cat_system_bytes(const cat_system *s)
+{
+    const size_t n = (size_t)s->n_dof, d = sizeof(double), i = sizeof(int);
+    size_t b = sizeof *s;
+    b += 3 * (size_t)(s->bandwidth + 1) * n * d + n * d;                       /* M, C, K, g */
+    b += (size_t)s->n_ea_multi * (n + 1) * d;
+    b += (size_t)s->n_droppers * (2 * i + 3 * d);
+    b += (size_t)s->n_wire_nodes * (d + i + (s->wire_height ? d : 0));
+    b += (size_t)s->n_supports * (d + 2 * i);
+    if (s->kernel_g) b += (size_t)s->kernel_loads * (size_t)s->kernel_taps * d;
+    return b;
+}
+
 /* `count` records of `per` tokens need at least 2*count*per bytes ("0 0 ...\n"). */
 static int fits(parser *P, double count, double per, const char *what)
 {
@@ -870,20 +884,47 @@ int cat_line_acquire(cat_line *L, int k, const cat_system **out, char *err, size
             return CAT_ERR_STATE;
         }
         L->systems[k] = S;
+    } else if (I->users == 0 && L->src.seek) {
+        L->cached_bytes -= I->sys_bytes;     /* out of the cache: held again */
     }
     I->users++;
     *out = L->systems[k];
     return CAT_OK;
 }
 
-void cat_line_release(cat_line *L, int k)
+/* Free the least recently released systems of the cache until it holds at most bound bytes. */
+static void trim_cache(cat_line *L, size_t bound)
 {
-    if (L->info[k].users > 0) L->info[k].users--;
-    if (L->info[k].users == 0 && L->src.seek) {
-        cat_system_free(L->systems[k]);
-        L->systems[k] = NULL;
+    while (L->cached_bytes > bound) {
+        int j, lru = -1;
+        for (j = 0; j < L->n_windows; j++)
+            if (L->systems[j] && L->info[j].users == 0 && (lru < 0 || L->info[j].released < L->info[lru].released))
+                lru = j;
+        if (lru < 0) { L->cached_bytes = 0; return; }     /* not reached: the count is the sum */
+        cat_system_free(L->systems[lru]);
+        L->systems[lru] = NULL;
+        L->cached_bytes -= L->info[lru].sys_bytes;
     }
 }
+
+void cat_line_release(cat_line *L, int k)
+{
+    cat_window_info *I = &L->info[k];
+    if (I->users == 0) return;              /* not held (a release too many) */
+    if (--I->users == 0 && L->src.seek && L->systems[k]) {
+        I->released = ++L->clock;
+        L->cached_bytes += I->sys_bytes;
+        trim_cache(L, L->cache_bound);      /* this one last of all (it is the most recent) */
+    }
+}
+
+void cat_line_set_cache(cat_line *L, size_t bytes)
+{
+    L->cache_bound = bytes;
+    trim_cache(L, bytes);
+}
+
+size_t cat_line_cached_bytes(const cat_line *L) { return L->cached_bytes; }
 
 int cat_line_systems_held(const cat_line *L)
 {
@@ -923,6 +964,7 @@ int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator 
     if (!L) { cat_mem_free(alloc, S.buf); cat_fmt_err(err, errlen, "out of memory"); return CAT_ERR_NOMEM; }
     if (alloc) L->alloc = *alloc;
     L->src = *src;
+    L->cache_bound = CAT_LINE_CACHE_BYTES;
 
     TRY(expect_line(&P, "CATENARY_WINDOWS"));
     TRY(read_int(&P, "format version", 0, 1000000, &version));
@@ -1017,6 +1059,7 @@ int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator 
             I->offset = S.off + (size_t)(P.p - S.buf);
             I->bytes = bytes;
             I->first_line = first_line;
+            I->sys_bytes = cat_system_bytes(W);
             if (!(fabs(W->wire_x[0]) <= 1e-9)) {
                 snprintf(msg, sizeof msg, "window %d: its wire starts at x = %.17g m, not at 0 (window-local)", k,
                          W->wire_x[0]);

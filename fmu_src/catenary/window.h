@@ -4,7 +4,7 @@
  * docs/architecture.md "Moving window" and "Window resource format").
  *
  * A cat_line is the loaded catenary_windows.txt (its table, and each window system while an
- * integrator holds it: parsed again from the resource when needed); a cat_window holds the
+ * integrator holds it or the cache keeps it: parsed again from the resource when needed); a cat_window holds the
  * integrators of at most CAT_WINDOW_INTEGRATORS window keys (made on demand with their
  * factorisations, the least recently used freed) and the current placement.  Positions given to and returned by these functions are line
  * abscissae; the kernel's are window-local (line abscissa minus the offset of mast e0).
@@ -26,6 +26,20 @@
 #endif
 #if CAT_WINDOW_INTEGRATORS < 2
 #error "CAT_WINDOW_INTEGRATORS must be >= 2 (the current window and the one a failed step returns to)"
+#endif
+
+/* Bytes of parsed window systems a line keeps beyond those its integrators use (a cache,
+ * the least recently released freed first; loader.c).  A system parsed again costs
+ * 6-13 ms (strtod of ~0.7 MB of text); kept, ~0.45 MiB.  The keys of a line of identical
+ * sections recur once per section, in order, and a least-recently-used cache spares every
+ * parse of that cycle when it holds the cycle less the CAT_WINDOW_INTEGRATORS systems the
+ * integrators hold, and none when it is shorter (measured, /tmp driver over the cached
+ * resources: the 30 km line of 10-span sections needs 3.7 MiB, 34 parses for its 491
+ * re-basings instead of 492; the 600 km line of 20-span sections 8.9 MiB, 64 parses for
+ * 9 991 instead of 9 992, none spared at 8 MiB).  10 MiB holds both; a bound, not every
+ * system: a line's memory stays flat in its length (benchmarks/README.md "Memory"). */
+#ifndef CAT_LINE_CACHE_BYTES
+#define CAT_LINE_CACHE_BYTES ((size_t)10 << 20)
 #endif
 
 typedef struct cat_line cat_line;
@@ -50,12 +64,17 @@ typedef struct {
 } cat_source;
 int cat_line_read_with(size_t total, const cat_source *src, const cat_allocator *alloc, cat_line **out,
                        char *err, size_t errlen);
-/* Window system k, parsed from the source if it is not held; held until as many
- * cat_line_release(k).  A text that no longer matches what the load saw is an error. */
+/* Window system k, parsed from the source if it is neither held nor cached; held until as
+ * many cat_line_release(k), then cached (CAT_LINE_CACHE_BYTES) or freed.  A text parsed
+ * again that no longer matches what the load saw is an error. */
 int cat_line_acquire(cat_line *line, int k, const cat_system **out, char *err, size_t errlen);
 void cat_line_release(cat_line *line, int k);
-/* How many window systems are held now (memory tests). */
+/* How many window systems are parsed now, held or cached (memory tests). */
 int cat_line_systems_held(const cat_line *line);
+/* The cache's bound in bytes (CAT_LINE_CACHE_BYTES at the load; 0: none), the least
+ * recently released systems freed down to it; and the bytes it holds now (tests). */
+void cat_line_set_cache(cat_line *line, size_t bytes);
+size_t cat_line_cached_bytes(const cat_line *line);
 void cat_line_free(cat_line *line);
 int cat_line_n_spans(const cat_line *line);
 double cat_line_length(const cat_line *line);

@@ -35,9 +35,18 @@
  * the file as the FMU does (each window system parsed again from the file when acquired)
  * and parsed from memory (all held), and prints one line per file: "ok" with the line's
  * spans, windows and a sum over its systems' sizes (the same both ways), then "held F M":
- * the systems still held after each was acquired and released (from the file none, from
- * memory all), or
+ * the systems still held after each was acquired and released (from the file without a
+ * cache none, from memory all), then "cached C H": from the file again with the cache of
+ * CAT_LINE_CACHE_BYTES (C systems kept) and then with a cache of half the bytes those hold
+ * (H kept; every pass describes the same line, else "differ: ..."), or
  * "error <code>: <message>" (both ways the same message, else "differ: ...").
+ *   catenary_kernel_driver --check-line-changed good changed...
+ * loads good as a window resource from a source that can seek, then makes the source hold
+ * each changed text instead (a resource truncated or corrupted under a running FMU) and
+ * acquires every window twice: without a cache (each system parsed again from the changed
+ * text) and after the cache was filled from the good text (each served from it); one line
+ * per file: "nocache c0 c1 ... cached c0 c1 ..." (the error code of each acquisition, 0 =
+ * ok) and "| " the first error message.
  * Exit codes: 0 ok, 1 usage, 2 load/parse error, 3 step failed, 4/5 self-check failed.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -78,11 +87,11 @@ static void describe_line(cat_line *L, char *out, size_t n)
 
 static void check_line_load(const char *path)
 {
-    char err_f[512] = "", err_m[512] = "", a[400] = "", b[400] = "";
+    char err_f[512] = "", err_m[512] = "", a[400] = "", b[400] = "", c[900] = "", h[400] = "";
     cat_line *L = NULL;
     size_t size = 0, n;
     char *text = NULL, chunk[4096];
-    int rc_f, rc_m, held_f = -1, held_m = -1;
+    int rc_f, rc_m, held_f = -1, held_m = -1, cached = -1, cached_half = -1;
     cat_source src;
     FILE *f = fopen(path, "rb");
     if (!f) { printf("error: cannot open %s\n", path); return; }
@@ -96,7 +105,23 @@ static void check_line_load(const char *path)
     rewind(f);
     src.read = read_file; src.seek = seek_file; src.ctx = f;
     rc_f = cat_line_read_with(size, &src, NULL, &L, err_f, sizeof err_f);
-    if (!rc_f) { describe_line(L, a, sizeof a); held_f = cat_line_systems_held(L); }
+    if (!rc_f) {
+        static const char *const pass[3] = { "parsed again into the cache", "from the cache", "half the cache" };
+        int k;
+        cat_line_set_cache(L, 0);
+        describe_line(L, a, sizeof a);
+        held_f = cat_line_systems_held(L);
+        cat_line_set_cache(L, CAT_LINE_CACHE_BYTES);
+        for (k = 0; k < 3; k++) {
+            if (k == 2) {                /* each release then frees the least recently released */
+                cached = cat_line_systems_held(L);
+                cat_line_set_cache(L, cat_line_cached_bytes(L) / 2);
+            }
+            describe_line(L, h, sizeof h);
+            if (strcmp(a, h) && !c[0]) snprintf(c, sizeof c, "%s: %s", pass[k], h);
+        }
+        cached_half = cat_line_systems_held(L);
+    }
     cat_line_free(L);
     fclose(f);
     L = NULL;
@@ -104,10 +129,86 @@ static void check_line_load(const char *path)
     if (!rc_m) { describe_line(L, b, sizeof b); held_m = cat_line_systems_held(L); }
     cat_line_free(L);
     free(text);
-    if (rc_f != rc_m || strcmp(a, b) || strcmp(err_f, err_m))
-        printf("differ: file %d %s%s, memory %d %s%s\n", rc_f, a, err_f, rc_m, b, err_m);
+    if (rc_f != rc_m || strcmp(a, b) || strcmp(err_f, err_m) || c[0])
+        printf("differ: file %d %s%s, memory %d %s%s%s%s\n", rc_f, a, err_f, rc_m, b, err_m, c[0] ? ", cache " : "", c);
     else if (rc_f) printf("error %d: %s\n", rc_f, err_f);
-    else printf("%s held %d %d\n", a, held_f, held_m);
+    else printf("%s held %d %d cached %d %d\n", a, held_f, held_m, cached, cached_half);
+}
+
+/* A text in memory as a source that can seek; the text may be swapped under a loaded line. */
+typedef struct { const char *text; size_t len, at; } mem_src;
+static size_t read_mem(void *ctx, char *buf, size_t n)
+{
+    mem_src *m = ctx;
+    if (m->at > m->len) m->at = m->len;
+    if (n > m->len - m->at) n = m->len - m->at;
+    memcpy(buf, m->text + m->at, n);
+    m->at += n;
+    return n;
+}
+static int seek_mem(void *ctx, size_t offset) { ((mem_src *)ctx)->at = offset; return 0; }
+
+static char *slurp(const char *path, size_t *size)
+{
+    char *text = NULL, chunk[4096];
+    size_t n;
+    FILE *f = fopen(path, "rb");
+    *size = 0;
+    if (!f) return NULL;
+    while ((n = fread(chunk, 1, sizeof chunk, f)) > 0) {
+        char *t = realloc(text, *size + n + 1);
+        if (!t) { free(text); fclose(f); return NULL; }
+        text = t;
+        memcpy(text + *size, chunk, n);
+        *size += n;
+    }
+    fclose(f);
+    if (!text) text = calloc(1, 1);
+    return text;
+}
+
+static void check_line_changed(const char *good, const char *changed)
+{
+    size_t n_good, n_bad;
+    char *g = slurp(good, &n_good), *b = slurp(changed, &n_bad), err[512], first[512] = "";
+    mem_src m;
+    cat_source src;
+    cat_line *L = NULL;
+    int rc, pass, k;
+    if (!g || !b) { printf("error: cannot read %s or %s\n", good, changed); free(g); free(b); return; }
+    m.text = g; m.len = n_good; m.at = 0;
+    src.read = read_mem; src.seek = seek_mem; src.ctx = &m;
+    if ((rc = cat_line_read_with(n_good, &src, NULL, &L, err, sizeof err)) != 0) {
+        printf("error %d: %s\n", rc, err);
+        free(g); free(b);
+        return;
+    }
+    for (pass = 0; pass < 2; pass++) {
+        if (pass == 0) cat_line_set_cache(L, 0);
+        else {                           /* the cache filled from the good text */
+            const cat_system *s;
+            m.text = g; m.len = n_good;
+            cat_line_set_cache(L, CAT_LINE_CACHE_BYTES);
+            for (k = 0; k < cat_line_n_windows(L); k++)
+                if (!cat_line_acquire(L, k, &s, err, sizeof err)) cat_line_release(L, k);
+        }
+        m.text = b; m.len = n_bad;
+        printf(pass ? " cached" : "nocache");
+        for (k = 0; k < cat_line_n_windows(L); k++) {
+            const cat_system *s;
+            rc = cat_line_acquire(L, k, &s, err, sizeof err);
+            printf(" %d", rc);
+            if (rc && !first[0]) snprintf(first, sizeof first, "%s", err);
+            if (!rc) {
+                if (cat_system_n_dof(s) < 1) printf("?");
+                cat_line_release(L, k);
+            }
+        }
+    }
+    printf(" | %s\n", first);
+    cat_line_free(L);
+    free(g);
+    free(b);
 }
 
 static int usage(void)
@@ -238,6 +339,10 @@ int main(int argc, char **argv)
     size_t ssz;
     int mid = 0, n_rollback_fail = 0, factorising = 0;
 
+    if (argc >= 3 && !strcmp(argv[1], "--check-line-changed")) {
+        for (i = 3; i < argc; i++) check_line_changed(argv[2], argv[i]);
+        return 0;
+    }
     if (argc >= 2 && !strcmp(argv[1], "--check-line-load")) {
         for (i = 2; i < argc; i++) check_line_load(argv[i]);
         return 0;
