@@ -12,7 +12,8 @@ against it; benchmarks/README.md, "Memory"):
   resources, or the Python solver with numpy/scipy), and per DOF of every further window
   integrator a moving window holds (``WINDOW_INTEGRATORS_HELD`` at once, the largest of the
   keys it meets, ``window_systems``; ``BYTES_PER_WINDOW_DOF``: they share the code and the
-  buffers);
+  buffers), and in the catenary FMU of a line the parsed window systems it keeps beyond
+  them (``LINE_CACHE_BYTES`` at most, ``PARSED_BYTES_PER_DOF``);
 * the recording and the outputs: per output step and recorded value the buffers, the
   result's arrays, the filter (plain Python floats), timeseries.csv and the plots
   (``BYTES_PER_VALUE``).  A long run (``numerics.run_result.streaming``) keeps one chunk
@@ -45,6 +46,11 @@ BYTES_PER_WINDOW_DOF = {"cosim": 1200, "monolithic": 600}       # each further w
 # plus the one it builds before it drops the least recently used (tests/test_memory_budget.py
 # checks both against these)
 WINDOW_INTEGRATORS_HELD = {"cosim": 3, "monolithic": 3 + 1}
+# the catenary FMU of a line keeps parsed window systems beyond its integrators' up to
+# CAT_LINE_CACHE_BYTES (fmu_src/catenary/window.h; tests/test_memory_budget.py checks it),
+# PARSED_BYTES_PER_DOF each (its banded M, C, K and vectors: 474 484 B for 4 591 DOFs)
+LINE_CACHE_BYTES = 10 << 20
+PARSED_BYTES_PER_DOF = 104
 BYTES_PER_VALUE = {"cosim": 96, "monolithic": 96}               # per output step and recorded value:
                                                                 #   buffers, arrays, filter, csv, plots
 COMPILE_BYTES = 75 << 20         # cc on the catenary FMU's C sources (measured: 70 MB)
@@ -184,6 +190,10 @@ def estimate(sc: Scenario, mode: str | None = None) -> dict:
                                 "the systems"),
              "recording": _finite(held_steps * values * BYTES_PER_VALUE[mode], "the recording"),
              "line": float(n_spans * BYTES_PER_SPAN),
+             # the catenary FMU's cache of parsed window systems (a bound: flat in the line's length)
+             "window_cache": min(float(LINE_CACHE_BYTES), _finite(sum(sorted(n for n, _ in systems)[
+                 :max(0, len(systems) - len(held))]) * PARSED_BYTES_PER_DOF, "the window cache"))
+             if mode == "cosim" and len(systems) > 1 else 0.0,
              # the envelope of a streamed run (simulation.summary.plot_view): per bin the first
              # sample and each series' extremes, drawn as 3 lines per pantograph and one per support
              "plots": float(PLOT_BINS * (1 + 6 * P + 2 * S) * (3 * P + S) * BYTES_PER_PLOT_POINT) if streamed

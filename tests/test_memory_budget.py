@@ -186,7 +186,7 @@ def test_window_integrators_held_are_the_estimates():
 
     from catenary_model.window import WINDOW_SYSTEMS_HELD
     from scenarios.scenario import load_scenario
-    from simulation.budget import WINDOW_INTEGRATORS_HELD, estimate
+    from simulation.budget import LINE_CACHE_BYTES, WINDOW_INTEGRATORS_HELD, estimate
     h = (ROOT / "fmu_src" / "catenary" / "window.h").read_text()
     assert int(re.search(r"#define CAT_WINDOW_INTEGRATORS (\d+)", h).group(1)) == WINDOW_INTEGRATORS_HELD["cosim"]
     assert WINDOW_SYSTEMS_HELD + 1 == WINDOW_INTEGRATORS_HELD["monolithic"]
@@ -195,6 +195,13 @@ def test_window_integrators_held_are_the_estimates():
         e = estimate(line, mode)
         assert e["window_systems"] == 34 and e["systems_held"] == WINDOW_INTEGRATORS_HELD[mode]
         assert estimate(replace(line, line_sections=500), mode)["terms"]["systems"] == e["terms"]["systems"]
+        assert estimate(replace(line, line_sections=500), mode)["terms"]["window_cache"] == \
+            e["terms"]["window_cache"]
+        # the catenary FMU's cache of parsed window systems: 31 systems beyond the 3 held,
+        # more than the bound
+        assert e["terms"]["window_cache"] == (LINE_CACHE_BYTES if mode == "cosim" else 0.0)
+    m = re.search(r"#define CAT_LINE_CACHE_BYTES \(\(size_t\)(\d+) << 20\)", h)
+    assert m and int(m.group(1)) << 20 == LINE_CACHE_BYTES
 
 
 def test_no_room_for_a_long_runs_series_is_one_line_before_the_run(tmp_path):
