@@ -128,7 +128,7 @@ def former_default(sc: Scenario, element_length: float | None = None) -> Scenari
     """The scenario on the discretisation the EN 50318 files used before the moving-load local
     deflection (docs/verification.md §7): the static local deflection a b/(T l), the trapezoidal
     rule (β = 1/4) at 1 ms, communication step 1 ms — for the tests and benchmarks written
-    around those steps, and for a line or a moving window, which refuse the moving-load kernel."""
+    around those steps (the lines' bundled scenario among them)."""
     cat = replace(sc.catenary, local_deflection=True,
                   **({} if element_length is None else {"element_length": element_length}))
     return replace(sc, catenary=cat, run=replace(sc.run, time_step=1e-3, beta=0.25),
