@@ -527,12 +527,8 @@ def main(argv=None) -> int:
             Path(a.json).write_text(json.dumps({"command": " ".join(["python benchmarks/bench_discretisation.py",
                                                                       *(argv or sys.argv[1:])]), "rows": rows}, indent=2))
         return 0
-    if a.workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(a.workers) as ex:
-            rows = list(ex.map(one, jobs))
-    else:
-        rows = [one(j) for j in jobs]
+    from results_file import map_jobs
+    rows = map_jobs(one, jobs, a.workers)
     if a.repeat > 0:                        # timings one at a time, after the accuracy runs
         sys.path.insert(0, str(ROOT / "benchmarks"))
         import bench_catenary_fmu as bcf

@@ -23,7 +23,6 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
@@ -33,7 +32,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_discretisation import BOUNDS, QUANTITIES, accuracy, combined_limit, scenario_for  # noqa: E402
 from bench_speeds import REFERENCES  # noqa: E402
-from results_file import command, write_result  # noqa: E402
+from results_file import command, map_jobs, write_result  # noqa: E402
 
 FG = {"beta": 1.0 / 12.0}
 CANDIDATES = {
@@ -76,11 +75,7 @@ def main(argv=None) -> int:
             for lab, el, h, s, r in runs]
     jobs += [(lab, el, h, s, r, v, a.sections, a.spans) for v in a.speeds for lab, (el, h, s, r) in CANDIDATES.items()]
     t0 = time.perf_counter()
-    if a.workers > 1:
-        with ProcessPoolExecutor(a.workers) as ex:
-            rows = list(ex.map(one, jobs))
-    else:
-        rows = [one(j) for j in jobs]
+    rows = map_jobs(one, jobs, a.workers)
     out = {"command": command("bench_line_accuracy.py", argv), "line": f"{a.sections} sections of {a.spans} spans of en50318_300, default moving "
            "window, FMUs (compliance coupling, H = h)", "bounds": BOUNDS, "speeds": {}}
     ok_all = True

@@ -29,7 +29,6 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_discretisation import BOUNDS, QUANTITIES, accuracy, scenario_for  # noqa: E402
-from results_file import command, write_result  # noqa: E402
+from results_file import command, map_jobs, write_result  # noqa: E402
 
 FG = {"beta": 1.0 / 12.0}
 NO_LOCAL = {"local_deflection": False}
@@ -146,11 +145,7 @@ def main(argv=None) -> int:
                                for lab, el, h, s, r in runs]
     jobs += [(a.scenario, lab, el, h, s, r, v) for v in a.speeds for lab, (el, h, s, r) in candidates.items()]
     t0 = time.perf_counter()
-    if a.workers > 1:
-        with ProcessPoolExecutor(a.workers) as ex:
-            rows = list(ex.map(one, jobs))
-    else:
-        rows = [one(j) for j in jobs]
+    rows = map_jobs(one, jobs, a.workers)
     for v in a.speeds:
         rows += earlier.get(v, [])
     by_speed = {}
