@@ -183,3 +183,20 @@ def test_MI_and_MK_agree_through_an_overlap(base, system, line, run):
     n = len(mi.t)
     assert np.nanmax(np.abs(mi.force[0] - run.force[0, :n])) < 0.05
     assert np.nanmax(np.abs(mi.force_split[0] - run.force_split[0, :n])) < 0.05
+
+
+def test_the_transfer_is_continuous_under_refinement(base, system, line, run):
+    """An independent check that no force jumps through the overlap: the largest change of the
+    force from one step to the next inside it halves with the step (1 ms → 0.5 ms: measured 59.4
+    → 34.3 N, and 18.8 N at 0.25 ms; the plain spans before it 54.4 → 37.6 → 20.2 N) — a
+    continuous force changes per step in proportion to h; a jump, at the crossing point or where
+    a wire takes up or lets go, would not shrink (ratio ≤ 0.7)."""
+    o = line.overlaps()[0]
+
+    def largest_step(r):
+        x, F = r.x[0], r.force[0]
+        ins = (x[1:] >= o.start) & (x[1:] <= o.end) & np.isfinite(F[1:]) & np.isfinite(F[:-1])
+        return float(np.abs(np.diff(F))[ins].max())
+
+    half = simulate(system, pantograph_runs(base), solver_options(base, h=5e-4), t_end=(o.end + 5.0) / base.run.speed)
+    assert largest_step(half) <= 0.7 * largest_step(run)
