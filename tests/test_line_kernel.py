@@ -60,18 +60,27 @@ def test_the_window_with_the_kernel_against_the_full_line(base):
     assert d < 0.05
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
-def test_the_line_fmu_carries_the_kernel_through_every_rebasing(fmi):
-    """The catenary FMU of a line with the moving-load kernel against the Python window, every
-    step: 1e-6 N (compliance coupling; measured 3e-9 N: the same equations, the kernel's sums in
-    another order)."""
-    from simulation.run import run_cosim, run_monolithic
+def _line_scenario(fmi: int = 2):
     raw = line_scenario_raw(5, local_deflection="moving-load", n_spans=3)
     raw["moving_window"] = {"spans_ahead": 2, "spans_behind": 2, "layer_spans": 1}
     raw["cosim"]["fmi_version"] = fmi
-    sc = scenario_from_data(raw, "line_kernel.toml")
-    m = run_monolithic(sc)
-    c = run_cosim(sc, coupling="compliance")
+    return scenario_from_data(raw, "line_kernel.toml")
+
+
+@pytest.fixture(scope="module")
+def python_window():
+    from simulation.run import run_monolithic
+    return run_monolithic(_line_scenario())
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_the_line_fmu_carries_the_kernel_through_every_rebasing(python_window, fmi):
+    """The catenary FMU of a line with the moving-load kernel against the Python window, every
+    step: 1e-6 N (compliance coupling; measured 3e-9 N: the same equations, the kernel's sums in
+    another order)."""
+    from simulation.run import run_cosim
+    m = python_window
+    c = run_cosim(_line_scenario(fmi), coupling="compliance")
     assert m.details["window"]["shifts"] >= 5
     n = min(m.force.shape[1], c.force.shape[1])
     assert np.nanmax(np.abs(m.force[:, :n] - c.force[:, :n])) < 1e-6
