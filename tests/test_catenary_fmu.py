@@ -99,11 +99,13 @@ def builds(request, tmp_path_factory, system, options):
     pool = ThreadPoolExecutor(max_workers=2)
     jobs = {v: pool.submit(build_fmus, system, options, out / f"fmi{v}", v) for v in VERSIONS}
     if any("sanitizer" in name for name in selected):
-        # -O0: the sanitizer run only has to catch memory and UB errors; an instrumented
-        # -O1 build of the kernel takes twice as long to compile.
+        # The builder's own sanitizer flags (-O1), as the fuzzer's builds (scripts/fuzz_fmus.py,
+        # tests/test_fuzz_fmus.py): the kernel's instrumented objects are compiled once per run
+        # into the object cache (fmu_builder/objects.py) and shared, where an -O0 build of our
+        # own compiled them a second time.
         jobs["asan"] = pool.submit(build_fmu, "catenary", out / "asan", 2,
                                    resources={RESOURCE: system_text(system, options).encode("ascii")},
-                                   sanitize=True, extra_cflags=("-O0",))
+                                   sanitize=True)
     if any("resource" in name for name in selected):
         jobs["truncated"] = pool.submit(build_fmu, "catenary", out / "truncated", 2,
                                         resources={RESOURCE: truncated_resource(system, options)})
