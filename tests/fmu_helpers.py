@@ -233,6 +233,33 @@ CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-fP
 GCC = shutil.which("gcc") or "gcc"       # missing: the build fails, and says so
 
 
+def build_kernel_driver(driver: Path, exe: Path) -> Path:
+    """``exe`` from the driver source ``driver`` and the kernel (SRC[1:]) with CFLAGS, each file
+    compiled by the host compiler the FMU builder uses (``$CC``, else cc) through the object cache
+    (fmu_builder/objects.py: the run's cache, conftest.py), so the kernel's objects are the
+    catenary FMU builds' own, compiled once per run; a compile must print nothing (no warning).
+    Linked with libm."""
+    import shlex
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fmu_builder.objects import compile_object
+    tool = tuple(shlex.split(os.environ.get("CC", "cc")))
+    work = Path(exe).parent
+
+    def run(command, cwd, what):
+        p = subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0 and not p.stderr, f"{what}: {' '.join(command)}\n{p.stdout}{p.stderr}"
+
+    sources = [Path(driver), *SRC[1:]]
+    objects = [work / f"{Path(exe).name}_{k:02d}_{src.stem}.o" for k, src in enumerate(sources)]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for job in [pool.submit(compile_object, tool, CFLAGS, str(src), obj, work, f"compiling {src.name}", run)
+                    for src, obj in zip(sources, objects)]:
+            job.result()
+    run([*tool, *CFLAGS, "-o", str(exe), *map(str, objects), "-lm"], work, f"linking {Path(exe).name}")
+    return Path(exe)
+
+
 def design(n_spans: int = 3, **kw):
     """A 3-span (by default) catenary with dropper and clamp masses and a sprung steady arm."""
     from catenary_model.design import CatenaryDesign, Droppers, SteadyArm, Wire

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmu_helpers import CFLAGS, GCC, SRC, design, moving_history, require, write_loads
+from fmu_helpers import CFLAGS, GCC, SRC, build_kernel_driver, design, moving_history, require, write_loads
 
 from catenary_model.design import Wire
 from catenary_model.discretise import discretise
@@ -50,8 +50,7 @@ def build(tmp_path_factory):
     nosimd = subprocess.Popen(nosimd_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     noavx_cmd = _cmd(d / "driver_noavx", CFLAGS + ["-DCAT_NO_AVX"])
     noavx = subprocess.Popen(noavx_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    cmd = _cmd(d / "driver", CFLAGS)
-    _check(subprocess.run(cmd, capture_output=True, text=True), cmd)
+    build_kernel_driver(SRC[0], d / "driver")      # its kernel objects: the catenary FMUs' own
     yield d, d / "driver", (asan, asan_cmd), (nosimd, nosimd_cmd), (noavx, noavx_cmd)
     for proc in (asan, nosimd, noavx):
         if proc.poll() is None:

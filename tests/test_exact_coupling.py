@@ -31,7 +31,7 @@ from fmu_builder.resource import system_text
 from scenarios.scenario import load_scenario
 from simulation.run import run_cosim, run_monolithic
 
-from fmu_helpers import CFLAGS, GCC, SRC, design, moving_history, write_loads
+from fmu_helpers import build_kernel_driver, design, moving_history, write_loads
 from fmu_helpers import assert_same_histories as _assert_same_histories
 from fmu_helpers import assert_same_statistics as _assert_same_statistics
 from fmu_helpers import short_former_default as _short
@@ -104,10 +104,7 @@ def test_pantograph_leaving_contact(short_case):
 def lookahead_driver(tmp_path_factory):
     d = tmp_path_factory.mktemp("lookahead")
     exe = d / "lookahead_driver"
-    src = [ROOT / "fmu_src/tests/lookahead_driver.c"] + SRC[1:]
-    cmd = [GCC, *CFLAGS, "-o", str(exe), *map(str, src), "-lm"]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    assert p.returncode == 0 and not p.stderr, p.stderr
+    build_kernel_driver(ROOT / "fmu_src/tests/lookahead_driver.c", exe)
     (d / "system.txt").write_text(system_text(discretise(design(3))))
     write_loads(d / "loads.txt", moving_history(t_end=0.6))
     return exe, d
