@@ -44,8 +44,20 @@ def statistics(proc) -> dict:
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     """(cache folder, statistics of the undamaged run): one cold build for the module, then a warm
-    run, whose statistics every healed run must reproduce."""
+    run, whose statistics every healed run must reproduce.  The compiled objects (fmu_builder/
+    objects.py) are the run's own (conftest.py): the main job in the run's cache first (built
+    there once for the suite, or found), then its objects copied in — the cold build links the
+    FMUs and computes everything else, without compiling the kernel a second time.  No test
+    here damages an object in this cache (the object cache's own: a private folder)."""
+    run_cache = os.environ.get("CATENARY_COSIM_CACHE")
     cache = tmp_path_factory.mktemp("built") / "cache"
+    if run_cache:
+        proc = run_cli(run_cache)
+        assert proc.returncode == 0, proc.stderr
+        (cache / "objects").mkdir(parents=True)
+        for checksum in (Path(run_cache) / "objects").glob("*.o.sha256"):     # written after its object
+            for f in (checksum.with_suffix(""), checksum):
+                shutil.copy2(f, cache / "objects" / f.name)
     first = run_cli(cache)
     assert first.returncode == 0, first.stderr
     warm = run_cli(cache)
