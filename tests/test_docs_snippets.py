@@ -180,6 +180,8 @@ LONG = {
     "ziglang, lief": "cross-compiling for five platforms (the install needs root)",
     "docs/platforms.md: from fmu_builder.build import build_fmu": "cross-compiling for five platforms",
     "docs/validation.md: python -m scenarios validate en50318 --mode monolithic": "a validation (4 runs)",
+    "docs/validation.md: python scripts/overlap_study.py      # 7 runs, 10-60 min on 2 cores; "
+    "benchmarks/results/overlap_study.json": "a study of 7 runs of a 1.4 km line",
     "docs/validation.md: python -m scenarios validate en50318 --mode monolithic --law paper": "a validation (4 runs)",
     "docs/validation.md: python -m scenarios validate en50318 --mode monolithic --json > cont.json":
         "two validations",
