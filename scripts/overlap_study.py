@@ -3,6 +3,7 @@ overlap's [open] geometry moves it (docs/validation.md, "Overlaps"; issue 22, it
 
     python scripts/overlap_study.py [--json benchmarks/results/overlap_study.json]
                                     [--out docs/figures/overlap_vs_join.png]
+    python scripts/overlap_study.py --cost [--json benchmarks/results/overlap_cost.json]
 
 The line: three sections of en50318_300 (10 spans of 60 m, its wires, droppers and pantograph),
 once joined by overlaps of ``[line.overlap]`` (default 3 spans, crossing in the middle, rise
@@ -15,6 +16,11 @@ over the section's two central spans away from any join, the same as the referen
 largest step-to-step change of the raw force in the overlap against the plain spans before it
 (a jump at the crossing point would show there).  Then the sensitivity to each [open] value:
 rise 0.3 / 0.5 / 0.8 m, crossing 0.4 / 0.5 / 0.6 of the overlap, 2 or 3 spans.
+
+``--cost``: what an overlap costs per step of the monolithic reference — the default overlap
+line against a plain line of the same length (three sections of 8 spans), each with the
+pantograph from the overlap's first mast through it (2.2 s), best of 3 walls per step, the
+DOFs and the mean dropper iterations (a ratio within one run; the machine is shared).
 """
 from __future__ import annotations
 
@@ -56,18 +62,56 @@ def largest_step(r, w):
     return float(np.max(np.abs(np.diff(F))[sel]))
 
 
-def one_run(sc, system, t_end):
+def one_run(sc, system, t_end, runs=None):
     t0 = time.perf_counter()
-    r = simulate(system, pantograph_runs(sc), solver_options(sc), t_end=t_end)
+    r = simulate(system, runs or pantograph_runs(sc), solver_options(sc), t_end=t_end)
     return r, time.perf_counter() - t0
+
+
+def cost(sc, out: Path) -> int:
+    import os
+    from catenary_model.monolithic import PantographRun
+    section = sc.catenary
+    L = section.span_lengths[0]
+    line = line_of_sections(section, SECTIONS, OverlapGeometry())
+    o = line.overlaps()[0]
+    short = replace(section, span_lengths=section.span_lengths[:8], dropper_positions=section.dropper_positions[:8],
+                    contact_presag=section.contact_presag[:8])
+    plain_line = LineDesign(short, SECTIONS)
+    assert abs(plain_line.length - line.length) < 1e-9
+    t_end = (o.end - o.start) / sc.run.speed
+    pan = sc.pantographs[0].design
+    rows = {}
+    for name, system in (("overlaps", overlap_line_system(line)), ("plain joins", full_line_system(plain_line))):
+        runs = [PantographRun(pan, o.start, sc.run.speed)]
+        walls = []
+        for _ in range(3):
+            r, wall = one_run(sc, system, t_end, runs)
+            walls.append(wall / (len(r.t) - 1))
+        rows[name] = {"dofs": int(system.n_dof), "us_per_step": 1e6 * min(walls),
+                      "iterations_per_step": float(r.mean_iterations), "load_average": os.getloadavg()[0]}
+        print(f"{name:<12} {system.n_dof} DOFs: {1e6 * min(walls):.0f} µs/step, {r.mean_iterations:.2f} iterations/step")
+    ratio = rows["overlaps"]["us_per_step"] / rows["plain joins"]["us_per_step"]
+    print(f"overlaps / plain joins: {ratio:.2f} per step")
+    result = {"command": "python scripts/overlap_study.py --cost", "rows": rows, "ratio_per_step": ratio,
+              "through": [o.start, o.end]}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    return 0
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "overlap_study.json")
+    ap.add_argument("--json", type=Path, default=None, help="default benchmarks/results/overlap_study.json "
+                    "(overlap_cost.json with --cost)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "overlap_vs_join.png")
+    ap.add_argument("--cost", action="store_true", help="the cost per step instead of the study")
     a = ap.parse_args(argv)
     sc = former_default(load_scenario(ROOT / "scenarios" / "en50318_300.toml"))
+    res = ROOT / "benchmarks" / "results"
+    if a.cost:
+        return cost(sc, a.json or res / "overlap_cost.json")
+    a.json = a.json or res / "overlap_study.json"
     section = sc.catenary
     L = section.span_lengths[0]
     out = {"command": "python scripts/overlap_study.py", "line": f"{SECTIONS} sections of en50318_300 (10 x 60 m)",
