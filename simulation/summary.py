@@ -374,8 +374,7 @@ class _StreamedStatistics:
         two_span = []
         if is_line(sc):
             line = line_design(sc)
-            starts = line.section_starts()
-            contact += [(float(starts[k]), float(starts[k + 1])) for k in range(line.sections)]
+            contact += line.section_windows() + [(o.start, o.end) for o in line.overlaps()]
             sup = line.support_positions_array
             two_span = [(sup[i], sup[i + 2]) for i in range(len(sup) - 2)]
         self._contact, self._std, self._ran = {}, {}, {}

@@ -210,3 +210,20 @@ def test_a_monolithic_sweep_takes_a_line_with_overlaps(tmp_path):
     f.write_text(f.read_text().replace('mode = "monolithic"', 'mode = "cosim"'))
     with pytest.raises(spec.SweepError, match="'line.joins' = 'overlap'"):
         spec.load_sweep(f)
+
+
+def test_a_streamed_run_gives_the_same_files(run_folder, tmp_path):
+    """A long run records to disk (numerics.run_result, the threshold lowered so that this one
+    streams, chunk edges inside it): summary.json — per overlap too — and timeseries.csv are
+    the in-memory run's, byte for byte but the wall time."""
+    import os
+    f, out, _ = run_folder
+    env = {**os.environ, "CATENARY_COSIM_STREAM_STEPS": "1000", "CATENARY_COSIM_STREAM_CHUNK": "777"}
+    p = subprocess.run([sys.executable, "-m", "scenarios", "run", str(f), "--mode", "monolithic", "--out",
+                        str(tmp_path / "streamed")], cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    a = json.loads((out / "summary.json").read_text())
+    b = json.loads((tmp_path / "streamed" / "summary.json").read_text())
+    a.pop("wall_time_s"), b.pop("wall_time_s")
+    assert a == b
+    assert (out / "timeseries.csv").read_bytes() == (tmp_path / "streamed" / "timeseries.csv").read_bytes()
