@@ -165,6 +165,11 @@ def estimate(sc: Scenario, mode: str | None = None) -> dict:
     n_spans = sections * c.n_spans
     if n_spans > MAX_LINE_SPANS:         # the line's per-mast arrays alone would not fit anywhere
         raise _Huge("the line's spans")
+    designs = getattr(sc, "line_designs", None)
+    if designs:                          # sections of their own designs (joined by overlaps): each its own
+        section_nodes = sum(1.0 + sum(_span_nodes(d, L, len(p)) for L, p in zip(d.span_lengths, d.dropper_positions))
+                            for d in designs) / len(designs)
+        section_droppers = sum(sum(len(p) for p in d.dropper_positions) for d in designs) / len(designs)
     if getattr(sc, "moving_window", None) is None or n_spans <= 3:
         systems = [(_finite(2.0 * section_nodes * sections, "the mesh"), section_droppers * sections)]
     else:

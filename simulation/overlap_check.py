@@ -127,6 +127,11 @@ def check_line(sc, path) -> None:
         return
     from catenary_model.statics import form_find
     from .irregularity_check import MAX_IRREGULAR_LINE_SPANS
+    for i, p in enumerate(sc.pantographs):
+        if p.design.contact_damping != 0.0:
+            raise ScenarioError(path, f"pantographs[{i}].contact_damping", p.design.contact_damping,
+                                "0 on a line with overlaps: the wire's rise out of running enters the contact "
+                                "spring; its rate under the moving head (speed times slope) is not in the damper")
     try:
         line = overlap_line(sc)
     except ValueError as e:

@@ -74,6 +74,8 @@ def test_the_forms_are_read_and_written_back():
     (lambda r: r["line"]["overlap"].update(rise=1.9), "line.overlap.rise", ["droppers can hold"]),
     (lambda r: r["line"]["overlap"].update(spans=4), "line.overlap.spans", ["[2, 3]"]),
     (lambda r: r["catenary"].update(n_spans=4), "line.sections", ["needs at least 5"]),
+    (lambda r: r["pantographs"][0].update(contact_damping=10.0), "pantographs[0].contact_damping",
+     ["0 on a line with overlaps"]),
 ])
 def test_what_does_not_fit_is_refused_in_one_line(change, field, words):
     raw = raw_line()
