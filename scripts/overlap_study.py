@@ -4,6 +4,8 @@ overlap's [open] geometry moves it (docs/validation.md, "Overlaps"; issue 22, it
     python scripts/overlap_study.py [--json benchmarks/results/overlap_study.json]
                                     [--out docs/figures/overlap_vs_join.png]
     python scripts/overlap_study.py --cost [--json benchmarks/results/overlap_cost.json]
+    python scripts/overlap_study.py --speed 250 --only default --json benchmarks/results/overlap_study_250.json \
+                                    --out docs/figures/overlap_vs_join_250.png
 
 The line: three sections of en50318_300 (10 spans of 60 m, its wires, droppers and pantograph),
 once joined by overlaps of ``[line.overlap]`` (default 3 spans, crossing in the middle, rise
@@ -106,8 +108,16 @@ def main(argv=None) -> int:
                     "(overlap_cost.json with --cost)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "overlap_vs_join.png")
     ap.add_argument("--cost", action="store_true", help="the cost per step instead of the study")
+    ap.add_argument("--speed", type=float, default=None, help="km/h (default the scenario's, 300)")
+    ap.add_argument("--only", action="append", default=[], metavar="VARIANT",
+                    help=f"run only these variants (repeatable; of {[v for v, _ in VARIANTS]})")
     a = ap.parse_args(argv)
     sc = former_default(load_scenario(ROOT / "scenarios" / "en50318_300.toml"))
+    if a.speed is not None:
+        sc = replace(sc, run=replace(sc.run, speed=a.speed / 3.6))
+    unknown = [v for v in a.only if v not in dict(VARIANTS)]
+    if unknown:
+        ap.error(f"--only {unknown[0]!r}: one of {[v for v, _ in VARIANTS]}")
     res = ROOT / "benchmarks" / "results"
     if a.cost:
         return cost(sc, a.json or res / "overlap_cost.json")
@@ -123,6 +133,8 @@ def main(argv=None) -> int:
     print(f"plain joins: {wall:.0f} s wall")
     keep = {}
     for name, kw in VARIANTS:
+        if a.only and name not in a.only:
+            continue
         g = OverlapGeometry(**kw)
         line = line_of_sections(section, SECTIONS, g)
         o = line.overlaps()[0]
@@ -150,7 +162,11 @@ def main(argv=None) -> int:
               f"min {t['min_N']:6.1f} loss {t['loss_percent']:.2f} %  (plain spans before: σ "
               f"{row['plain_spans_before']['std_N']:.2f}); steps {row['largest_force_step_N']}; {wall:.0f} s wall",
               flush=True)
-    d = out["variants"][0]
+    d = next((v for v in out["variants"] if v["variant"] == "default"), None)
+    if d is None:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(out, indent=2) + "\n")
+        return 0
     pj = d["plain_join_same_stretch"]
     print(f"plain join, the same stretch: σ {pj['std_N']:.2f} max {pj['max_N']:.1f} min {pj['min_N']:.1f} "
           f"loss {pj['loss_percent']:.2f} %; largest step {d['plain_join_largest_force_step_N']:.1f} N")
@@ -178,7 +194,7 @@ def main(argv=None) -> int:
                       color="C3", label="on section 2's wire")
             axis.axvline(o.crossing - centre, color="k", lw=0.6, ls="--")
         axis.axvspan(-half, half, color="C2", alpha=0.10)
-        axis.set_title(f"en50318_300 sections at 300 km/h, {title}", fontsize=10)
+        axis.set_title(f"en50318_300 sections at {sc.run.speed * 3.6:g} km/h, {title}", fontsize=10)
         axis.set_ylabel("contact force [N]")
         axis.grid(True, alpha=0.5)
         axis.legend(fontsize=7, loc="upper left")
