@@ -77,7 +77,8 @@ class LineDesign:
         return [(float(s[k]), float(s[k + 1])) for k in range(self.sections)]
 
     def overlaps(self) -> list:
-        """None: the sections are joined at ordinary masts (``catenary_model.overlap``: with overlaps)."""
+        """None (an empty list): the sections are joined at ordinary masts (``catenary_model.overlap``:
+        joined by overlaps)."""
         return []
 
     def span_in_section(self, i: int) -> int:

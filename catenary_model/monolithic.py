@@ -162,10 +162,8 @@ def contact_step(system: CatenarySystem, cat: CatenaryIntegrator, pan: "_Pantogr
         return _contact_lcp(g0, Kw)
 
     q, info = solve_step(cat.factors(c), opts, rhs, Nmat, interface)
-    if single:
-        info.wire_forces = info.forces
-    else:
-        info.wire_forces = info.forces
+    info.wire_forces = info.forces
+    if not single:                  # the head carries the sum of its contacts
         info.forces = np.bincount(ci, weights=info.wire_forces, minlength=len(on))
     info.contacts = contacts
     return q, info, {J: (preds[J], info.forces[i]) for i, J in enumerate(on)}
@@ -224,16 +222,13 @@ def wire_under_head(system: CatenarySystem, q: np.ndarray, x: float, i: int, inf
     deflection and built height —, the force on the later section's wire) on a line with
     overlaps: where two wires run side by side, the wire that carries more of the force (the
     lower one when neither touches); elsewhere the one wire and 0 N."""
-    best, split = None, 0.0
-    for c, (ic, w) in enumerate(info.contacts or ()):
-        if ic != i:
-            continue
-        F = float(info.wire_forces[c])
+    mine = [(w, float(info.wire_forces[c])) for c, (ic, w) in enumerate(info.contacts or ()) if ic == i]
+    best = None
+    for w, F in mine:
         z = float(system.wire_vector(x, w) @ q) + system.local_compliance(x, w) * F + system.height_at(x, w)
         if best is None or F > best[0] or (F == best[0] and z < best[1]):
             best = (F, z)
-        if w > min(system.wires_at(x)):
-            split = F
+    split = mine[-1][1] if len(mine) > 1 else 0.0      # contacts run in the order of the sections
     return (best[1] if best is not None else float("nan")), split
 
 

@@ -187,10 +187,11 @@ def line_fmu_source(sc: Scenario):
     with one that covers the line) (None, the whole line as one system); either with the
     moving-load kernel the design may ask for."""
     from catenary_model.window import full_line_system
-    win = line_window(sc)
-    if sc.moving_window is None or win.covers_line:
-        return None, with_kernel(sc, full_line_system(line_design(sc)), solver_options(sc))
-    return win, None
+    if sc.moving_window is not None:
+        win = line_window(sc)
+        if not win.covers_line:
+            return win, None
+    return None, with_kernel(sc, full_line_system(line_design(sc)), solver_options(sc))
 
 
 def line_length(sc: Scenario) -> float:

@@ -113,12 +113,6 @@ def section_designs(path, cat_raw: dict, scope: dict, ln: LineTables, base):
     return tuple(out)
 
 
-def overlap_line(sc):
-    """The scenario's line with overlaps (``catenary_model.overlap.OverlapLine``)."""
-    from catenary_model.overlap import OverlapLine
-    return OverlapLine(sc.line_designs or (sc.catenary,) * sc.line_sections, sc.line_overlap)
-
-
 def check_line(sc, path) -> None:
     """A line with overlaps: the sections fit (the overlap's spans are the same spans in both,
     each section long enough), the line is bounded, the deviation profile does not repeat
@@ -126,6 +120,7 @@ def check_line(sc, path) -> None:
     if sc.line_joins != "overlap":
         return
     from catenary_model.statics import form_find
+    from .case import line_design
     from .irregularity_check import MAX_IRREGULAR_LINE_SPANS
     for i, p in enumerate(sc.pantographs):
         if p.design.contact_damping != 0.0:
@@ -133,7 +128,7 @@ def check_line(sc, path) -> None:
                                 "0 on a line with overlaps: the wire's rise out of running enters the contact "
                                 "spring; its rate under the moving head (speed times slope) is not in the damper")
     try:
-        line = overlap_line(sc)
+        line = line_design(sc)
     except ValueError as e:
         raise ScenarioError(path, "line.sections", sc.line_sections, f"sections that fit together: {e}") from None
     if line.n_spans > MAX_IRREGULAR_LINE_SPANS:
