@@ -38,24 +38,28 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_discretisation import BOUNDS, QUANTITIES, accuracy, scenario_for  # noqa: E402
 from results_file import command, map_jobs, write_result  # noqa: E402
 
+# every family names its local deflection and β: the scenario file's own (since 2026-12-18 the EN 50318
+# files say "moving-load" and β = 1/12) must not change what a family is
 FG = {"beta": 1.0 / 12.0}
+TRAPEZOIDAL = {"beta": 0.25}
 NO_LOCAL = {"local_deflection": False}
+LOCAL = {"local_deflection": True}
 # (label, element, step, design fields, [run] fields): per family the coarse run, then the fine one
 REFERENCES = {"no local deflection": (("ref no local 0.125 m", 0.125, 2.5e-4, NO_LOCAL, FG),
                                       ("ref no local 0.0625 m", 0.0625, 2.5e-4, NO_LOCAL, FG)),
-              "local deflection": (("ref local 0.0625 m", 0.0625, 2.5e-4, {}, FG),
-                                   ("ref local 0.03125 m", 0.03125, 1.25e-4, {}, FG))}
+              "local deflection": (("ref local 0.0625 m", 0.0625, 2.5e-4, LOCAL, FG),
+                                   ("ref local 0.03125 m", 0.03125, 1.25e-4, LOCAL, FG))}
 CANDIDATES = {     # label: (element, step, design fields, [run] fields)
-    "trapezoidal, local deflection, 0.25 m / 1 ms (the default)": (0.25, 1e-3, {}, {}),
+    "trapezoidal, local deflection, 0.25 m / 1 ms (the default)": (0.25, 1e-3, LOCAL, TRAPEZOIDAL),
     "FG, no local deflection, 0.2 m / 1 ms": (0.2, 1e-3, NO_LOCAL, FG),
     "FG, no local deflection, 0.25 m / 1 ms": (0.25, 1e-3, NO_LOCAL, FG),
     "FG, no local deflection, 0.25 m / 1.25 ms": (0.25, 1.25e-3, NO_LOCAL, FG),
     "FG, no local deflection, 0.2 m / 1.25 ms": (0.2, 1.25e-3, NO_LOCAL, FG),
 }
 FINER = {          # --finer: what it takes above 300 km/h
-    "trapezoidal, local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, {}, {}),
-    "FG, local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, {}, FG),
-    "FG, local deflection, 0.0625 m / 0.25 ms": (0.0625, 2.5e-4, {}, FG),
+    "trapezoidal, local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, LOCAL, TRAPEZOIDAL),
+    "FG, local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, LOCAL, FG),
+    "FG, local deflection, 0.0625 m / 0.25 ms": (0.0625, 2.5e-4, LOCAL, FG),
     "FG, no local deflection, 0.125 m / 0.5 ms": (0.125, 5e-4, NO_LOCAL, FG),
 }
 
@@ -91,8 +95,8 @@ def reference(rows: list[dict]) -> tuple[dict, dict, dict]:
     return ref, unc, fam
 
 
-FAMILIES = {"trapezoidal-local": ("trapezoidal, local deflection", {}, {}),
-            "fg-local": ("FG, local deflection", {}, FG),
+FAMILIES = {"trapezoidal-local": ("trapezoidal, local deflection", LOCAL, TRAPEZOIDAL),
+            "fg-local": ("FG, local deflection", LOCAL, FG),
             "fg-nolocal": ("FG, no local deflection", NO_LOCAL, FG),
             "fg-moving": ("FG, moving-load local deflection", {"local_deflection": "moving-load"}, FG)}
 
