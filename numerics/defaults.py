@@ -22,6 +22,7 @@ FMI_VERSIONS = (2, 3)
 KAPPA = 0.01                   # residual compressive stiffness of a slack dropper / k [paper]
 DROPPER_LAW = "continuous"
 ALGORITHM = "MK"
+ELEMENT_LENGTH = 0.25          # [catenary] element_length [m] when a scenario gives part of its discretisation
 TIME_STEP = 1e-3               # Newmark step h [s] (paper: 1 ms)
 BETA = 0.25                    # average acceleration: unconditionally stable, no numerical damping
 GAMMA = 0.5

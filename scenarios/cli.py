@@ -75,6 +75,10 @@ def _run(args) -> int:
         print(runner.not_finite_line(sc, args.mode, bad), file=sys.stderr)
         return 1
     print(json.dumps(summary, indent=2) if args.json else runner.statistics_table(summary), flush=True)
+    from simulation.discretisation import warning_line
+    warning = warning_line(summary)
+    if warning is not None:               # issue 23 item 6: a result says how accurate it is
+        print(warning, file=sys.stderr, flush=True)
     return runner.save_run(out, sc, r, summary) if out is not None else 0
 
 

@@ -72,6 +72,7 @@ class Scenario:
     line_joins: str = "mast"               # [line] joins: "mast" (continuous wires) or "overlap"
     line_overlap: object | None = None     # [line.overlap]: catenary_model.overlap.OverlapGeometry
     line_designs: tuple | None = None      # [[line.sections]]: each section's design (None: [catenary])
+    discretisation_chosen: bool = False    # the five discretisation fields chosen for the run (simulation.discretisation)
 
 
 def solver_options(sc: Scenario, **overrides) -> "SolverOptions":

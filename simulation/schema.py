@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 
 from catenary_model.design import (CatenaryDesign, Damping, Droppers, MessengerSupport,
@@ -113,7 +114,7 @@ SCHEMA: dict[str, list[tuple]] = {
         ("encumbrance", "float", ENCUMBRANCE, MISSING),
         ("dropper_positions", "floatss", POS, MISSING),
         ("contact_presag", "floatss", (-1.0, 1.0, False, False), None),
-        ("element_length", "float", (0.01, 10.0, False, False), 0.25),
+        ("element_length", "float", (0.01, 10.0, False, False), D.ELEMENT_LENGTH),
         ("gravity", "float", GRAVITY, 9.81),
         ("messenger_ea_coupling", "bool", None, True),
         ("local_deflection", "bool|str", (D.MOVING_LOAD,), True),
@@ -410,6 +411,22 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
             if e.field in origin:
                 raise ScenarioError(f"{path}, {origin[e.field]}", e.field, e.value, e.allowed) from None
             raise
+    from . import discretisation         # issue 23 item 6: a scenario that gives none of it gets it chosen
+    if not discretisation.given_fields(raw):
+        tries = discretisation.choices(raw)
+        for k, choice in enumerate(tries):
+            try:
+                chosen = _scenario_from_data(discretisation.with_choice(raw, choice), path, mode, max_memory,
+                                             memory_origin)
+            except ScenarioError:
+                if k == len(tries) - 1:     # the last choice is the schema's defaults: its error is today's
+                    raise
+                continue                    # e.g. Fox–Goodwin's 2 ms beyond this mesh's stable step
+            return replace(chosen, discretisation_chosen=True)
+    return _scenario_from_data(raw, path, mode, max_memory, memory_origin)
+
+
+def _scenario_from_data(raw: dict, path, mode, max_memory, memory_origin) -> Scenario:
     path = Path(path)
     for k in raw:
         if k not in TABLES:
@@ -682,7 +699,6 @@ def check_pantograph_step(sc: Scenario, path) -> None:
         if not opts.h <= h_max:
             d = p.design
             # the masses' own chain unresolved, or only with the contact spring
-            from dataclasses import replace
             own = pantograph_frequency(replace(d, contact_stiffness=0.0), node)
             if own > 0.0 and not opts.h <= stable_step(opts, own):
                 field, value = "masses", list(d.masses)

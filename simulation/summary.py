@@ -13,6 +13,7 @@ from evaluation.statistics import ContactStatistics, contact_statistics, filtere
 from numerics.run_result import RunResult, chunk_steps
 
 from .case import Scenario, evaluation_window, is_line, line_design
+from .discretisation import accuracy_block
 
 
 def summarize(sc: Scenario, r: RunResult) -> dict:
@@ -37,9 +38,12 @@ def summarize(sc: Scenario, r: RunResult) -> dict:
     if r.mode == "monolithic":
         o = r.details["options"]
         out.update(algorithm=o.algorithm, time_step_s=o.h, max_slack_droppers=r.max_slack_count())
+        out["discretisation"] = accuracy_block(sc, r.mode, time_step=o.h, beta=o.beta)
     elif r.mode == "cosim":
         out.update(coupling=r.details["coupling"], communication_step_s=r.details["communication_step"],
                    fmi_version=r.details["fmi_version"], mean_coupling_iterations=r.mean_coupling_iterations)
+        out["discretisation"] = accuracy_block(sc, r.mode, coupling=r.details["coupling"],
+                                               communication_step=r.details["communication_step"])
     return out
 
 
@@ -54,10 +58,25 @@ def statistics_table(summary: dict) -> str:
         else:
             lines.append(f"{label:<32}" + "".join(f"{p[key]:>14.2f}" for p in summary["pantographs"]))
     lines.extend(line_tables(summary))
+    if "discretisation" in summary:
+        lines.append(discretisation_line(summary["discretisation"]))
     lines.append(f"simulated {summary['simulated_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall "
                  f"(real-time factor {summary['simulated_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}), "
                  f"{summary['mean_iterations_per_step']:.2f} iterations/step")
     return "\n".join(lines)
+
+
+def discretisation_line(d: dict) -> str:
+    """The discretisation and its estimated error, one line under the table."""
+    head = (f"discretisation ({d['chosen']}): {d['element_length_m']:g} m, {1e3 * d['time_step_s']:g} ms, "
+            f"beta {d['beta']:.4g}, local_deflection {d['local_deflection']}")
+    e = d["estimated_error"]
+    if e is None:
+        return f"{head}; estimated error unknown: {d['why_not']}"
+    est = (f"estimated error σ {e['std_force_percent']:+.2f} %, max {e['max_force_N']:+.2f} N, "
+           f"min {e['min_force_N']:+.2f} N, uplift {e['max_uplift_at_support_mm']:+.3f} mm")
+    verdict = "within the verified bounds" if d["within_verified_bounds"] else f"not within the bounds: {d['why_not']}"
+    return f"{head}; {est} ({verdict})"
 
 
 MAX_SECTION_ROWS = 60        # a longer line's per-section rows are in summary.json only

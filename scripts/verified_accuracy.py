@@ -1,0 +1,86 @@
+"""Make simulation/verified_accuracy.json, the tables a run's ``discretisation`` block is
+looked up in (simulation.discretisation), from the benchmark results of bench_speeds.py.
+
+    python scripts/verified_accuracy.py            # write it
+    python scripts/verified_accuracy.py --check    # exit 1 if the file differs from what the results give
+
+Each result file names its scenario; the design is that bundled scenario as it is now (its
+fingerprint: everything but the name, speed and discretisation), so a changed design no longer
+finds its old rows.  Each candidate row becomes (discretisation, speed) → its errors against the
+converged limit of that speed (σ in %, max and min in N, uplift in mm).  A discretisation found
+in several files keeps the later file's row at a speed both hold (SOURCES is in that order).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+RESULTS = ROOT / "benchmarks/results/discretisation"
+# the results of bench_speeds.py (their "command" key says how each was made), oldest first
+SOURCES = ("speeds.json", "speeds_finer.json", "speeds_bench55_320.json", "speeds_moving.json",
+           "speeds_moving_ends.json", "speeds_moving_odd.json")
+
+
+def family_fields(label: str) -> tuple[float, object]:
+    """(beta, local_deflection) of a bench_speeds candidate label ("FG, no local deflection, 0.2 m / 1 ms")."""
+    from bench_speeds import FAMILIES
+    name = label.rsplit(", ", 1)[0]
+    for fam, fields, run in FAMILIES.values():
+        if fam == name:
+            return run["beta"], fields["local_deflection"]
+    raise SystemExit(f"{label!r}: not a family of bench_speeds.FAMILIES")
+
+
+def build() -> dict:
+    from scenarios.scenario import load_scenario, scenario_path
+    from simulation.discretisation import BOUNDS, QUANTITIES, design_fingerprint, discretisation_key
+    designs: dict = {}
+    for name in SOURCES:
+        f = RESULTS / name
+        if not f.exists():
+            continue
+        data = json.loads(f.read_text())
+        sc = load_scenario(scenario_path(data["scenario"]))
+        design = designs.setdefault(design_fingerprint(sc), {"scenario": data["scenario"], "discretisations": {}})
+        for speed, s in data["speeds"].items():
+            for c in s["candidates"]:
+                if "errors" not in c:            # refused (an unstable step): no row
+                    continue
+                beta, local = family_fields(c["label"])
+                key = discretisation_key(c["element_m"], c["h_s"], beta, local)
+                rows = design["discretisations"].setdefault(key, {"source": "", "speeds": {}})
+                sources = [x for x in rows["source"].split(", ") if x]
+                src = f"benchmarks/results/discretisation/{name}"
+                rows["source"] = ", ".join(sources + [src] if src not in sources else sources)
+                rows["speeds"][f"{float(speed):g}"] = {q: c["errors"][q] for q in QUANTITIES}
+    for d in designs.values():
+        for rows in d["discretisations"].values():
+            rows["speeds"] = dict(sorted(rows["speeds"].items(), key=lambda kv: float(kv[0])))
+    return {"made_by": "python scripts/verified_accuracy.py", "bounds": BOUNDS,
+            "errors": "candidate minus the converged limit of its speed: std_force_N in %, the others in N and mm",
+            "designs": designs}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--check", action="store_true")
+    a = ap.parse_args(argv)
+    from simulation.discretisation import TABLE
+    text = json.dumps(build(), indent=1) + "\n"
+    if a.check:
+        same = TABLE.exists() and TABLE.read_text() == text
+        print(f"{TABLE}: {'as the results give' if same else 'DIFFERS from the results (run without --check)'}")
+        return 0 if same else 1
+    TABLE.write_text(text)
+    print(f"written {TABLE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,213 @@
+"""A run's discretisation: chosen for the run when the scenario leaves it out, and how accurate
+it is by the verification tables (issue 23, items 1 and 6; docs/verification.md §7.5).
+
+Five fields make the discretisation: ``[catenary] element_length`` and ``local_deflection``,
+``[run] time_step`` and ``beta``, ``[cosim] communication_step``.  A scenario that gives none
+of them gets them chosen here (``choices``); one that gives any of them keeps every field it
+leaves out at its schema default, as before, so that a file means what it says.
+
+How accurate a run is comes from ``verified_accuracy.json`` (made by
+``scripts/verified_accuracy.py`` from the benchmark results of benchmarks/bench_speeds.py,
+never typed in): per design (``design_fingerprint``: everything but the name, the speed and the
+discretisation), per discretisation and per speed, the error of each statistic against the
+converged limit.  ``accuracy_block`` looks a run up there and says whether it is within the
+bounds; a run the tables do not cover is not within them, and says why.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from functools import lru_cache
+from pathlib import Path
+
+from numerics import defaults as D
+
+# the bounds each error part must keep to the converged limit (issue 11 item 2, issue 23)
+BOUNDS = {"std_force_N": ("rel", 0.003), "max_force_N": ("abs", 0.5), "min_force_N": ("abs", 0.5),
+          "max_uplift_at_support_mm": ("abs", 0.1)}
+QUANTITIES = tuple(BOUNDS)
+# (table, field) of the five discretisation fields
+FIELDS = (("catenary", "element_length"), ("catenary", "local_deflection"), ("run", "time_step"),
+          ("run", "beta"), ("cosim", "communication_step"))
+
+# The choices, in order: the first the scenario allows is taken.  The moving-load local deflection
+# at 0.35 m with Fox–Goodwin at 2 ms is the verified fast default (benchmarks/README.md, "The
+# moving-load local deflection"); its kernel needs one constant speed and one contact wire under
+# each head, and Fox–Goodwin a step the mesh and the pantographs allow.  Otherwise the static local
+# deflection with the trapezoidal rule, unconditionally stable: the schema's defaults.
+MOVING_LOAD_CHOICE = {"element_length": 0.35, "local_deflection": D.MOVING_LOAD, "time_step": 2e-3,
+                      "beta": 1.0 / 12.0, "communication_step": 2e-3}
+STATIC_CHOICE = {"element_length": D.ELEMENT_LENGTH, "local_deflection": True, "time_step": D.TIME_STEP,
+                 "beta": D.BETA, "communication_step": D.COMMUNICATION_STEP}
+
+# a speed between two verified ones counts as verified when they are at most this far apart
+MAX_SPEED_GAP_KMH = 10.0
+# couplings that give the monolithic step (to their tolerance) at communication step = time step
+EXACT_COUPLINGS = ("compliance", "iterative")
+TABLE = Path(__file__).with_name("verified_accuracy.json")
+
+
+def given_fields(raw: dict) -> list[str]:
+    """The discretisation fields the scenario data gives ("catenary.element_length", …), a
+    section's own [[line.sections]] entries included."""
+    out = []
+    for table, field in FIELDS:
+        part = raw.get(table)
+        if isinstance(part, dict) and field in part:
+            out.append(f"{table}.{field}")
+    sections = (raw.get("line") or {}).get("sections") if isinstance(raw.get("line"), dict) else None
+    if isinstance(sections, list):
+        for i, s in enumerate(sections):
+            for table, field in FIELDS:
+                if table == "catenary" and isinstance(s, dict) and field in s:
+                    out.append(f"line.sections[{i}].{field}")
+    return out
+
+
+def choices(raw: dict) -> list[dict]:
+    """The discretisations to try for scenario data that gives none of the five fields, best
+    first (the caller takes the first the gate accepts)."""
+    run = raw.get("run") if isinstance(raw.get("run"), dict) else {}
+    line = raw.get("line") if isinstance(raw.get("line"), dict) else {}
+    kernel_allowed = run.get("speed_profile_kmh") is None and line.get("joins") != "overlap"
+    return ([MOVING_LOAD_CHOICE] if kernel_allowed else []) + [STATIC_CHOICE]
+
+
+def with_choice(raw: dict, choice: dict) -> dict:
+    """The scenario data with the chosen discretisation written in (a copy)."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
+    for table, field in FIELDS:
+        part = out.get(table, {})
+        if not isinstance(part, dict):       # the gate says what is wrong with it
+            continue
+        out[table] = {**part, field: choice[field]}
+    return out
+
+
+def design_fingerprint(sc) -> str:
+    """What the verification tables key a design by: the scenario as data without its name, its
+    pantographs' names, the speed, the discretisation, the co-simulation options (a run in
+    either mode, any exact coupling, has the same discretisation error) and the EN 50318 speed
+    class (en50318_250 and en50318_300 are one design at two speeds)."""
+    from .schema import scenario_data
+    d = scenario_data(sc)
+    d.pop("scenario")
+    d.pop("cosim")
+    for f in ("element_length", "local_deflection"):
+        d["catenary"].pop(f)
+    for f in ("speed_kmh", "time_step", "beta"):
+        d["run"].pop(f)
+    for p in d["pantographs"]:
+        p.pop("name")
+    d["evaluation"].pop("speed_class_kmh", None)    # which EN 50318 ranges to check, not the physics
+    text = json.dumps(d, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def discretisation_key(element_length: float, time_step: float, beta: float, local_deflection) -> str:
+    """One discretisation as the tables name it."""
+    return f"{element_length:.6g} m / {time_step:.6g} s / beta {beta:.6g} / local_deflection {local_deflection}"
+
+
+@lru_cache(maxsize=1)
+def verified_table() -> dict:
+    return json.loads(TABLE.read_text())
+
+
+def within_bounds(errors: dict) -> bool:
+    """Each error within its bound (σ in %, the others in N or mm)."""
+    return all(abs(errors[q]) <= (100.0 * b if kind == "rel" else b) for q, (kind, b) in BOUNDS.items())
+
+
+def lookup(fingerprint: str, key: str, speed_kmh: float, table: dict | None = None):
+    """(errors, where, why_not): the estimated error of this design at this discretisation and
+    speed from the tables, and the rows it came from; errors None and why_not the reason where
+    the tables do not cover the run.  Between two verified speeds at most MAX_SPEED_GAP_KMH
+    apart the worse of the two rows is taken, quantity by quantity."""
+    table = verified_table() if table is None else table
+    design = table["designs"].get(fingerprint)
+    if design is None:
+        return None, None, "the verification tables do not hold this design (they hold " + \
+            ", ".join(sorted({d["scenario"] for d in table["designs"].values()})) + ")"
+    rows = design["discretisations"].get(key)
+    if rows is None:
+        return None, None, (f"the verification tables hold this design ({design['scenario']}) but not at "
+                            f"{key} (they hold " + "; ".join(sorted(design["discretisations"])) + ")")
+    speeds = sorted(float(v) for v in rows["speeds"])
+    at = [v for v in speeds if abs(v - speed_kmh) < 1e-6]
+    if at:
+        picked = at
+    else:
+        lo = [v for v in speeds if v < speed_kmh]
+        hi = [v for v in speeds if v > speed_kmh]
+        if not lo or not hi or hi[0] - lo[-1] > MAX_SPEED_GAP_KMH + 1e-9:
+            return None, None, (f"the verification tables hold this design and discretisation at "
+                                f"{_speed_list(speeds)} km/h, not near {speed_kmh:g} km/h")
+        picked = [lo[-1], hi[0]]
+    cells = [rows["speeds"][_speed_key(v)] for v in picked]
+    errors = {q: max((c[q] for c in cells), key=abs) for q in QUANTITIES}
+    where = f"{rows['source']} at {' and '.join(f'{v:g}' for v in picked)} km/h"
+    return errors, where, None
+
+
+def _speed_key(v: float) -> str:
+    return f"{v:g}"
+
+
+def _speed_list(speeds: list[float]) -> str:
+    return ", ".join(f"{v:g}" for v in speeds)
+
+
+def accuracy_block(sc, mode: str, coupling: str | None = None, communication_step: float | None = None,
+                   time_step: float | None = None, beta: float | None = None) -> dict:
+    """The ``discretisation`` block of summary.json: the five fields as the scenario takes
+    them, who chose them, the estimated error from the tables and whether it is within the
+    bounds (false, with ``why_not``, also where the tables do not cover the run)."""
+    cat, run = sc.catenary, sc.run
+    h = run.time_step if time_step is None else time_step
+    b = run.beta if beta is None else beta
+    block = {"element_length_m": cat.element_length, "time_step_s": h, "beta": b,
+             "local_deflection": cat.local_deflection,
+             # the co-simulation's step, or in monolithic mode the scenario's (so the five fields
+             # written back into a file fix this choice)
+             "communication_step_s": sc.cosim.communication_step if communication_step is None else communication_step,
+             "chosen": "automatic" if getattr(sc, "discretisation_chosen", False) else "scenario",
+             "bounds": {"std_force_percent": 100.0 * BOUNDS["std_force_N"][1],
+                        "max_force_N": BOUNDS["max_force_N"][1], "min_force_N": BOUNDS["min_force_N"][1],
+                        "max_uplift_at_support_mm": BOUNDS["max_uplift_at_support_mm"][1]}}
+    why = None
+    errors = where = None
+    if run.speed_profile is not None:
+        why = "the verification tables are for one constant speed; this run has a speed profile"
+    elif mode == "cosim" and coupling not in EXACT_COUPLINGS:
+        why = (f"the {coupling} coupling adds its own error to the discretisation's (the tables hold "
+               f"{' and '.join(EXACT_COUPLINGS)} couplings and monolithic runs)")
+    elif mode == "cosim" and not math.isclose(communication_step, h, rel_tol=1e-9):
+        why = (f"the tables hold communication_step = time_step; this run communicates every "
+               f"{communication_step:g} s at time_step {h:g} s")
+    else:
+        key = discretisation_key(cat.element_length, h, b, cat.local_deflection)
+        errors, where, why = lookup(design_fingerprint(sc), key, run.speed * 3.6)
+    block["estimated_error"] = None if errors is None else {
+        "std_force_percent": errors["std_force_N"], "max_force_N": errors["max_force_N"],
+        "min_force_N": errors["min_force_N"], "max_uplift_at_support_mm": errors["max_uplift_at_support_mm"]}
+    block["verified_by"] = where
+    ok = errors is not None and within_bounds(errors)
+    if errors is not None and not ok:
+        bad = [q for q, (kind, bd) in BOUNDS.items() if abs(errors[q]) > (100.0 * bd if kind == "rel" else bd)]
+        why = "the tables' error is outside the bounds in " + ", ".join(bad)
+    block["within_verified_bounds"] = ok
+    if why is not None:
+        block["why_not"] = why
+    return block
+
+
+def warning_line(summary: dict) -> str | None:
+    """The one stderr line of a run whose discretisation is not within the verified bounds."""
+    d = summary.get("discretisation")
+    if not d or d["within_verified_bounds"]:
+        return None
+    return (f"warning: {summary['scenario']}: the discretisation ({d['element_length_m']:g} m, "
+            f"{d['time_step_s']:g} s, beta {d['beta']:g}, local_deflection {d['local_deflection']}) is not "
+            f"within the verified bounds: {d['why_not']} (summary.json \"discretisation\"; docs/verification.md §7.5)")
