@@ -132,7 +132,13 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None,
                     help="default benchmarks/results/discretisation/speeds.json (speeds_finer.json with --finer, "
                          "speeds_candidates.json with --candidate)")
+    ap.add_argument("--table-from", nargs="+", metavar="RESULT.json",
+                    help="run nothing: print the tables of these results merged by speed (the candidates "
+                         "they share), e.g. the 61-speed table of the default from its three runs")
     a = ap.parse_args(argv)
+    if a.table_from:
+        print_tables(merged(a.table_from))
+        return 0
     candidates = FINER if a.finer else CANDIDATES
     if a.candidate:
         candidates = dict(parse_candidate(c) for c in a.candidate)
@@ -172,6 +178,25 @@ def main(argv=None) -> int:
     print_tables(info)
     print(f"\nwritten {out}")
     return 0
+
+
+def merged(paths: list[str]) -> dict:
+    """The results of several runs as one, speeds in order; a speed in two files: the later file's."""
+    runs = [json.loads(Path(p).read_text()) for p in paths]
+    scenarios = {r["scenario"] for r in runs}
+    if len(scenarios) != 1:
+        raise SystemExit(f"--table-from: the results are of different scenarios ({', '.join(sorted(scenarios))})")
+    speeds = {}
+    for r in runs:
+        speeds.update({float(v): s for v, s in r["speeds"].items()})
+    shared = set.intersection(*({c["label"] for c in s["candidates"]} for s in speeds.values()))
+    if not shared:
+        raise SystemExit("--table-from: no candidate is in every result")
+    ordered = {}
+    for v in sorted(speeds):
+        s = speeds[v]
+        ordered[v] = {**s, "candidates": [c for c in s["candidates"] if c["label"] in shared]}
+    return {"scenario": scenarios.pop(), "speeds": ordered}
 
 
 def _cell(c: dict) -> str:

@@ -1,5 +1,7 @@
 """Compare the summary.json of every bundled scenario (both modes) between two folders, all
-keys but the wall time, to the last digit: the refactoring check of the layout.
+keys but the wall time, to the last digit: the refactoring check of the layout.  A top-level
+key only AFTER has (a new block, e.g. ``discretisation``) is listed as new, not as a change:
+it adds to the results and changes none of them.
 
     python scripts/compare_summaries.py --write DIR      # run every bundled scenario into DIR
     python scripts/compare_summaries.py BEFORE AFTER     # compare two such folders
@@ -47,9 +49,13 @@ def compare(a: Path, b: Path) -> int:
         for d in (da, db):
             for k in VOLATILE:
                 d.pop(k, None)
+        new = sorted(set(db) - set(da))
+        for k in new:
+            db.pop(k)
         same = da == db
         bad += not same
-        print(f"{fa.name}: {'identical' if same else 'DIFFERENT'}")
+        print(f"{fa.name}: {'identical' if same else 'DIFFERENT'}"
+              + (f" (new in {b.name}: {', '.join(new)})" if new else ""))
         if not same:
             for k in sorted(set(da) | set(db)):
                 if da.get(k) != db.get(k):

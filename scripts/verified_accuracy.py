@@ -3,6 +3,7 @@ looked up in (simulation.discretisation), from the benchmark results of bench_sp
 
     python scripts/verified_accuracy.py            # write it
     python scripts/verified_accuracy.py --check    # exit 1 if the file differs from what the results give
+    python scripts/verified_accuracy.py --bundled  # each bundled scenario's verdict (no run needed)
 
 Each result file names its scenario; the design is that bundled scenario as it is now (its
 fingerprint: everything but the name, speed and discretisation), so a changed design no longer
@@ -67,10 +68,32 @@ def build() -> dict:
             "designs": designs}
 
 
+def bundled() -> int:
+    """The ``discretisation`` block's verdict of each bundled scenario as its file stands: the
+    block needs the scenario only, not its results."""
+    from scenarios.scenario import load_scenario
+    from simulation.discretisation import accuracy_block
+    print("| scenario | discretisation | estimated error σ / max / min / uplift | within the verified bounds |")
+    print("|---|---|---|---|")
+    for f in sorted((ROOT / "scenarios").glob("*.toml")):
+        b = accuracy_block(load_scenario(f), "monolithic")
+        e = b["estimated_error"]
+        est = ("—" if e is None else f"{e['std_force_percent']:+.2f} % / {e['max_force_N']:+.2f} N / "
+               f"{e['min_force_N']:+.2f} N / {e['max_uplift_at_support_mm']:+.3f} mm")
+        verdict = "yes" if b["within_verified_bounds"] else f"no: {b['why_not']}"
+        print(f"| {f.stem} | {b['element_length_m']:g} m, {1e3 * b['time_step_s']:g} ms, beta {b['beta']:.4g}, "
+              f"{b['local_deflection']} | {est} | {verdict} |")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--check", action="store_true")
+    ap.add_argument("--bundled", action="store_true",
+                    help="print the discretisation verdict of every bundled scenario (monolithic mode) and stop")
     a = ap.parse_args(argv)
+    if a.bundled:
+        return bundled()
     from simulation.discretisation import TABLE
     text = json.dumps(build(), indent=1) + "\n"
     if a.check:

@@ -1,5 +1,5 @@
 """A run's discretisation: chosen for the run when the scenario leaves it out, and how accurate
-it is by the verification tables (issue 23, items 1 and 6; docs/verification.md §7.5).
+it is by the verification tables (issue 23, items 1 and 6; docs/verification.md §7.3).
 
 Five fields make the discretisation: ``[catenary] element_length`` and ``local_deflection``,
 ``[run] time_step`` and ``beta``, ``[cosim] communication_step``.  A scenario that gives none
@@ -27,6 +27,9 @@ from numerics import defaults as D
 BOUNDS = {"std_force_N": ("rel", 0.003), "max_force_N": ("abs", 0.5), "min_force_N": ("abs", 0.5),
           "max_uplift_at_support_mm": ("abs", 0.1)}
 QUANTITIES = tuple(BOUNDS)
+# the block's names of the errors (σ's is relative, in %)
+BLOCK_KEYS = {"std_force_N": "std_force_percent", "max_force_N": "max_force_N", "min_force_N": "min_force_N",
+              "max_uplift_at_support_mm": "max_uplift_at_support_mm"}
 # (table, field) of the five discretisation fields
 FIELDS = (("catenary", "element_length"), ("catenary", "local_deflection"), ("run", "time_step"),
           ("run", "beta"), ("cosim", "communication_step"))
@@ -173,9 +176,7 @@ def accuracy_block(sc, mode: str, coupling: str | None = None, communication_ste
              # written back into a file fix this choice)
              "communication_step_s": sc.cosim.communication_step if communication_step is None else communication_step,
              "chosen": "automatic" if getattr(sc, "discretisation_chosen", False) else "scenario",
-             "bounds": {"std_force_percent": 100.0 * BOUNDS["std_force_N"][1],
-                        "max_force_N": BOUNDS["max_force_N"][1], "min_force_N": BOUNDS["min_force_N"][1],
-                        "max_uplift_at_support_mm": BOUNDS["max_uplift_at_support_mm"][1]}}
+             "bounds": {BLOCK_KEYS[q]: (100.0 * b if kind == "rel" else b) for q, (kind, b) in BOUNDS.items()}}
     why = None
     errors = where = None
     if run.speed_profile is not None:
@@ -189,13 +190,11 @@ def accuracy_block(sc, mode: str, coupling: str | None = None, communication_ste
     else:
         key = discretisation_key(cat.element_length, h, b, cat.local_deflection)
         errors, where, why = lookup(design_fingerprint(sc), key, run.speed * 3.6)
-    block["estimated_error"] = None if errors is None else {
-        "std_force_percent": errors["std_force_N"], "max_force_N": errors["max_force_N"],
-        "min_force_N": errors["min_force_N"], "max_uplift_at_support_mm": errors["max_uplift_at_support_mm"]}
+    block["estimated_error"] = None if errors is None else {BLOCK_KEYS[q]: errors[q] for q in QUANTITIES}
     block["verified_by"] = where
     ok = errors is not None and within_bounds(errors)
     if errors is not None and not ok:
-        bad = [q for q, (kind, bd) in BOUNDS.items() if abs(errors[q]) > (100.0 * bd if kind == "rel" else bd)]
+        bad = [BLOCK_KEYS[q] for q, (kind, bd) in BOUNDS.items() if abs(errors[q]) > (100.0 * bd if kind == "rel" else bd)]
         why = "the tables' error is outside the bounds in " + ", ".join(bad)
     block["within_verified_bounds"] = ok
     if why is not None:
@@ -210,4 +209,4 @@ def warning_line(summary: dict) -> str | None:
         return None
     return (f"warning: {summary['scenario']}: the discretisation ({d['element_length_m']:g} m, "
             f"{d['time_step_s']:g} s, beta {d['beta']:g}, local_deflection {d['local_deflection']}) is not "
-            f"within the verified bounds: {d['why_not']} (summary.json \"discretisation\"; docs/verification.md §7.5)")
+            f"within the verified bounds: {d['why_not']} (summary.json \"discretisation\"; docs/verification.md §7.3)")

@@ -264,6 +264,10 @@ def _command(args) -> int:
     msg = f"{n_ok} of {len(sweep.cases)} cases ok"
     if n_failed:
         msg += f", {n_failed} failed (status and message in {out / 'results.csv'})"
+    n_unverified = results.not_within_bounds(records)
+    if n_unverified:
+        msg += (f", {n_unverified} of them not within the verified discretisation bounds (column "
+                f"within_verified_bounds; summary.json \"discretisation\")")
     if lost:
         msg += f", {len(lost)} got no result (the cluster went away): rerun to compute them"
     _err(msg + f"; results in {out}")

@@ -253,6 +253,8 @@ def rows(sweep, records: dict[str, dict]) -> tuple[list[str], list[dict]]:
     any_en = any("en50318" in r for r in records.values())
     cols = ["case", "index", "status"] + list(sweep.varied)
     cols += [f"p{J}.{k}" for J in range(n_pan) for k in stats] + scalars
+    if any("discretisation" in r.get("summary", {}) for r in records.values()):
+        cols.append("within_verified_bounds")   # the case's discretisation block (issue 23 item 6)
     if any_en:
         cols += ["en50318_speed_class", "en50318_all_in"] + [f"en50318.{k}" for k in en_keys]
     cols += ["wall_time_s", "worker", "message"]
@@ -268,6 +270,8 @@ def rows(sweep, records: dict[str, dict]) -> tuple[list[str], list[dict]]:
                     row[f"p{J}.{k}"] = _cell(p.get(k))
             for k in scalars:
                 row[k] = _cell(s.get(k))
+            if "discretisation" in s:
+                row["within_verified_bounds"] = "yes" if s["discretisation"]["within_verified_bounds"] else "no"
             en = r.get("en50318")
             if en:
                 row["en50318_speed_class"] = r.get("speed_class_kmh")
@@ -280,6 +284,12 @@ def rows(sweep, records: dict[str, dict]) -> tuple[list[str], list[dict]]:
             row["message"] = (r.get("message") or "").replace("\n", " | ")
         out.append(row)
     return cols, out
+
+
+def not_within_bounds(records: dict[str, dict]) -> int:
+    """How many finished cases' discretisation is not within the verified bounds."""
+    return sum(1 for r in records.values()
+               if not r.get("summary", {}).get("discretisation", {}).get("within_verified_bounds", True))
 
 
 def write_tables(out: Path, sweep, records: dict[str, dict], extra: dict | None = None):

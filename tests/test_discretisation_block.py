@@ -135,7 +135,7 @@ def test_what_the_tables_do_not_cover_is_not_within_the_bounds(en50318_300):
     assert not b["within_verified_bounds"] and "communicates every 0.004 s" in b["why_not"]
     fast = replace(sc, run=replace(sc.run, speed=350 / 3.6))      # the table's error there is outside
     b = disc.accuracy_block(fast, "monolithic")
-    assert not b["within_verified_bounds"] and "outside the bounds in std_force_N" in b["why_not"]
+    assert not b["within_verified_bounds"] and "outside the bounds in std_force_percent" in b["why_not"]
     assert b["estimated_error"]["std_force_percent"] < -2.0
     other = replace(sc, catenary=replace(sc.catenary, droppers=replace(sc.catenary.droppers, kappa=0.05)))
     b = disc.accuracy_block(other, "monolithic")
@@ -156,3 +156,18 @@ def test_the_command_line_warns_once_when_a_run_is_not_within_the_bounds(tmp_pat
     assert d["verified_by"].endswith("at 340 and 350 km/h")
     warnings = [ln for ln in p.stderr.splitlines() if ln.startswith("warning:")]
     assert len(warnings) == 1 and "not within the verified bounds" in warnings[0], p.stderr
+
+
+def test_a_sweep_counts_its_cases_outside_the_bounds():
+    # results.csv gets the verdict per case; the closing line counts the cases outside
+    from types import SimpleNamespace
+    from sweeps import results
+    cases = [SimpleNamespace(id=f"c{i}", index=i, inputs={"run.speed_kmh": v}) for i, v in enumerate((250, 300))]
+    sweep = SimpleNamespace(varied=["run.speed_kmh"], cases=cases)
+    records = {c.id: {"status": "ok", "summary": {"pantographs": [{"std_force_N": 1.0}],
+                                                  "discretisation": {"within_verified_bounds": ok}}}
+               for c, ok in zip(cases, (True, False))}
+    cols, rows = results.rows(sweep, records)
+    assert "within_verified_bounds" in cols
+    assert [r["within_verified_bounds"] for r in rows] == ["yes", "no"]
+    assert results.not_within_bounds(records) == 1
