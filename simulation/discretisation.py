@@ -44,6 +44,10 @@ MOVING_LOAD_CHOICE = {"element_length": 0.35, "local_deflection": D.MOVING_LOAD,
 STATIC_CHOICE = {"element_length": D.ELEMENT_LENGTH, "local_deflection": True, "time_step": D.TIME_STEP,
                  "beta": D.BETA, "communication_step": D.COMMUNICATION_STEP}
 
+# A speed-dependent choice costs at most this many times the default's work per simulated second:
+# the default runs ≈ 120× real time through fmpy's raw calls (benchmarks/README.md, "The moving-load
+# local deflection") and every speed must stay ≥ 50× (issue 23 item 1)
+MAX_WORK_RATIO = 2.4
 # a speed between two verified ones counts as verified when they are at most this far apart
 MAX_SPEED_GAP_KMH = 10.0
 # couplings that give the monolithic step (to their tolerance) at communication step = time step
@@ -75,6 +79,35 @@ def choices(raw: dict) -> list[dict]:
     line = raw.get("line") if isinstance(raw.get("line"), dict) else {}
     kernel_allowed = run.get("speed_profile_kmh") is None and line.get("joins") != "overlap"
     return ([MOVING_LOAD_CHOICE] if kernel_allowed else []) + [STATIC_CHOICE]
+
+
+def work_ratio(choice: dict) -> float:
+    """Work per simulated second relative to the moving-load default: nodes ∝ 1/l, steps ∝ 1/h."""
+    return (MOVING_LOAD_CHOICE["element_length"] * MOVING_LOAD_CHOICE["time_step"]
+            / (choice["element_length"] * choice["time_step"]))
+
+
+def speed_choices(sc, kernel_allowed: bool, table: dict | None = None) -> list[dict]:
+    """For a run at one constant speed of a design the tables hold: the discretisations they show
+    within the bounds at that speed (the lookup's rule: that speed, or the worse of its two
+    neighbours), cheapest first, none costing more than MAX_WORK_RATIO × the default.  Empty
+    when the tables do not hold the design or nothing is within the bounds there."""
+    if sc.run.speed_profile is not None:
+        return []
+    table = verified_table() if table is None else table
+    fingerprint = design_fingerprint(sc)
+    design = table["designs"].get(fingerprint)
+    if design is None:
+        return []
+    found = []
+    for key, rows in design["discretisations"].items():
+        f = rows["fields"]
+        if (f["local_deflection"] == D.MOVING_LOAD and not kernel_allowed) or work_ratio(f) > MAX_WORK_RATIO:
+            continue
+        errors, _, _ = lookup(fingerprint, key, sc.run.speed * 3.6, table)
+        if errors is not None and within_bounds(errors):
+            found.append(dict(f))
+    return sorted(found, key=work_ratio)
 
 
 def with_choice(raw: dict, choice: dict) -> dict:
@@ -150,7 +183,7 @@ def lookup(fingerprint: str, key: str, speed_kmh: float, table: dict | None = No
         picked = [lo[-1], hi[0]]
     cells = [rows["speeds"][_speed_key(v)] for v in picked]
     errors = {q: max((c[q] for c in cells), key=abs) for q in QUANTITIES}
-    where = f"{rows['source']} at {' and '.join(f'{v:g}' for v in picked)} km/h"
+    where = " and ".join(f"{c['source']} at {v:g} km/h" for v, c in zip(picked, cells))
     return errors, where, None
 
 

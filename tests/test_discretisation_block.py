@@ -97,10 +97,13 @@ def test_a_scenario_that_gives_any_field_keeps_the_schema_defaults_for_the_rest(
     assert disc.given_fields(sections) == ["line.sections[0].element_length"]
 
 
-TABLE = {"designs": {"abc": {"scenario": "s", "discretisations": {"k": {"source": "r.json", "speeds": {
-    "300": {"std_force_N": 0.1, "max_force_N": 0.2, "min_force_N": -0.1, "max_uplift_at_support_mm": 0.01},
-    "310": {"std_force_N": -0.25, "max_force_N": 0.1, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.0},
-    "330": {"std_force_N": 0.0, "max_force_N": 0.0, "min_force_N": 0.0, "max_uplift_at_support_mm": 0.0}}}}}}}
+TABLE = {"designs": {"abc": {"scenario": "s", "discretisations": {"k": {"speeds": {
+    "300": {"std_force_N": 0.1, "max_force_N": 0.2, "min_force_N": -0.1, "max_uplift_at_support_mm": 0.01,
+            "source": "r.json"},
+    "310": {"std_force_N": -0.25, "max_force_N": 0.1, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.0,
+            "source": "q.json"},
+    "330": {"std_force_N": 0.0, "max_force_N": 0.0, "min_force_N": 0.0, "max_uplift_at_support_mm": 0.0,
+            "source": "q.json"}}}}}}}
 
 
 def test_lookup_takes_the_row_the_worse_neighbour_or_says_why_not():
@@ -108,7 +111,7 @@ def test_lookup_takes_the_row_the_worse_neighbour_or_says_why_not():
     assert e["std_force_N"] == 0.1 and where == "r.json at 300 km/h" and why is None
     e, where, _ = disc.lookup("abc", "k", 305.0, TABLE)        # the worse of 300 and 310, each quantity
     assert e == {"std_force_N": -0.25, "max_force_N": 0.2, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.01}
-    assert where == "r.json at 300 and 310 km/h"
+    assert where == "r.json at 300 km/h and q.json at 310 km/h"
     for speed, text in ((320.0, "not near 320"), (290.0, "not near 290")):    # a 20 km/h gap; outside
         e, _, why = disc.lookup("abc", "k", speed, TABLE)
         assert e is None and text in why
@@ -153,7 +156,7 @@ def test_the_command_line_warns_once_when_a_run_is_not_within_the_bounds(tmp_pat
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)["discretisation"]
     assert d["chosen"] == "automatic" and d["within_verified_bounds"] is False
-    assert d["verified_by"].endswith("at 340 and 350 km/h")
+    assert "at 34" in d["verified_by"] and d["verified_by"].endswith(" km/h")
     warnings = [ln for ln in p.stderr.splitlines() if ln.startswith("warning:")]
     assert len(warnings) == 1 and "not within the verified bounds" in warnings[0], p.stderr
 
@@ -171,3 +174,25 @@ def test_a_sweep_counts_its_cases_outside_the_bounds():
     assert "within_verified_bounds" in cols
     assert [r["within_verified_bounds"] for r in rows] == ["yes", "no"]
     assert results.not_within_bounds(records) == 1
+
+
+def test_where_the_default_is_outside_the_bounds_the_tables_cheapest_within_them_is_chosen():
+    # issue 23 item 1: at 290 km/h the default (0.35 m / 2 ms) is off by max +2.09 N
+    # (speeds_moving.json); the tables hold cheaper-than-2.4× discretisations within the bounds there
+    raw = raw_without_discretisation()
+    raw["run"]["speed_kmh"] = 290.0
+    sc = scenario_from_data(raw, "290 km/h")
+    b = disc.accuracy_block(sc, "monolithic")
+    assert (b["element_length_m"], b["time_step_s"]) != (0.35, 2e-3)
+    assert b["within_verified_bounds"] and b["chosen"] == "automatic"
+    assert 1.0 < disc.work_ratio({"element_length": b["element_length_m"], "time_step": b["time_step_s"]}) \
+        <= disc.MAX_WORK_RATIO
+    # the cheapest of those within: nothing cheaper in the tables is within the bounds at 290 km/h
+    options = disc.speed_choices(sc, kernel_allowed=True)
+    assert options[0]["element_length"] == b["element_length_m"] and options[0]["time_step"] == b["time_step_s"]
+    assert [disc.work_ratio(o) for o in options] == sorted(disc.work_ratio(o) for o in options)
+    # where the default is within them (300 km/h) it stays; where nothing is (350 km/h) too, said so
+    for v, within in ((300.0, True), (350.0, False)):
+        raw["run"]["speed_kmh"] = v
+        b = disc.accuracy_block(scenario_from_data(raw, f"{v} km/h"), "monolithic")
+        assert (b["element_length_m"], b["time_step_s"], b["within_verified_bounds"]) == (0.35, 2e-3, within)
