@@ -99,6 +99,9 @@ def accuracy(sc) -> dict:
     p = s["pantographs"][0]
     out = {k: p[k] for k in ("mean_force_N", "std_force_N", "max_force_N", "min_force_N")}
     out["max_uplift_at_support_mm"] = s["max_uplift_at_support_mm"]
+    if len(s["pantographs"]) > 1:           # every pantograph's own (the first's are the keys above)
+        out["pantographs"] = [{**{k: q[k] for k in ("mean_force_N", "std_force_N", "max_force_N", "min_force_N")},
+                               "max_uplift_at_support_mm": s["max_uplift_at_support_mm"]} for q in s["pantographs"]]
     out["cosim_wall_s"] = wall
     return out
 

@@ -73,7 +73,12 @@ def one(job):
         return {"label": label, "speed_kmh": kmh, "element_m": el, "h_s": h, "refused": str(e)}
 
 
-def errors(row: dict, ref: dict) -> dict:
+def per_pantograph(row: dict) -> list[dict]:
+    """A run's statistics per pantograph (one pantograph: the row's own keys)."""
+    return row.get("pantographs") or [{q: row[q] for q in QUANTITIES}]
+
+
+def one_error(row: dict, ref: dict) -> dict:
     out = {}
     for q in QUANTITIES:
         e = row[q] - ref[q]
@@ -83,15 +88,33 @@ def errors(row: dict, ref: dict) -> dict:
     return out
 
 
-def reference(rows: list[dict]) -> tuple[dict, dict, dict]:
-    """(reference, its uncertainty, each family's limit): per family the order-1 Richardson
-    2 f(l/2) − f(l) of its two runs; the reference is the families' mean, ± half their spread."""
+def errors(row: dict, refs: list[dict]) -> dict:
+    """The error of each quantity against the reference; with several pantographs the worst of
+    them quantity by quantity (against its bound), each pantograph's own in ``pantographs``."""
+    each = [one_error(r, ref) for r, ref in zip(per_pantograph(row), refs)]
+    if len(each) == 1:
+        return each[0]
+    out = {}
+    for q in QUANTITIES:
+        kind, bound = BOUNDS[q]
+        worst = max(each, key=lambda e: abs(e[q]) / (100.0 * bound if kind == "rel" else bound))
+        out[q], out[q + "_ok"] = worst[q], worst[q + "_ok"]
+    out["pantographs"] = each
+    return out
+
+
+def reference(rows: list[dict]) -> tuple[list[dict], list[dict], dict]:
+    """(reference, its uncertainty — one dict per pantograph —, each family's limits): per family
+    the order-1 Richardson 2 f(l/2) − f(l) of its two runs; the reference is the families' mean,
+    ± half their spread."""
     fam = {}
     for name, runs in REFERENCES.items():
-        coarse, fine = (next(r for r in rows if r["label"] == lab) for lab, *_ in runs)
-        fam[name] = {q: 2.0 * fine[q] - coarse[q] for q in QUANTITIES}
-    ref = {q: sum(f[q] for f in fam.values()) / len(fam) for q in QUANTITIES}
-    unc = {q: (max(f[q] for f in fam.values()) - min(f[q] for f in fam.values())) / 2 for q in QUANTITIES}
+        coarse, fine = (per_pantograph(next(r for r in rows if r["label"] == lab)) for lab, *_ in runs)
+        fam[name] = [{q: 2.0 * f[q] - c[q] for q in QUANTITIES} for c, f in zip(coarse, fine)]
+    n = len(next(iter(fam.values())))
+    ref = [{q: sum(f[J][q] for f in fam.values()) / len(fam) for q in QUANTITIES} for J in range(n)]
+    unc = [{q: (max(f[J][q] for f in fam.values()) - min(f[J][q] for f in fam.values())) / 2 for q in QUANTITIES}
+           for J in range(n)]
     return ref, unc, fam
 
 
@@ -169,8 +192,11 @@ def main(argv=None) -> int:
             if "refused" not in r:
                 entry["errors"] = errors(r, ref)
             cands.append(entry)
-        by_speed[v] = {"reference": ref, "uncertainty": unc, "families": fam, "reference_runs": [r for r in mine if r["label"].startswith("ref")],
-                       "candidates": cands}
+        by_speed[v] = {"reference": ref[0], "uncertainty": unc[0],
+                       "families": {k: f[0] for k, f in fam.items()},
+                       "reference_runs": [r for r in mine if r["label"].startswith("ref")], "candidates": cands}
+        if len(ref) > 1:                    # several pantographs: the first's above, every one's here
+            by_speed[v].update(reference_pantographs=ref, uncertainty_pantographs=unc, families_pantographs=fam)
     info = {"command": command("bench_speeds.py", argv),
             "date": time.strftime("%Y-%m-%d %H:%M"), "scenario": a.scenario, "bounds": BOUNDS,
             "wall_s": time.perf_counter() - t0, "speeds": by_speed}

@@ -216,7 +216,7 @@ def main(argv=None):
                 name += f" ({p.get('name', J)})"
             cell = ""
             if ref:
-                e = errors({**p, "max_uplift_at_support_mm": s["max_uplift_at_support_mm"]}, ref)
+                e = errors({**p, "max_uplift_at_support_mm": s["max_uplift_at_support_mm"]}, [ref])
                 ok = all(e[q + "_ok"] for q in ("std_force_N", "max_force_N", "min_force_N", "max_uplift_at_support_mm"))
                 cell = (f" {e['std_force_N']:+.2f} % / {e['max_force_N']:+.2f} / {e['min_force_N']:+.2f} / "
                         f"{e['max_uplift_at_support_mm']:+.3f}{'' if ok else ' ✗'} |")

@@ -26,7 +26,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 RESULTS = ROOT / "benchmarks/results/discretisation"
 # the results of bench_speeds.py (their "command" key says how each was made), oldest first
 SOURCES = ("speeds.json", "speeds_finer.json", "speeds_bench55_320.json", "speeds_moving.json",
-           "speeds_moving_ends.json", "speeds_moving_odd.json", "speeds_moving_alternatives.json")
+           "speeds_moving_ends.json", "speeds_moving_odd.json", "speeds_moving_alternatives.json",
+           "speeds_alternatives_ends.json", "speeds_alternatives_static.json", "speeds_alternatives.json",
+           "speeds_alternatives_odd.json", "speeds_dual.json")
 
 
 def family_fields(label: str) -> tuple[float, object]:

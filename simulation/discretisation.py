@@ -48,8 +48,11 @@ STATIC_CHOICE = {"element_length": D.ELEMENT_LENGTH, "local_deflection": True, "
 # the default runs ≈ 120× real time through fmpy's raw calls (benchmarks/README.md, "The moving-load
 # local deflection") and every speed must stay ≥ 50× (issue 23 item 1)
 MAX_WORK_RATIO = 2.4
-# a speed between two verified ones counts as verified when they are at most this far apart
-MAX_SPEED_GAP_KMH = 10.0
+# A speed between two verified ones takes the worse of the two when they are at most this far
+# apart.  The tables hold 5 km/h steps: on a 10 km/h grid the default looked within the bounds at
+# 190 and 200 km/h and was not at 195 (max +0.59 N; speeds_moving_odd.json) — the errors change
+# within a few km/h where a harmonic of the element-passing frequency sweeps through the band
+MAX_SPEED_GAP_KMH = 5.0
 # couplings that give the monolithic step (to their tolerance) at communication step = time step
 EXACT_COUPLINGS = ("compliance", "iterative")
 TABLE = Path(__file__).with_name("verified_accuracy.json")

@@ -22,6 +22,30 @@ def test_speed_study_candidate_from_the_command_line():
             bench_speeds.parse_candidate(bad)
 
 
+def test_speed_study_reference_and_errors_per_pantograph():
+    # two pantographs: each its own order-1 limit; the error is the worst pantograph's, quantity by
+    # quantity against its bound (σ relative, the others absolute)
+    import bench_speeds
+    q = bench_speeds.QUANTITIES
+
+    def run(label, a, b):
+        pans = [dict(zip(q, a)), dict(zip(q, b))]
+        return {"label": label, **pans[0], "pantographs": pans}
+    (c1, f1), (c2, f2) = (runs for runs in bench_speeds.REFERENCES.values())
+    rows = [run(c1[0], (10, 100, 50, 5), (20, 110, 40, 5)), run(f1[0], (10.5, 101, 50, 5), (20.5, 111, 40, 5)),
+            run(c2[0], (11.5, 103, 50, 5), (21.5, 113, 40, 5)), run(f2[0], (11.25, 102.5, 50, 5), (21.25, 112.5, 40, 5))]
+    ref, unc, _ = bench_speeds.reference(rows)
+    assert ref[0] == {q[0]: 11.0, q[1]: 102.0, q[2]: 50.0, q[3]: 5.0}        # (11 + 11) / 2, (102 + 102) / 2
+    assert ref[1] == {q[0]: 21.0, q[1]: 112.0, q[2]: 40.0, q[3]: 5.0}
+    assert unc[0][q[0]] == 0.0
+    cand = run("c", (11.0 * 1.002, 102.4, 50.0, 5.0), (21.0, 112.0, 40.6, 5.0))
+    e = bench_speeds.errors(cand, ref)
+    assert abs(e[q[0]] - 0.2) < 1e-9 and e[q[0] + "_ok"]                 # pantograph 0's σ
+    assert abs(e[q[1]] - 0.4) < 1e-9 and e[q[1] + "_ok"]
+    assert abs(e[q[2]] - 0.6) < 1e-9 and not e[q[2] + "_ok"]            # pantograph 1's min: outside
+    assert [p[q[2] + "_ok"] for p in e["pantographs"]] == [True, False]
+
+
 def test_cost_run_refuses_an_unstable_step_before_building():
     # Fox-Goodwin on 0.2 m is stable up to 1.49 ms: the cost run says so (SolverError, which the
     # --cost-only loop prints as "refused") instead of timing a diverging FMU

@@ -100,24 +100,24 @@ def test_a_scenario_that_gives_any_field_keeps_the_schema_defaults_for_the_rest(
 TABLE = {"designs": {"abc": {"scenario": "s", "discretisations": {"k": {"speeds": {
     "300": {"std_force_N": 0.1, "max_force_N": 0.2, "min_force_N": -0.1, "max_uplift_at_support_mm": 0.01,
             "source": "r.json"},
-    "310": {"std_force_N": -0.25, "max_force_N": 0.1, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.0,
+    "305": {"std_force_N": -0.25, "max_force_N": 0.1, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.0,
             "source": "q.json"},
-    "330": {"std_force_N": 0.0, "max_force_N": 0.0, "min_force_N": 0.0, "max_uplift_at_support_mm": 0.0,
+    "315": {"std_force_N": 0.0, "max_force_N": 0.0, "min_force_N": 0.0, "max_uplift_at_support_mm": 0.0,
             "source": "q.json"}}}}}}}
 
 
 def test_lookup_takes_the_row_the_worse_neighbour_or_says_why_not():
     e, where, why = disc.lookup("abc", "k", 300.0, TABLE)
     assert e["std_force_N"] == 0.1 and where == "r.json at 300 km/h" and why is None
-    e, where, _ = disc.lookup("abc", "k", 305.0, TABLE)        # the worse of 300 and 310, each quantity
+    e, where, _ = disc.lookup("abc", "k", 302.5, TABLE)        # the worse of 300 and 305, each quantity
     assert e == {"std_force_N": -0.25, "max_force_N": 0.2, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.01}
-    assert where == "r.json at 300 km/h and q.json at 310 km/h"
-    for speed, text in ((320.0, "not near 320"), (290.0, "not near 290")):    # a 20 km/h gap; outside
+    assert where == "r.json at 300 km/h and q.json at 305 km/h"
+    for speed, text in ((310.0, "not near 310"), (290.0, "not near 290")):    # a 10 km/h gap; outside
         e, _, why = disc.lookup("abc", "k", speed, TABLE)
         assert e is None and text in why
     assert "not at other" in disc.lookup("abc", "other", 300.0, TABLE)[2]
     assert "do not hold this design" in disc.lookup("xyz", "k", 300.0, TABLE)[2]
-    assert disc.within_bounds(disc.lookup("abc", "k", 305.0, TABLE)[0])
+    assert disc.within_bounds(disc.lookup("abc", "k", 302.5, TABLE)[0])
     assert not disc.within_bounds({**TABLE["designs"]["abc"]["discretisations"]["k"]["speeds"]["300"],
                                    "std_force_N": 0.31})
 
