@@ -3,8 +3,10 @@ it is by the verification tables (issue 23, items 1 and 6; docs/verification.md 
 
 Five fields make the discretisation: ``[catenary] element_length`` and ``local_deflection``,
 ``[run] time_step`` and ``beta``, ``[cosim] communication_step``.  A scenario that gives none
-of them gets them chosen here (``choices``); one that gives any of them keeps every field it
-leaves out at its schema default, as before, so that a file means what it says.
+of them gets them chosen here (``choices``; at a speed where the tables show that choice outside
+the bounds, the cheapest they show within them, ``speed_choices``); one that gives any of them
+keeps every field it leaves out at its schema default, as before, so that a file means what it
+says.
 
 How accurate a run is comes from ``verified_accuracy.json`` (made by
 ``scripts/verified_accuracy.py`` from the benchmark results of benchmarks/bench_speeds.py,
