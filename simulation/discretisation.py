@@ -36,13 +36,21 @@ BLOCK_KEYS = {"std_force_N": "std_force_percent", "max_force_N": "max_force_N", 
 FIELDS = (("catenary", "element_length"), ("catenary", "local_deflection"), ("run", "time_step"),
           ("run", "beta"), ("cosim", "communication_step"))
 
-# The choices, in order: the first the scenario allows is taken.  The moving-load local deflection
-# at 0.35 m with Fox–Goodwin at 2 ms is the verified fast default (benchmarks/README.md, "The
-# moving-load local deflection"); its kernel needs one constant speed and one contact wire under
-# each head, and Fox–Goodwin a step the mesh and the pantographs allow.  Otherwise the static local
-# deflection with the trapezoidal rule, unconditionally stable: the schema's defaults.
-MOVING_LOAD_CHOICE = {"element_length": 0.35, "local_deflection": D.MOVING_LOAD, "time_step": 2e-3,
-                      "beta": 1.0 / 12.0, "communication_step": 2e-3}
+# The fast default: the moving-load local deflection at 0.35 m with Fox–Goodwin at 2 ms, verified on
+# en50318_300 (benchmarks/README.md, "The moving-load local deflection"); the bundled EN 50318 files
+# fix it, and the cost of any other choice is counted against it (work_ratio).
+FAST_DEFAULT = {"element_length": 0.35, "local_deflection": D.MOVING_LOAD, "time_step": 2e-3,
+                "beta": 1.0 / 12.0, "communication_step": 2e-3}
+# The choices, in order: the first the scenario allows is taken.  For a design the verification tables
+# do not hold, the moving-load local deflection at 0.3 m / 1.5 ms: within the bounds on 7 of 10 design
+# variants at 300 km/h where the fast default is on 5 (benchmarks/README.md, "Design variants"), and
+# at 40 of 51 speeds of en50318_300 where the fast default is at 37 of 61, at 102× real time against
+# its 133× ("Every 5 km/h").  Its kernel needs one constant speed and one contact wire under each
+# head, and Fox–Goodwin a step the mesh and the pantographs allow.  Otherwise the static local
+# deflection with the trapezoidal rule, unconditionally stable: the schema's defaults.  A design the
+# tables hold gets the cheapest they show within the bounds at its speed instead (speed_choices).
+MOVING_LOAD_CHOICE = {"element_length": 0.3, "local_deflection": D.MOVING_LOAD, "time_step": 1.5e-3,
+                      "beta": 1.0 / 12.0, "communication_step": 1.5e-3}
 STATIC_CHOICE = {"element_length": D.ELEMENT_LENGTH, "local_deflection": True, "time_step": D.TIME_STEP,
                  "beta": D.BETA, "communication_step": D.COMMUNICATION_STEP}
 
@@ -87,15 +95,15 @@ def choices(raw: dict) -> list[dict]:
 
 
 def work_ratio(choice: dict) -> float:
-    """Work per simulated second relative to the moving-load default: nodes ∝ 1/l, steps ∝ 1/h."""
-    return (MOVING_LOAD_CHOICE["element_length"] * MOVING_LOAD_CHOICE["time_step"]
+    """Work per simulated second relative to the fast default: nodes ∝ 1/l, steps ∝ 1/h."""
+    return (FAST_DEFAULT["element_length"] * FAST_DEFAULT["time_step"]
             / (choice["element_length"] * choice["time_step"]))
 
 
 def speed_choices(sc, kernel_allowed: bool, table: dict | None = None) -> list[dict]:
     """For a run at one constant speed of a design the tables hold: the discretisations they show
     within the bounds at that speed (the lookup's rule: that speed, or the worse of its two
-    neighbours), cheapest first, none costing more than MAX_WORK_RATIO × the default.  Empty
+    neighbours), cheapest first, none costing more than MAX_WORK_RATIO × the fast default.  Empty
     when the tables do not hold the design or nothing is within the bounds there."""
     if sc.run.speed_profile is not None:
         return []
@@ -112,7 +120,8 @@ def speed_choices(sc, kernel_allowed: bool, table: dict | None = None) -> list[d
         errors, _, _ = lookup(fingerprint, key, sc.run.speed * 3.6, table)
         if errors is not None and within_bounds(errors):
             found.append(dict(f))
-    return sorted(found, key=work_ratio)
+    # cheapest first; at equal work the moving-load local deflection first (the product's kind)
+    return sorted(found, key=lambda f: (round(work_ratio(f), 9), f["local_deflection"] != D.MOVING_LOAD))
 
 
 def with_choice(raw: dict, choice: dict) -> dict:

@@ -422,22 +422,17 @@ def scenario_from_data(raw: dict, path: str | Path, overrides: dict | None = Non
                 if k == len(tries) - 1:     # the last choice is the schema's defaults: its error is today's
                     raise
                 continue                    # e.g. Fox–Goodwin's 2 ms beyond this mesh's stable step
-            return replace(_speed_chosen(raw, chosen, choice, path, mode, max_memory, memory_origin),
+            return replace(_speed_chosen(raw, chosen, path, mode, max_memory, memory_origin),
                            discretisation_chosen=True)
     return _scenario_from_data(raw, path, mode, max_memory, memory_origin)
 
 
-def _speed_chosen(raw: dict, chosen: Scenario, choice: dict, path, mode, max_memory, memory_origin) -> Scenario:
-    """The chosen scenario, or where the verification tables show its discretisation outside the
-    bounds at this speed, the cheapest one they show within them that the gate accepts (issue 23
-    item 1: the measured accuracy/cost front decides)."""
+def _speed_chosen(raw: dict, chosen: Scenario, path, mode, max_memory, memory_origin) -> Scenario:
+    """For a design the verification tables hold, the cheapest discretisation they show within the
+    bounds at the run's speed that the gate accepts (issue 23 item 1: the measured accuracy/cost
+    front decides); else, or where none is, the chosen scenario as it is."""
     from . import discretisation
     kernel = discretisation.MOVING_LOAD_CHOICE in discretisation.choices(raw)   # one speed, no overlaps
-    key = discretisation.discretisation_key(choice["element_length"], choice["time_step"], choice["beta"],
-                                            choice["local_deflection"])
-    errors, _, _ = discretisation.lookup(discretisation.design_fingerprint(chosen), key, chosen.run.speed * 3.6)
-    if errors is not None and discretisation.within_bounds(errors):
-        return chosen
     for better in discretisation.speed_choices(chosen, kernel):
         try:
             return _scenario_from_data(discretisation.with_choice(raw, better), path, mode, max_memory,

@@ -54,3 +54,26 @@ def test_cost_run_refuses_an_unstable_step_before_building():
     sc = bd.scenario_for("en50318_300", 0.2, 1.7e-3, 2, {"local_deflection": False}, {"beta": 1.0 / 12.0})
     with pytest.raises(SolverError, match="unstable at h = 0.0017"):
         bd.fmu_cost(sc, 1)
+
+
+def test_design_variants_change_one_thing_each():
+    # issue 23 item 3: each variant is the base with the one change its name says, every run of
+    # it (references and candidates) on that changed design
+    import bench_discretisation as bd
+    import bench_variants as bv
+    assert len([v for v in bv.VARIANTS if v != "base"]) >= 8
+    candidates = dict(bv.parse_candidate(c) for c in bv.CANDIDATES)
+    jobs = bv.jobs_of("spans-65", 300.0, candidates)
+    assert len(jobs) == 4 + len(candidates)
+    _, label, el, h, sets, run_sets, kmh = jobs[-1]
+    sc = bd.scenario_for(bv.BASE, el, h, None, sets, {**run_sets, "speed": kmh / 3.6})
+    assert set(sc.catenary.span_lengths) == {65.0}
+    assert sc.catenary.dropper_positions[0][0] == 4.875 and sc.catenary.dropper_positions[0][-1] == 60.125
+    assert sc.catenary.local_deflection == "moving-load" and (el, h) == (0.3, 1.5e-3)
+    _, _, el, h, sets, run_sets, kmh = bv.jobs_of("tensions-0.8", 300.0, candidates)[0]
+    sc = bd.scenario_for(bv.BASE, el, h, None, sets, {**run_sets, "speed": kmh / 3.6})
+    assert (sc.catenary.messenger.tension, sc.catenary.contact_wire.tension) == (12800.0, 16000.0)
+    assert sc.catenary.local_deflection is False          # the first reference family's own field
+    _, _, el, h, sets, run_sets, kmh = bv.jobs_of("pantograph-3-mass", 300.0, candidates)[0]
+    sc = bd.scenario_for(bv.BASE, el, h, None, sets, {**run_sets, "speed": kmh / 3.6})
+    assert sc.pantographs[0].design.masses == (7.5, 9.0, 6.0) and sc.catenary.span_lengths[0] == 60.0

@@ -191,8 +191,21 @@ def test_where_the_default_is_outside_the_bounds_the_tables_cheapest_within_them
     options = disc.speed_choices(sc, kernel_allowed=True)
     assert options[0]["element_length"] == b["element_length_m"] and options[0]["time_step"] == b["time_step_s"]
     assert [disc.work_ratio(o) for o in options] == sorted(disc.work_ratio(o) for o in options)
-    # where the default is within them (300 km/h) it stays; where nothing is (350 km/h) too, said so
-    for v, within in ((300.0, True), (350.0, False)):
+    # where the fast default is within them (300 km/h) it is the cheapest; where nothing is
+    # (350 km/h) the choice for an unverified design stays, and the block says it is outside
+    for v, (el, h, within) in ((300.0, (0.35, 2e-3, True)), (350.0, (0.3, 1.5e-3, False))):
         raw["run"]["speed_kmh"] = v
         b = disc.accuracy_block(scenario_from_data(raw, f"{v} km/h"), "monolithic")
-        assert (b["element_length_m"], b["time_step_s"], b["within_verified_bounds"]) == (0.35, 2e-3, within)
+        assert (b["element_length_m"], b["time_step_s"], b["within_verified_bounds"]) == (el, h, within)
+
+
+def test_a_design_the_tables_do_not_hold_gets_the_choice_robust_across_the_variants():
+    # 0.3 m / 1.5 ms: within the bounds on 7 of 10 design variants where 0.35 m / 2 ms is on 5
+    # (benchmarks/results/discretisation/variants.json); a tension the tables do not hold
+    raw = raw_without_discretisation()
+    raw["catenary"]["contact_wire"]["tension"] = 21000.0
+    sc = scenario_from_data(raw, "another tension")
+    assert (sc.catenary.element_length, sc.catenary.local_deflection, sc.run.time_step, sc.run.beta,
+            sc.cosim.communication_step) == (0.3, "moving-load", 1.5e-3, 1.0 / 12.0, 1.5e-3)
+    b = disc.accuracy_block(sc, "monolithic")
+    assert not b["within_verified_bounds"] and "do not hold this design" in b["why_not"]
