@@ -225,7 +225,7 @@ def merged(paths: list[str]) -> dict:
     return {"scenario": scenarios.pop(), "speeds": ordered}
 
 
-def _cell(c: dict) -> str:
+def cell(c: dict) -> str:
     if "refused" in c:
         return "refused"
     e = c["errors"]
@@ -245,7 +245,7 @@ def print_tables(info: dict) -> None:
     for v, s in speeds.items():
         r, u = s["reference"], s["uncertainty"]
         ref = " / ".join(f"{r[q]:.3f} ± {u[q]:.3f}" for q in QUANTITIES)
-        cells = [f"{_cell(c)} (v h/l {c['v_h_over_l']:.3f})" for c in s["candidates"]]
+        cells = [f"{cell(c)} (v h/l {c['v_h_over_l']:.3f})" for c in s["candidates"]]
         print(f"| {float(v):.0f} | {ref} | " + " | ".join(cells) + " |")
     print("\nwithin every bound at every speed:")
     for k, lab in enumerate(labels):

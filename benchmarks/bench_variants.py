@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_speeds import QUANTITIES, REFERENCES, errors, one, parse_candidate, reference  # noqa: E402
+from bench_speeds import QUANTITIES, REFERENCES, cell, errors, one, parse_candidate, reference  # noqa: E402
 from results_file import command, map_jobs, write_result  # noqa: E402
 
 BASE = "en50318_300"
@@ -115,15 +115,6 @@ def main(argv=None) -> int:
     return 0
 
 
-def _cell(c: dict) -> str:
-    if "refused" in c:
-        return "refused"
-    e = c["errors"]
-    mark = "" if all(e[q + "_ok"] for q in QUANTITIES) else " ✗"
-    return (f"{e['std_force_N']:+.2f} % / {e['max_force_N']:+.2f} / {e['min_force_N']:+.2f} / "
-            f"{e['max_uplift_at_support_mm']:+.3f}{mark}")
-
-
 def print_table(info: dict, labels: list[str]) -> None:
     print(f"\nerror against each variant's own converged limit — σ / max [N] / min [N] / uplift [mm] (✗: a bound exceeded)\n")
     print("| variant | speed [km/h] | reference σ / max / min [N] / uplift [mm] (± half the families' spread) | "
@@ -137,7 +128,7 @@ def print_table(info: dict, labels: list[str]) -> None:
         r, u = e["reference"][0], e["uncertainty"][0]
         ref = " / ".join(f"{r[q]:.3f} ± {u[q]:.3f}" for q in QUANTITIES)
         print(f"| {e['variant']}: {e['what']} | {e['speed_kmh']:g} | {ref} | "
-              + " | ".join(_cell(c) for c in e["candidates"]) + " |")
+              + " | ".join(cell(c) for c in e["candidates"]) + " |")
         for lab, c in zip(labels, e["candidates"]):
             held[lab].append("refused" not in c and all(c["errors"][q + "_ok"] for q in QUANTITIES))
     print("\nwithin every bound:")
