@@ -158,6 +158,9 @@ def main(argv=None) -> int:
     ap.add_argument("--table-from", nargs="+", metavar="RESULT.json",
                     help="run nothing: print the tables of these results merged by speed (the candidates "
                          "they share), e.g. the 61-speed table of the default from its three runs")
+    ap.add_argument("--parts", action="store_true",
+                    help=f"also run every candidate at h/{PART_REFINE} on its mesh: its time part f(l, h) − f(l, h/"
+                         f"{PART_REFINE}) and mesh part f(l, h/{PART_REFINE}) − the limit, each against the bounds")
     a = ap.parse_args(argv)
     if a.table_from:
         print_tables(merged(a.table_from))
@@ -177,6 +180,9 @@ def main(argv=None) -> int:
     jobs = [] if earlier else [(a.scenario, lab, el, h, s, r, v) for v in a.speeds for runs in REFERENCES.values()
                                for lab, el, h, s, r in runs]
     jobs += [(a.scenario, lab, el, h, s, r, v) for v in a.speeds for lab, (el, h, s, r) in candidates.items()]
+    if a.parts:                             # the same mesh, its time error gone (to ≲ 1/64 of it: FG is 2nd order)
+        jobs += [(a.scenario, part_label(lab), el, h / PART_REFINE, s, r, v) for v in a.speeds
+                 for lab, (el, h, s, r) in candidates.items()]
     t0 = time.perf_counter()
     rows = map_jobs(one, jobs, a.workers)
     for v in a.speeds:
@@ -191,6 +197,10 @@ def main(argv=None) -> int:
             entry = {"label": lab, "v_h_over_l": v / 3.6 * h / el, **r}
             if "refused" not in r:
                 entry["errors"] = errors(r, ref)
+                fine = next((x for x in mine if x["label"] == part_label(lab)), None)
+                if fine is not None and "refused" not in fine:
+                    entry["parts"] = {"time": errors(r, per_pantograph(fine)), "mesh": errors(fine, ref),
+                                      "fine_run": fine}
             cands.append(entry)
         by_speed[v] = {"reference": ref[0], "uncertainty": unc[0],
                        "families": {k: f[0] for k, f in fam.items()},
@@ -204,6 +214,13 @@ def main(argv=None) -> int:
     print_tables(info)
     print(f"\nwritten {out}")
     return 0
+
+
+PART_REFINE = 8
+
+
+def part_label(label: str) -> str:
+    return f"{label} [h/{PART_REFINE}]"
 
 
 def merged(paths: list[str]) -> dict:
@@ -247,12 +264,35 @@ def print_tables(info: dict) -> None:
         ref = " / ".join(f"{r[q]:.3f} ± {u[q]:.3f}" for q in QUANTITIES)
         cells = [f"{cell(c)} (v h/l {c['v_h_over_l']:.3f})" for c in s["candidates"]]
         print(f"| {float(v):.0f} | {ref} | " + " | ".join(cells) + " |")
+    if any("parts" in c for s in speeds.values() for c in s["candidates"]):
+        print_parts(speeds, labels)
     print("\nwithin every bound at every speed:")
     for k, lab in enumerate(labels):
         ok = [("refused" not in s["candidates"][k]) and all(s["candidates"][k]["errors"][q + "_ok"] for q in QUANTITIES)
               for s in speeds.values()]
         bad = [f"{float(v):.0f}" for v, o in zip(speeds, ok) if not o]
         print(f"  {lab}: {sum(ok)}/{len(ok)}" + (f" (not at {', '.join(bad)} km/h)" if bad else ""))
+
+
+def print_parts(speeds: dict, labels: list[str]) -> None:
+    """Each candidate's time part and mesh part per speed, and where both are within the bounds."""
+    print(f"\neach error part — time: f(l, h) − f(l, h/{PART_REFINE}); mesh: f(l, h/{PART_REFINE}) − the limit\n")
+    print("| speed [km/h] | " + " | ".join(f"{lab}: time part | mesh part" for lab in labels) + " |")
+    print("|---|" + "---|---|" * len(labels))
+    held = {lab: [] for lab in labels}
+    for v, s in speeds.items():
+        cells = []
+        for lab, c in zip(labels, s["candidates"]):
+            p = c.get("parts")
+            if p is None:
+                cells += ["—", "—"]
+                continue
+            cells += [cell({"errors": p["time"]}), cell({"errors": p["mesh"]})]
+            held[lab].append(all(p[k][q + "_ok"] for k in ("time", "mesh") for q in QUANTITIES))
+        print(f"| {float(v):.0f} | " + " | ".join(cells) + " |")
+    print("\neach part within every bound:")
+    for lab, ok in held.items():
+        print(f"  {lab}: {sum(ok)}/{len(ok)}")
 
 
 if __name__ == "__main__":

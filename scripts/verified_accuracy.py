@@ -28,7 +28,8 @@ RESULTS = ROOT / "benchmarks/results/discretisation"
 SOURCES = ("speeds.json", "speeds_finer.json", "speeds_bench55_320.json", "speeds_moving.json",
            "speeds_moving_ends.json", "speeds_moving_odd.json", "speeds_moving_alternatives.json",
            "speeds_alternatives_ends.json", "speeds_alternatives_static.json", "speeds_alternatives.json",
-           "speeds_alternatives_odd.json", "speeds_dual.json")
+           "speeds_alternatives_odd.json", "speeds_dual.json", "parts.json", "parts_odd.json", "parts_ends.json",
+           "parts_more.json", "parts_more_odd.json", "parts_more_ends.json")
 
 
 def family_fields(label: str) -> tuple[float, object]:
@@ -62,8 +63,10 @@ def build() -> dict:
                     "fields": {"element_length": c["element_m"], "time_step": c["h_s"], "beta": beta,
                                "local_deflection": local, "communication_step": c["h_s"]},
                     "speeds": {}})
-                rows["speeds"][f"{float(speed):g}"] = {**{q: c["errors"][q] for q in QUANTITIES},
-                                                       "source": f"benchmarks/results/discretisation/{name}"}
+                cell = {**{q: c["errors"][q] for q in QUANTITIES}, "source": f"benchmarks/results/discretisation/{name}"}
+                if "parts" in c:                # --parts: the time part and the mesh part on their own
+                    cell["parts"] = {k: {q: c["parts"][k][q] for q in QUANTITIES} for k in ("time", "mesh")}
+                rows["speeds"][f"{float(speed):g}"] = cell
     for d in designs.values():
         for rows in d["discretisations"].values():
             rows["speeds"] = dict(sorted(rows["speeds"].items(), key=lambda kv: float(kv[0])))

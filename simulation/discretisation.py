@@ -165,9 +165,26 @@ def verified_table() -> dict:
     return json.loads(TABLE.read_text())
 
 
+PARTS = ("time", "mesh")      # f(l, h) − f(l, h/8) and f(l, h/8) − the limit (bench_speeds.py --parts)
+
+
+def _outside(errors: dict) -> list[str]:
+    return [BLOCK_KEYS[q] for q, (kind, b) in BOUNDS.items() if abs(errors[q]) > (100.0 * b if kind == "rel" else b)]
+
+
+def outside(errors: dict) -> list[str]:
+    """What is outside its bound: the total error's quantities, and each part's where the tables
+    hold the parts ("the mesh part's std_force_percent")."""
+    out = _outside(errors)
+    for part, e in (errors.get("parts") or {}).items():
+        out += [f"the {part} part's {q}" for q in _outside(e)]
+    return out
+
+
 def within_bounds(errors: dict) -> bool:
-    """Each error within its bound (σ in %, the others in N or mm)."""
-    return all(abs(errors[q]) <= (100.0 * b if kind == "rel" else b) for q, (kind, b) in BOUNDS.items())
+    """Each error within its bound (σ in %, the others in N or mm): the total and each error part
+    on its own (issue 23: each part within the bounds), so the tables must hold the parts."""
+    return "parts" in errors and not outside(errors)
 
 
 def lookup(fingerprint: str, key: str, speed_kmh: float, table: dict | None = None):
@@ -197,6 +214,9 @@ def lookup(fingerprint: str, key: str, speed_kmh: float, table: dict | None = No
         picked = [lo[-1], hi[0]]
     cells = [rows["speeds"][_speed_key(v)] for v in picked]
     errors = {q: max((c[q] for c in cells), key=abs) for q in QUANTITIES}
+    if all("parts" in c for c in cells):
+        errors["parts"] = {k: {q: max((c["parts"][k][q] for c in cells), key=abs) for q in QUANTITIES}
+                           for k in PARTS}
     where = " and ".join(f"{c['source']} at {v:g} km/h" for v, c in zip(picked, cells))
     return errors, where, None
 
@@ -238,11 +258,16 @@ def accuracy_block(sc, mode: str, coupling: str | None = None, communication_ste
         key = discretisation_key(cat.element_length, h, b, cat.local_deflection)
         errors, where, why = lookup(design_fingerprint(sc), key, run.speed * 3.6)
     block["estimated_error"] = None if errors is None else {BLOCK_KEYS[q]: errors[q] for q in QUANTITIES}
+    # each error part on its own, where the tables hold them (None: the total only was measured)
+    block["estimated_parts"] = None if errors is None or "parts" not in errors else {
+        k: {BLOCK_KEYS[q]: errors["parts"][k][q] for q in QUANTITIES} for k in PARTS}
     block["verified_by"] = where
     ok = errors is not None and within_bounds(errors)
     if errors is not None and not ok:
-        bad = [BLOCK_KEYS[q] for q, (kind, bd) in BOUNDS.items() if abs(errors[q]) > (100.0 * bd if kind == "rel" else bd)]
-        why = "the tables' error is outside the bounds in " + ", ".join(bad)
+        bad = outside(errors)
+        why = ("the tables' error is outside the bounds in " + ", ".join(bad) if bad else
+               "the tables hold this run's total error (within the bounds) but not its time and mesh "
+               "parts on their own")
     block["within_verified_bounds"] = ok
     if why is not None:
         block["why_not"] = why

@@ -40,14 +40,15 @@ def test_the_verification_tables_are_what_the_benchmark_results_give():
 
 
 def test_a_scenario_without_the_five_fields_gets_the_verified_default_and_the_same_results():
-    raw = raw_without_discretisation()
+    # at 250 km/h the fast default is within the bounds in total and in each part (parts.json)
+    raw = raw_without_discretisation("en50318_250")
     sc = scenario_from_data(raw, "no discretisation")
     assert sc.discretisation_chosen
     assert (sc.catenary.element_length, sc.catenary.local_deflection, sc.run.time_step, sc.run.beta,
             sc.cosim.communication_step) == (0.35, "moving-load", 2e-3, 1.0 / 12.0, 2e-3)
     # the bundled file fixes the same five values: the same run, to the bit
     from scenarios.scenario import load_scenario
-    fixed = load_scenario(ROOT / "scenarios" / "en50318_300.toml")
+    fixed = load_scenario(ROOT / "scenarios" / "en50318_250.toml")
     assert not fixed.discretisation_chosen
     a, b = summarize(sc, run(sc, "monolithic")), summarize(fixed, run(fixed, "monolithic"))
     for s in (a, b):
@@ -97,11 +98,12 @@ def test_a_scenario_that_gives_any_field_keeps_the_schema_defaults_for_the_rest(
     assert disc.given_fields(sections) == ["line.sections[0].element_length"]
 
 
+ZERO = {"std_force_N": 0.0, "max_force_N": 0.0, "min_force_N": 0.0, "max_uplift_at_support_mm": 0.0}
 TABLE = {"designs": {"abc": {"scenario": "s", "discretisations": {"k": {"speeds": {
     "300": {"std_force_N": 0.1, "max_force_N": 0.2, "min_force_N": -0.1, "max_uplift_at_support_mm": 0.01,
-            "source": "r.json"},
+            "source": "r.json", "parts": {"time": {**ZERO, "max_force_N": 0.1}, "mesh": {**ZERO, "max_force_N": 0.1}}},
     "305": {"std_force_N": -0.25, "max_force_N": 0.1, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.0,
-            "source": "q.json"},
+            "source": "q.json", "parts": {"time": {**ZERO, "std_force_N": -0.2}, "mesh": ZERO}},
     "315": {"std_force_N": 0.0, "max_force_N": 0.0, "min_force_N": 0.0, "max_uplift_at_support_mm": 0.0,
             "source": "q.json"}}}}}}}
 
@@ -110,7 +112,9 @@ def test_lookup_takes_the_row_the_worse_neighbour_or_says_why_not():
     e, where, why = disc.lookup("abc", "k", 300.0, TABLE)
     assert e["std_force_N"] == 0.1 and where == "r.json at 300 km/h" and why is None
     e, where, _ = disc.lookup("abc", "k", 302.5, TABLE)        # the worse of 300 and 305, each quantity
+    parts = e.pop("parts")
     assert e == {"std_force_N": -0.25, "max_force_N": 0.2, "min_force_N": -0.4, "max_uplift_at_support_mm": 0.01}
+    assert parts == {"time": {**ZERO, "std_force_N": -0.2, "max_force_N": 0.1}, "mesh": {**ZERO, "max_force_N": 0.1}}
     assert where == "r.json at 300 km/h and q.json at 305 km/h"
     for speed, text in ((310.0, "not near 310"), (290.0, "not near 290")):    # a 10 km/h gap; outside
         e, _, why = disc.lookup("abc", "k", speed, TABLE)
@@ -118,8 +122,13 @@ def test_lookup_takes_the_row_the_worse_neighbour_or_says_why_not():
     assert "not at other" in disc.lookup("abc", "other", 300.0, TABLE)[2]
     assert "do not hold this design" in disc.lookup("xyz", "k", 300.0, TABLE)[2]
     assert disc.within_bounds(disc.lookup("abc", "k", 302.5, TABLE)[0])
-    assert not disc.within_bounds({**TABLE["designs"]["abc"]["discretisations"]["k"]["speeds"]["300"],
-                                   "std_force_N": 0.31})
+    cell = TABLE["designs"]["abc"]["discretisations"]["k"]["speeds"]["300"]
+    assert not disc.within_bounds({**cell, "std_force_N": 0.31})
+    # each part on its own (issue 23): a part outside is outside, whatever the total
+    assert disc.outside({**cell, "parts": {"time": ZERO, "mesh": {**ZERO, "std_force_N": 0.32}}}) == \
+        ["the mesh part's std_force_percent"]
+    # the total alone is not enough: 310–315 km/h holds no parts
+    assert not disc.within_bounds(disc.lookup("abc", "k", 315.0, TABLE)[0])
 
 
 @pytest.fixture(scope="module")
@@ -130,8 +139,14 @@ def en50318_300():
 
 def test_what_the_tables_do_not_cover_is_not_within_the_bounds(en50318_300):
     sc = en50318_300
+    b = disc.accuracy_block(replace(sc, run=replace(sc.run, speed=250 / 3.6)), "cosim", coupling="compliance",
+                            communication_step=2e-3)
+    assert b["within_verified_bounds"] and b["verified_by"].endswith("parts.json at 250 km/h")
+    assert set(b["estimated_parts"]) == {"time", "mesh"}
+    # at 300 km/h the fast default's total is within, its mesh part is not (σ +0.32 %)
     b = disc.accuracy_block(sc, "cosim", coupling="compliance", communication_step=2e-3)
-    assert b["within_verified_bounds"] and b["verified_by"].endswith("speeds_moving.json at 300 km/h")
+    assert not b["within_verified_bounds"] and b["why_not"].endswith("the mesh part's std_force_percent")
+    assert 0.3 < b["estimated_parts"]["mesh"]["std_force_percent"] < 0.35
     b = disc.accuracy_block(sc, "cosim", coupling="jacobi", communication_step=2e-3)
     assert not b["within_verified_bounds"] and "jacobi coupling" in b["why_not"] and b["estimated_error"] is None
     b = disc.accuracy_block(sc, "cosim", coupling="compliance", communication_step=4e-3)
@@ -191,9 +206,11 @@ def test_where_the_default_is_outside_the_bounds_the_tables_cheapest_within_them
     options = disc.speed_choices(sc, kernel_allowed=True)
     assert options[0]["element_length"] == b["element_length_m"] and options[0]["time_step"] == b["time_step_s"]
     assert [disc.work_ratio(o) for o in options] == sorted(disc.work_ratio(o) for o in options)
-    # where the fast default is within them (300 km/h) it is the cheapest; where nothing is
+    # where the fast default is within them (250 km/h) it is the cheapest; at 300 km/h its mesh
+    # part is not (σ +0.32 %) and 0.3 m / 1.5 ms is taken; where nothing is
     # (350 km/h) the choice for an unverified design stays, and the block says it is outside
-    for v, (el, h, within) in ((300.0, (0.35, 2e-3, True)), (350.0, (0.3, 1.5e-3, False))):
+    for v, (el, h, within) in ((250.0, (0.35, 2e-3, True)), (300.0, (0.3, 1.5e-3, True)),
+                               (350.0, (0.3, 1.5e-3, False))):
         raw["run"]["speed_kmh"] = v
         b = disc.accuracy_block(scenario_from_data(raw, f"{v} km/h"), "monolithic")
         assert (b["element_length_m"], b["time_step_s"], b["within_verified_bounds"]) == (el, h, within)
