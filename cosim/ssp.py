@@ -164,6 +164,11 @@ def fmu_with_defaults(fmu: str | Path, values: dict, out_dir: str | Path, file_n
         folders = {n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/") and n.count("/") >= 2}
     platforms = [t for t, p in PLATFORMS.items() if p.folder(version) in folders]
     spec = model_spec(md.modelName)
+    # the DefaultExperiment says how to run it: the step is the FMU's internal step (an
+    # importer at the FMU's defaults then steps in whole internal steps)
+    step = values.get("internal_step", md.defaultExperiment.stepSize if md.defaultExperiment else None)
+    if step is not None:
+        spec = dataclasses.replace(spec, default_experiment={**spec.default_experiment, "stepSize": float(step)})
     table = spec.variables(dict(resources)) if callable(spec.variables) else list(spec.variables)
     unknown = sorted(set(values) - {v.name for v in table})
     if unknown:

@@ -139,6 +139,50 @@ def variables(resources: Mapping[str, bytes]) -> list[Variable]:
                  "Non-linear iterations of the last step (largest over its internal steps)", dependencies=()),
     ]
     out += lookahead_variables()
+    out += contact_solve_variables()
+    return out
+
+
+def contact_solve_variables() -> list[Variable]:
+    """The implicit contact of a plain importer (docs/coupling.md, "Implicit contact in a
+    plain importer"): with ``contact_solve = 1`` the catenary solves the contact of each step
+    with each pantograph's law of that step (the pantograph FMU's F_next_0, F_next_dz,
+    F_next_dv, law_time) and gives the pantographs its own law of the coming step, so that
+    both FMUs take the monolithic step in a fixed-step Jacobi or Gauss-Seidel importer.
+    Appended last: the value references above stay those of earlier builds."""
+    P = MAX_PANTOGRAPHS
+    out = [Variable("contact_solve", "Integer", "parameter", "fixed",
+                    "0: the contact forces F_contact_J are inputs; 1: the contact of each step is solved with "
+                    "the pantographs' laws of the step (F_next_0_J, ...; x_J + speed_J h the load position; "
+                    "communication steps of one internal_step)", start=0, min=0, max=1)]
+    inputs = (("F_next_0", "F0", "N", "the constant of pantograph {j}'s law of the coming step, "
+               "F = max(0, F_next_0 + F_next_dz z_wire + F_next_dv v_wire) at its end", 0.0),
+              ("F_next_dz", "Fdz", "N/m", "d F / d z_wire of pantograph {j}'s law of the coming step", 0.0),
+              ("F_next_dv", "Fdv", "N.s/m", "d F / d v_wire of pantograph {j}'s law of the coming step", 0.0),
+              ("law_time", "lt", "s", "start time of the step pantograph {j}'s law is for (-1: no law)", -1.0),
+              ("speed", "sp", "m/s", "speed of pantograph {j} (contact_solve = 1: the step's load position is "
+               "x_{j} + speed_{j} h)", 0.0))
+    for name, group, unit, text, start in inputs:
+        for j in range(1, P + 1):
+            out.append(Variable(f"{name}_{j}", "Real", "input", "continuous", text.format(j=j), start=start,
+                                unit=unit, group=group))
+    outputs = (("z_wire_free", "zf", "m", "contact_solve = 1: the law of the coming step at pantograph {j}, "
+                "z_wire_{j} = z_wire_free_{j} + wire_compliance_{j} F_{j} at its end (the other pantographs at "
+                "their predicted forces)"),
+               ("v_wire_free", "vf", "m/s", "contact_solve = 1: v_wire_{j} = v_wire_free_{j} + "
+                "wire_velocity_compliance_{j} F_{j} at the end of the coming step"),
+               ("wire_compliance", "wc", "m/N", "contact_solve = 1: d z_wire_{j} / d F_{j} over the coming step"),
+               ("wire_velocity_compliance", "wvc", "m/(N.s)",
+                "contact_solve = 1: d v_wire_{j} / d F_{j} over the coming step"),
+               ("F_wire", "Fw", "N", "contact force of pantograph {j} on the wire in the last step (solved "
+                "with contact_solve = 1; F_contact_{j} otherwise)"))
+    for name, group, unit, text in outputs:
+        for j in range(1, P + 1):
+            out.append(Variable(f"{name}_{j}", "Real", "output", "continuous", text.format(j=j), unit=unit,
+                                group=group, dependencies=()))
+    out.append(Variable("wire_law_time", "Real", "output", "continuous",
+                        "Start time of the step z_wire_free_J, ... are for (-1: no law: contact_solve = 0, "
+                        "or the catenary cannot look ahead this step)", unit="s", dependencies=()))
     return out
 
 

@@ -96,7 +96,52 @@ def variables() -> list[Variable]:
                  "gravity*(m_1+..+m_n) + k_n (z_base - z_n) + c_n (v_base - v_n)", unit="N",
                  dependencies=("z_base", "v_base")),
     ]
+    out += contact_solve_variables()
     return out
+
+
+def contact_solve_variables() -> list[Variable]:
+    """The implicit contact of a plain importer (docs/coupling.md, "Implicit contact in a
+    plain importer"): with ``contact_solve = 1`` this FMU and the catenary FMU each solve the
+    contact of the coming step with the other's law of that step, so a fixed-step Jacobi or
+    Gauss-Seidel importer gets the monolithic step.  Appended last: the value references
+    above stay those of earlier builds."""
+    law_inputs = ("z_base", "v_base", "speed")
+    return [
+        Variable("contact_solve", "Integer", "parameter", "fixed",
+                 "0: z_wire, v_wire held over a step (explicit coupling); 1: the contact of each step solved "
+                 "with the catenary's law of the step (z_wire_free, wire_compliance, ...; communication steps of "
+                 "one internal_step)", start=0, min=0, max=1),
+        Variable("z_wire_free", "Real", "input", "continuous",
+                 "contact_solve = 1: the catenary's law of the coming step, z_wire = z_wire_free + "
+                 "wire_compliance F_contact at its end", start=0.0, unit="m"),
+        Variable("v_wire_free", "Real", "input", "continuous",
+                 "contact_solve = 1: v_wire = v_wire_free + wire_velocity_compliance F_contact at the step's end",
+                 start=0.0, unit="m/s"),
+        Variable("wire_compliance", "Real", "input", "continuous",
+                 "contact_solve = 1: the catenary's d z_wire / d F_contact over the coming step", start=0.0,
+                 unit="m/N"),
+        Variable("wire_velocity_compliance", "Real", "input", "continuous",
+                 "contact_solve = 1: the catenary's d v_wire / d F_contact over the coming step", start=0.0,
+                 unit="m/(N.s)"),
+        Variable("wire_law_time", "Real", "input", "continuous",
+                 "contact_solve = 1: start time of the step the catenary's law is for (-1: no law)",
+                 start=-1.0, unit="s"),
+        Variable("F_wire", "Real", "input", "continuous",
+                 "contact_solve = 1: the contact force the catenary solved in its last step (taken when the "
+                 "catenary stepped first)", start=0.0, unit="N"),
+        Variable("F_next_0", "Real", "output", "continuous",
+                 "The head's law of the coming step of internal_step: F_contact = max(0, F_next_0 + "
+                 "F_next_dz z_wire + F_next_dv v_wire) at its end", unit="N", dependencies=law_inputs),
+        Variable("F_next_dz", "Real", "output", "continuous",
+                 "d F_contact / d z_wire of the coming step while in contact", unit="N/m", dependencies=law_inputs),
+        Variable("F_next_dv", "Real", "output", "continuous",
+                 "d F_contact / d v_wire of the coming step while in contact", unit="N.s/m",
+                 dependencies=law_inputs),
+        Variable("law_time", "Real", "output", "continuous",
+                 "Start time of the step F_next_0, F_next_dz, F_next_dv are for (the current time)", unit="s",
+                 dependencies=()),
+    ]
 
 
 VARIABLES = tuple(variables())

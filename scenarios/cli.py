@@ -218,7 +218,7 @@ def _export_ssp(args) -> int:
     from simulation.overlap_check import check_mode
     check_mode(sc, sc.path, "cosim")        # what the FMUs take
     out = export_ssp(sc, args.output, args.fmi, args.t_end, None,
-                     warn=lambda m: print(f"warning: {m}", file=sys.stderr))
+                     warn=lambda m: print(f"warning: {m}", file=sys.stderr), connections=args.connections)
     print(out)
     return 0
 
@@ -357,6 +357,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "reaches the end of the line, plus the scenario's [run] extra_time)")
     e.add_argument("--communication-step", type=float, default=None, metavar="H",
                    help="fixed communication step [s] (default: the scenario's [cosim] communication_step)")
+    e.add_argument("--connections", choices=("implicit", "explicit"), default="implicit",
+                   help="implicit (default): each FMU solves the contact of every step with the other's law of "
+                        "it, exact in a plain fixed-step importer at the FMUs' step; explicit: force and "
+                        "displacement only, held over a step (docs/coupling.md, \"Implicit contact in a plain "
+                        "importer\")")
     e.set_defaults(func=_export_ssp)
     from . import study_commands
     study_commands.add_parsers(sub)

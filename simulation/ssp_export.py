@@ -12,7 +12,30 @@ from fmu_builder.cache import cached_fmus
 from .case import end_time, is_line, line_fmu_source, line_length, motions, section_system, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
 
-__all__ = ["component_names", "scenario_system", "off_wire_warnings", "line_fmus", "export_ssp"]
+__all__ = ["CONNECTION_SETS", "component_names", "contact_connections", "scenario_system", "off_wire_warnings",
+           "line_fmus", "export_ssp"]
+
+# "implicit": each FMU solves the contact of every step with the other's law of that step
+# (contact_solve = 1, docs/coupling.md "Implicit contact in a plain importer"): a plain
+# fixed-step importer gets the monolithic step.  "explicit": force and displacement only,
+# held over a step (the interface before contact_solve).
+CONNECTION_SETS = ("implicit", "explicit")
+
+
+def contact_connections(name: str, J: int, connections: str = "implicit") -> list[tuple[str, str, str, str]]:
+    """The connections between pantograph component `name` and the catenary's port J."""
+    if connections not in CONNECTION_SETS:
+        raise ValueError(f"connections = {connections!r}: allowed {', '.join(CONNECTION_SETS)}")
+    out = [(name, "x", "catenary", f"x_{J}"),
+           (name, "F_contact", "catenary", f"F_contact_{J}"),
+           ("catenary", f"z_wire_{J}", name, "z_wire"),
+           ("catenary", f"v_wire_{J}", name, "v_wire")]
+    if connections == "implicit":
+        out += [(name, v, "catenary", f"{v}_{J}") for v in ("F_next_0", "F_next_dz", "F_next_dv", "law_time")]
+        out += [("catenary", f"{v}_{J}", name, v)
+                for v in ("z_wire_free", "v_wire_free", "wire_compliance", "wire_velocity_compliance", "F_wire")]
+        out.append(("catenary", "wire_law_time", name, "wire_law_time"))
+    return out
 
 
 def component_names(sc) -> list[str]:
@@ -29,23 +52,38 @@ def component_names(sc) -> list[str]:
     return names
 
 
+def contact_solve_parameters(sc, connections: str) -> tuple[dict, dict]:
+    """The catenary's and each pantograph's extra parameter values of a connection set: the
+    switch, and (implicit) the catenary's speed_J inputs at the pantographs' start speeds, and
+    the start values of its x_J and F_contact_J at the pantographs' start positions and
+    static forces — an importer that does not propagate values in initialization (the FMU
+    container) then starts from the loaded static equilibrium too."""
+    if connections != "implicit":
+        return {}, {}
+    cat = {"contact_solve": 1}
+    for J, (m, entry) in enumerate(zip(motions(sc), sc.pantographs), start=1):
+        cat[f"speed_{J}"] = m.speed_at(0.0)
+        cat[f"x_{J}"] = entry.start_position
+        cat[f"F_contact_{J}"] = entry.design.static_force
+    return cat, {"contact_solve": 1}
+
+
 def scenario_system(sc, catenary_fmu: Path, pantograph_fmu: Path, t_end: float | None = None,
-                    communication_step: float | None = None) -> SspSystem:
-    """The scenario's co-simulation system: components, connections, parameter values."""
+                    communication_step: float | None = None, connections: str = "implicit") -> SspSystem:
+    """The scenario's co-simulation system: components, connections, parameter values.
+    `connections`: one of CONNECTION_SETS."""
     names = component_names(sc)
     P = len(names)
-    cat = SspComponent("catenary", Path(catenary_fmu), {"n_pantographs": P, **catenary_parameters(sc)})
+    cat_extra, pan_extra = contact_solve_parameters(sc, connections)
+    cat = SspComponent("catenary", Path(catenary_fmu), {"n_pantographs": P, **catenary_parameters(sc), **cat_extra})
     comps = [cat]
-    connections = []
+    links = []
     for J, (name, entry) in enumerate(zip(names, sc.pantographs), start=1):
         params = dict(pantograph_parameters(sc, entry))
         params["speed"] = motions(sc)[J - 1].speed_at(0.0)   # input, held constant: not connected
-        comps.append(SspComponent(name, Path(pantograph_fmu), params))
-        connections += [(name, "x", "catenary", f"x_{J}"),
-                        (name, "F_contact", "catenary", f"F_contact_{J}"),
-                        ("catenary", f"z_wire_{J}", name, "z_wire"),
-                        ("catenary", f"v_wire_{J}", name, "v_wire")]
-    return SspSystem(sc.name, comps, connections, 0.0,
+        comps.append(SspComponent(name, Path(pantograph_fmu), {**params, **pan_extra}))
+        links += contact_connections(name, J, connections)
+    return SspSystem(sc.name, comps, links, 0.0,
                      float(t_end if t_end is not None else end_time(sc)),
                      float(communication_step or sc.cosim.communication_step),
                      sc.description)
@@ -86,10 +124,11 @@ def line_fmus(sc, fmi_version: int) -> tuple[Path, Path]:
 
 def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = None,
                communication_step: float | None = None, fmus: tuple[Path, Path] | None = None,
-               warn=None) -> Path:
+               warn=None, connections: str = "implicit") -> Path:
     """The scenario's system as an SSP package at `out` (FMUs built/cached on first use).
     warn(message) is called for every pantograph that leaves the wire during the default
-    experiment (default: warnings.warn)."""
+    experiment (default: warnings.warn).  `connections`: one of CONNECTION_SETS (the
+    default, implicit, is exact in a plain fixed-step importer)."""
     import warnings
     if is_line(sc):
         # the line's FMU: its moving window's (x_J over the whole line), or without
@@ -102,7 +141,7 @@ def export_ssp(sc, out: str | Path, fmi_version: int = 2, t_end: float | None = 
         if fmus is None:
             fmus = cached_fmus(system, solver_options(sc), fmi_version)
     cat, pan = fmus
-    ssp_system = scenario_system(sc, cat, pan, t_end, communication_step)
+    ssp_system = scenario_system(sc, cat, pan, t_end, communication_step, connections)
     for message in off_wire_warnings(sc, system, ssp_system.stop_time, ssp_system.step_size):
         (warn or (lambda m: warnings.warn(m, stacklevel=3)))(message)
     return write_ssp(ssp_system, out)

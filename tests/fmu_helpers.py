@@ -324,36 +324,10 @@ def short_former_default(sc, n_spans=3):
 
 def libcosim_run(ssp: Path, t_end: float, observe: dict[str, list[str]], before_step=None, H: float = 2e-3):
     """Run an SSP with libcosim's fixed-step algorithm at the step H [s], step by step; returns
-    {(component, variable): values after steps 1..n} and the wall time (tests/test_interop.py,
-    tests/test_vehicle.py)."""
-    import time
-
-    import numpy as np
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimManipulator import CosimManipulator
-    from libcosimpy.CosimObserver import CosimObserver
-    log_output_level(CosimLogLevel.ERROR)
-    t0 = time.perf_counter()
-    ex = CosimExecution.from_ssp_file(str(ssp), step_size=round(H * 1e9))   # libcosim steps in nanoseconds
-    index = {c: ex.slave_index_from_instance_name(c) for c in observe}
-    refs = {c: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for c, i in index.items()}
-    observer = CosimObserver.create_last_value()
-    ex.add_observer(observer)
-    manipulator = CosimManipulator.create_override()
-    ex.add_manipulator(manipulator)
-    n = int(round(t_end / H))
-    out = {(c, v): np.empty(n) for c, vs in observe.items() for v in vs}
-    for k in range(n):
-        if before_step is not None:
-            before_step(k, manipulator, index, refs)
-        assert ex.step(1), f"libcosim step {k + 1} failed"
-        for c, vs in observe.items():
-            values = observer.last_real_values(index[c], [refs[c][v] for v in vs])
-            for v, x in zip(vs, values):
-                out[(c, v)][k] = x
-    del ex
-    return out, time.perf_counter() - t0
+    {(component, variable): values after steps 1..n} and the wall time (cosim.importers;
+    tests/test_interop.py, tests/test_vehicle.py)."""
+    from cosim.importers import libcosim_run as run
+    return run(ssp, t_end, observe, before_step, H)
 
 
 def short_sweep_base(folder: Path) -> Path:

@@ -62,36 +62,26 @@ def libcosim_run(ssp: Path, t_end: float, observe: dict[str, list[str]], before_
 
 
 def ecos_simulation(ssp: Path):
-    """ecospy's EcosSimulation of the package (FMI 2.0, fixed step H).  The wheel's
-    libecosc.so needs libtbb.so.12, which the ``interop`` extra installs from PyPI (``tbb``)
-    into the environment's lib/ — not on the loader's path, so it is loaded first."""
-    import ctypes
-    import os
-    import sys
-    tbb = Path(sys.prefix) / "lib" / "libtbb.so.12"
-    if sys.platform.startswith("linux") and tbb.is_file():
-        ctypes.CDLL(str(tbb), mode=os.RTLD_GLOBAL)
+    """ecospy's EcosSimulation of the package (FMI 2.0, fixed step H): cosim.importers."""
+    from cosim.importers import ecos_simulation as simulation
     try:
-        from ecospy import EcosSimulation
-    except (ImportError, OSError) as e:
-        raise AssertionError(f"Ecos is not usable ({e}): pip install -e '.[interop]' (ecospy, tbb)") from e
-    return EcosSimulation(ssp_path=str(ssp), step_size=H)
+        return simulation(ssp, H)
+    except RuntimeError as e:
+        raise AssertionError(str(e)) from e
 
 
 def ecos_run(ssp: Path, t_end: float, observe: list[str], parameter_set: str | None = None):
     """Run the package in Ecos step by step; {"component::variable": values after steps 1..n}."""
-    sim = ecos_simulation(ssp)
-    try:
-        sim.init(parameter_set=parameter_set)
-        n = int(round(t_end / H))
-        out = {v: np.empty(n) for v in observe}
-        for k in range(n):
-            sim.step()
-            for v in observe:
-                out[v][k] = sim.get_real(v)
-        sim.terminate()
-    finally:
-        sim.free()
+    from cosim.importers import ecos_run as run
+    out, _ = run(ssp, t_end, _by_component(observe), H, parameter_set)
+    return {f"{c}::{v}": values for (c, v), values in out.items()}
+
+
+def _by_component(observe: list[str]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for name in observe:
+        c, v = name.split("::")
+        out.setdefault(c, []).append(v)
     return out
 
 
@@ -129,12 +119,15 @@ def t_end(sc):
 
 @pytest.fixture(scope="module")
 def ssp2(sc, fmus, tmp_path_factory):
-    return export_ssp(sc, tmp_path_factory.mktemp("ssp") / "en50318_300.ssp", 2, fmus=fmus[2])
+    """The explicit connection set: the interface our master's jacobi run uses (the implicit
+    one, the default: tests/test_plain_importer.py)."""
+    return export_ssp(sc, tmp_path_factory.mktemp("ssp") / "en50318_300.ssp", 2, fmus=fmus[2], connections="explicit")
 
 
 @pytest.fixture(scope="module")
 def ssp3(sc, fmus, tmp_path_factory):
-    return export_ssp(sc, tmp_path_factory.mktemp("ssp3") / "en50318_300_fmi3.ssp", 3, fmus=fmus[3])
+    return export_ssp(sc, tmp_path_factory.mktemp("ssp3") / "en50318_300_fmi3.ssp", 3, fmus=fmus[3],
+                      connections="explicit")
 
 
 def master(sc, system, fmu_pair, t_end, coupling="jacobi", **kwargs):
@@ -298,7 +291,7 @@ def ssp2_sets_only(sc, fmus, tmp_path_factory):
     the scenario's values only in the parameter sets."""
     from simulation.case import motions
     from simulation.ssp_export import scenario_system
-    system = scenario_system(sc, *fmus[2])
+    system = scenario_system(sc, *fmus[2], connections="explicit")
     assert motions(sc)[0].speed_at(0.0) != 0.0
     return write_ssp(system, tmp_path_factory.mktemp("ssp_sets") / "sets_only.ssp", fmu_defaults=False)
 

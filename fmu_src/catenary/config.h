@@ -49,13 +49,27 @@ typedef struct {
     int dropper_law;            /* enum cat_law */
     int algorithm;              /* enum cat_algorithm */
     int max_iterations;
+    int contact_solve;          /* 0: F_contact_J given; 1: solved with the pantographs' laws */
     double kappa;
     double internal_step;       /* [s] */
     double beta, gamma;
     double tolerance;           /* [m] */
     double F[MAX_PANTOGRAPHS];  /* [N] contact forces on the wire, upward */
     double x[MAX_PANTOGRAPHS];  /* [m] positions */
+    /* contact_solve = 1: pantograph J's law of the coming step, F = max(0, F0 + dz z + dv v),
+     * the start time of the step it is for, and the pantograph's speed */
+    double F0[MAX_PANTOGRAPHS], Fdz[MAX_PANTOGRAPHS], Fdv[MAX_PANTOGRAPHS], law_t[MAX_PANTOGRAPHS];
+    double speed[MAX_PANTOGRAPHS];
 } CatenaryValues;
+
+/* contact_solve = 1: what the law of the coming step is made from (kept in the FMU state) */
+typedef struct {
+    double F[MAX_PANTOGRAPHS];        /* contact forces of the last step (the initial ones after initialization) */
+    double F_before[MAX_PANTOGRAPHS]; /* of the step before it */
+    double x[MAX_PANTOGRAPHS];        /* load positions of the last step (or the initial ones) */
+    int steps;                        /* 0: none yet, 1: initialized, 2: a step taken */
+    int fallback_logged;              /* a step without a pantograph's law was reported */
+} ContactSolveState;
 
 typedef struct {
     CatenaryValues v;
@@ -80,6 +94,7 @@ typedef struct {
                                  * systems are parsed from it when an integrator needs them */
     unsigned char *rebase_save; /* the state before a re-basing that reuses the same integrator */
     double local_x[MAX_PANTOGRAPHS];   /* positions in the current window's abscissa */
+    ContactSolveState cs;
 } CatenaryData;
 
 #endif /* CATENARY_CONFIG_H */

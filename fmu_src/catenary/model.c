@@ -49,7 +49,8 @@ static bool same_values(const CatenaryValues *a, const CatenaryValues *b)
     int j;
     if (a->n_pantographs != b->n_pantographs || a->dropper_law != b->dropper_law || a->algorithm != b->algorithm
         || a->max_iterations != b->max_iterations || a->kappa != b->kappa || a->internal_step != b->internal_step
-        || a->beta != b->beta || a->gamma != b->gamma || a->tolerance != b->tolerance)
+        || a->beta != b->beta || a->gamma != b->gamma || a->tolerance != b->tolerance
+        || a->contact_solve != b->contact_solve)
         return false;
     for (j = 0; j < MAX_PANTOGRAPHS; j++)
         if (a->F[j] != b->F[j] || a->x[j] != b->x[j]) return false;
@@ -69,6 +70,11 @@ static double *real_parameter_or_input(CatenaryData *d, ValueReference vr)
 {
     if (fmu_in_group(vr, FMU_GROUP_F_FIRST, FMU_GROUP_F_COUNT)) return &d->v.F[vr - FMU_GROUP_F_FIRST];
     if (fmu_in_group(vr, FMU_GROUP_x_FIRST, FMU_GROUP_x_COUNT)) return &d->v.x[vr - FMU_GROUP_x_FIRST];
+    if (fmu_in_group(vr, FMU_GROUP_F0_FIRST, FMU_GROUP_F0_COUNT)) return &d->v.F0[vr - FMU_GROUP_F0_FIRST];
+    if (fmu_in_group(vr, FMU_GROUP_Fdz_FIRST, FMU_GROUP_Fdz_COUNT)) return &d->v.Fdz[vr - FMU_GROUP_Fdz_FIRST];
+    if (fmu_in_group(vr, FMU_GROUP_Fdv_FIRST, FMU_GROUP_Fdv_COUNT)) return &d->v.Fdv[vr - FMU_GROUP_Fdv_FIRST];
+    if (fmu_in_group(vr, FMU_GROUP_lt_FIRST, FMU_GROUP_lt_COUNT)) return &d->v.law_t[vr - FMU_GROUP_lt_FIRST];
+    if (fmu_in_group(vr, FMU_GROUP_sp_FIRST, FMU_GROUP_sp_COUNT)) return &d->v.speed[vr - FMU_GROUP_sp_FIRST];
     switch (vr) {
     case VR_kappa:         return &d->v.kappa;
     case VR_internal_step: return &d->v.internal_step;
@@ -86,6 +92,7 @@ static int *integer_parameter(CatenaryData *d, ValueReference vr)
     case VR_dropper_law:    return &d->v.dropper_law;
     case VR_algorithm:      return &d->v.algorithm;
     case VR_max_iterations: return &d->v.max_iterations;
+    case VR_contact_solve:  return &d->v.contact_solve;
     default:                return NULL;
     }
 }
@@ -116,6 +123,9 @@ static Status validate_parameters(ModelInstance *comp, const CatenaryValues *v)
     if (!(v->gamma >= 0.0 && v->gamma <= 1.0)) REJECT(VR_gamma, "%.17g", v->gamma, "Newmark gamma must be in [0, 1]");
     if (!(v->tolerance > 0.0)) REJECT(VR_tolerance, "%.17g", v->tolerance, "must be > 0 m");
     if (v->max_iterations < 1) REJECT(VR_max_iterations, "%d", v->max_iterations, "must be >= 1");
+    if (v->contact_solve != 0 && v->contact_solve != 1)
+        REJECT(VR_contact_solve, "%d", v->contact_solve,
+               "must be 0 (F_contact_J inputs) or 1 (the contact solved with the pantographs' laws)");
 #undef REJECT
     return StatusOK;
 }
@@ -267,6 +277,10 @@ static Status initial_state(ModelInstance *comp)
     cat_lookahead_discard(d->integ);
     d->static_valid = 1;
     d->static_for = d->v;
+    memcpy(d->cs.F, d->v.F, sizeof d->cs.F);
+    memcpy(d->cs.F_before, d->v.F, sizeof d->cs.F_before);
+    memcpy(d->cs.x, d->v.x, sizeof d->cs.x);
+    d->cs.steps = 1;
     return StatusOK;
 }
 
@@ -455,6 +469,194 @@ static bool lookahead_output(ModelInstance *comp, ValueReference vr, double *val
     return true;
 }
 
+
+/* ===================================================================== implicit contact */
+/* contact_solve = 1 (docs/coupling.md, "Implicit contact in a plain importer"): over one
+ * step of h this catenary is affine in the contact forces (the look-ahead, compliance.c)
+ * and a pantograph in contact is affine in the wire's z and v at the step's end (its law,
+ * F_next_0_J ...).  Each FMU gives the other its law of the coming step; each solves the
+ * same contact with it, so in a fixed-step importer both take the monolithic step although
+ * neither sees the other's result of that step. */
+
+#define CS_MAX_NEWTON 30      /* Newton iterations on the contact of a step (1-2 in practice) */
+#define CS_TOLERANCE 1e-9     /* on |F_pan(F) - F| / (1 N + |F|) */
+
+/* The load position at the end of a step of dt: y = x + speed dt (x the position at the
+ * step's start) or y = x (the pantograph has stepped already).  A pantograph that runs past a
+ * wire end within the step, by at most its speed times dt, ends it at the end (the anchor);
+ * a position further off stays off (the step is then refused). */
+static double advanced(const CatenaryData *d, double x, double speed, double dt, int stepped)
+{
+    double x0, x1, y = stepped ? x : x + speed * dt;
+    const double reach = fabs(speed) * dt + 1e-9;
+    input_range(d, &x0, &x1);
+    if (y > x1 && y <= x1 + reach) return x1;
+    if (y < x0 && y >= x0 - reach) return x0;
+    return y;
+}
+
+/* The forces and load positions the coming step is predicted at: the forces extrapolated
+ * from the last two steps (the law is exact for any force while the slack set holds; a good
+ * guess keeps it), the positions advanced by speed_J h. */
+static void law_point(const CatenaryData *d, double *F, double *x)
+{
+    const double h = d->made_with.h;
+    int j;
+    for (j = 0; j < MAX_PANTOGRAPHS; j++) {
+        const double g = d->cs.steps >= 2 ? 2.0 * d->cs.F[j] - d->cs.F_before[j] : d->cs.F[j];
+        F[j] = g > 0.0 ? g : 0.0;
+        x[j] = advanced(d, d->cs.x[j], d->v.speed[j], h, 0);
+    }
+}
+
+/* The window a step at positions x is in (a line), as doStep places it. */
+static Status window_for(ModelInstance *comp, const double *x, int *moved, Status status)
+{
+    CatenaryData *d = data_of(comp);
+    CatenaryValues at = d->v;
+    memcpy(at.x, x, sizeof at.x);
+    return place_window(comp, &at, 0, moved, status);
+}
+
+/* The wire's law of the coming step at each pantograph J: z_J = zf[J] + cz[J] F_J and
+ * v_J = vf[J] + cv[J] F_J at its end, the other pantographs at their predicted forces.
+ * False if there is none (contact_solve = 0, no state yet, the kernel cannot look ahead). */
+static bool wire_law(ModelInstance *comp, double *zf, double *vf, double *czj, double *cvj)
+{
+    CatenaryData *d = data_of(comp);
+    const int P = d->v.n_pantographs;
+    double F[MAX_PANTOGRAPHS], x[MAX_PANTOGRAPHS], z[MAX_PANTOGRAPHS], v[MAX_PANTOGRAPHS],
+        cz[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS], cv[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS];
+    int j;
+    if (!d->v.contact_solve || comp->mode == ModeTerminated || ready_for_outputs(comp) > StatusWarning
+        || d->integ == NULL || d->cs.steps < 1)
+        return false;
+    law_point(d, F, x);
+    for (j = 0; j < P; j++) if (!on_wire(d, x[j])) return false;
+    if (d->line && window_for(comp, x, NULL, StatusWarning) != StatusOK) return false;
+    if (cat_lookahead(d->integ, F, kernel_positions(d, x), z, v, cz, cv) != CAT_OK) return false;
+    for (j = 0; j < P; j++) {
+        czj[j] = cz[j * P + j];
+        cvj[j] = cv[j * P + j];
+        zf[j] = z[j] - czj[j] * F[j];
+        vf[j] = v[j] - cvj[j] * F[j];
+    }
+    return true;
+}
+
+static bool wire_law_output(ModelInstance *comp, ValueReference vr, double *value)
+{
+    const CatenaryData *d = data_of(comp);
+    double zf[MAX_PANTOGRAPHS], vf[MAX_PANTOGRAPHS], cz[MAX_PANTOGRAPHS], cv[MAX_PANTOGRAPHS];
+    const double *of;
+    int j;
+    bool have;
+    if (vr == VR_wire_law_time) {
+        *value = wire_law(comp, zf, vf, cz, cv) ? comp->time : -1.0;
+        return true;
+    }
+    if (fmu_in_group(vr, FMU_GROUP_Fw_FIRST, FMU_GROUP_Fw_COUNT)) {
+        j = (int)(vr - FMU_GROUP_Fw_FIRST);
+        *value = (j < d->v.n_pantographs && d->have_good) ? d->good_F[j] : 0.0;
+        return true;
+    }
+    if (fmu_in_group(vr, FMU_GROUP_zf_FIRST, FMU_GROUP_zf_COUNT)) { of = zf; j = (int)(vr - FMU_GROUP_zf_FIRST); }
+    else if (fmu_in_group(vr, FMU_GROUP_vf_FIRST, FMU_GROUP_vf_COUNT)) { of = vf; j = (int)(vr - FMU_GROUP_vf_FIRST); }
+    else if (fmu_in_group(vr, FMU_GROUP_wc_FIRST, FMU_GROUP_wc_COUNT)) { of = cz; j = (int)(vr - FMU_GROUP_wc_FIRST); }
+    else if (fmu_in_group(vr, FMU_GROUP_wvc_FIRST, FMU_GROUP_wvc_COUNT)) { of = cv; j = (int)(vr - FMU_GROUP_wvc_FIRST); }
+    else return false;
+    have = j < d->v.n_pantographs && wire_law(comp, zf, vf, cz, cv);
+    *value = have ? of[j] : 0.0;      /* no law: 0, never NaN (wire_law_time says -1) */
+    return true;
+}
+
+/* Solve a x = b (n <= MAX_PANTOGRAPHS, partial pivoting); a and b are overwritten. */
+static bool small_solve(int n, double *a, double *b, double *x)
+{
+    int i, j, k;
+    for (k = 0; k < n; k++) {
+        int p = k;
+        for (i = k + 1; i < n; i++) if (fabs(a[i * n + k]) > fabs(a[p * n + k])) p = i;
+        if (!(fabs(a[p * n + k]) > 0.0)) return false;
+        if (p != k) {
+            double t;
+            for (j = 0; j < n; j++) { t = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = t; }
+            t = b[k]; b[k] = b[p]; b[p] = t;
+        }
+        for (i = k + 1; i < n; i++) {
+            const double f = a[i * n + k] / a[k * n + k];
+            for (j = k; j < n; j++) a[i * n + j] -= f * a[k * n + j];
+            b[i] -= f * b[k];
+        }
+    }
+    for (i = n - 1; i >= 0; i--) {
+        double t = b[i];
+        for (j = i + 1; j < n; j++) t -= a[i * n + j] * x[j];
+        x[i] = t / a[i * n + i];
+    }
+    return true;
+}
+
+/* The contact forces F of the step at the (kernel) load positions x, the window placed.
+ * Pantograph J with its law of this step (law_time_J = t: a Jacobi importer, or the
+ * catenary stepping first): Newton on F_J = max(0, F0_J + dz_J z_J(F) + dv_J v_J(F)) with
+ * the look-ahead's exact slopes.  A pantograph that stepped already (law_time_J = t + dt:
+ * the pantographs stepped first, with this FMU's law) gives the force it solved,
+ * F_contact_J; so does any other (explicit coupling, said once).  CAT_ERR_UNAVAILABLE:
+ * the kernel cannot look ahead this step; F then holds F_contact_J (explicit). */
+static int solve_contact(ModelInstance *comp, double dt, const double *x, double *F)
+{
+    CatenaryData *d = data_of(comp);
+    const int P = d->v.n_pantographs;
+    const double t = comp->time, slack = 0.25 * dt;
+    double Fg[MAX_PANTOGRAPHS], xg[MAX_PANTOGRAPHS];
+    int law[MAX_PANTOGRAPHS], j, k, it, rc;
+    law_point(d, Fg, xg);
+    for (j = 0; j < P; j++) {
+        law[j] = fabs(d->v.law_t[j] - t) <= slack;
+        F[j] = law[j] ? Fg[j] : d->v.F[j];
+        if (!law[j] && !(fabs(d->v.law_t[j] - (t + dt)) <= slack) && !d->cs.fallback_logged) {
+            fmu_log(comp, StatusWarning, FMU_LOG_BY_STATUS,
+                    "doStep(t = %.17g): contact_solve = 1 but %s = %.17g s is neither this step's start nor its "
+                    "end: pantograph %d's force is taken from %s (explicit coupling) in this step and any later "
+                    "one without its law; connect the pantograph's F_next_0, F_next_dz, F_next_dv and law_time",
+                    t, fmu_variable_name(FMU_GROUP_lt_FIRST + (ValueReference)j), d->v.law_t[j], j + 1,
+                    fmu_variable_name(FMU_GROUP_F_FIRST + (ValueReference)j));
+            d->cs.fallback_logged = 1;
+        }
+    }
+    for (it = 0; it < CS_MAX_NEWTON; it++) {
+        double z[MAX_PANTOGRAPHS], v[MAX_PANTOGRAPHS], cz[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS],
+            cv[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS], r[MAX_PANTOGRAPHS], a[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS],
+            dF[MAX_PANTOGRAPHS];
+        double worst = 0.0;
+        rc = cat_lookahead(d->integ, F, x, z, v, cz, cv);
+        if (rc != CAT_OK) {
+            if (rc == CAT_ERR_UNAVAILABLE) for (j = 0; j < P; j++) F[j] = d->v.F[j];
+            return rc;
+        }
+        for (j = 0; j < P; j++) {
+            const double pred = d->v.F0[j] + d->v.Fdz[j] * z[j] + d->v.Fdv[j] * v[j];
+            const int active = law[j] && pred > 0.0;
+            r[j] = law[j] ? (pred > 0.0 ? pred : 0.0) - F[j] : 0.0;
+            if (fabs(r[j]) / (1.0 + fabs(F[j])) > worst) worst = fabs(r[j]) / (1.0 + fabs(F[j]));
+            for (k = 0; k < P; k++)
+                a[j * P + k] = (j == k ? 1.0 : 0.0)
+                               - (active ? d->v.Fdz[j] * cz[j * P + k] + d->v.Fdv[j] * cv[j * P + k] : 0.0);
+        }
+        if (worst <= CS_TOLERANCE) return CAT_OK;
+        if (!small_solve(P, a, r, dF)) break;
+        for (j = 0; j < P; j++) {
+            F[j] += dF[j];
+            if (law[j] && F[j] < 0.0) F[j] = 0.0;
+        }
+    }
+    fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS,
+            "doStep(t = %.17g): contact_solve = 1: the contact of the step did not converge in %d Newton iterations",
+            t, CS_MAX_NEWTON);
+    return CAT_ERR_NOCONV;
+}
+
 Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
 {
     CatenaryData *d = data_of(comp);
@@ -466,6 +668,7 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
     const bool is_uplift = false;
 #endif
     if (lookahead_output(comp, vr, value)) return StatusOK;
+    if (wire_law_output(comp, vr, value)) return StatusOK;
     if (is_z || is_v || is_uplift) {
         Status status = ready_for_outputs(comp);
         if (status > StatusWarning) return status;
@@ -474,6 +677,15 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
         const int j = (int)(vr - (is_z ? FMU_GROUP_z_FIRST : FMU_GROUP_v_FIRST));
         double z, v;
         if (j >= d->v.n_pantographs) { *value = 0.0; return StatusOK; }     /* port not used */
+        if (d->v.contact_solve && comp->mode != ModeInitialization && d->have_good) {
+            /* the loads of the last step: its solved forces at its load positions */
+            if (cat_load_displacement(d->integ, j, kernel_positions(d, d->good_x)[j], d->good_F[j], &z, &v) != CAT_OK) {
+                fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s: %s", fmu_variable_name(vr), cat_error(d->integ));
+                return StatusError;
+            }
+            *value = is_z ? z : v;
+            return StatusOK;
+        }
         if (comp->mode != ModeInitialization && !on_wire(d, d->v.x[j]) && d->have_good && on_wire(d, d->good_x[j])) {
             /* After a discarded step (or an input set off the wire since the last step) the
              * outputs at the last successful time are the ones to give: never an Error,
@@ -585,53 +797,107 @@ Status model_set_string(ModelInstance *comp, ValueReference vr, const char *valu
     return fmu_no_variable(comp, "String", vr);
 }
 
+/* The step at the load positions x with the forces F (contact_solve = 1: solved here,
+ * into F); the window (a line) is placed first and put back if the step fails. */
+static Status kernel_step(ModelInstance *comp, double dt, const double *x, double *F)
+{
+    CatenaryData *d = data_of(comp);
+    const int row = d->line ? cat_window_placement(d->win) : -1;
+    int moved = 0, same_key = 0, rc = CAT_OK;
+    if (d->line) {
+        /* re-base at the start of the step (before it, as the look-ahead did); a failed step
+         * puts the window back where it was */
+        CatenaryValues at = d->v;
+        memcpy(at.x, x, sizeof at.x);
+        if (cat_window_moves(d->win, trailing(d, &at), &same_key) && same_key)
+            cat_state_save(d->integ, d->rebase_save, cat_system_state_size(d->sys));
+        if (window_for(comp, x, &moved, StatusDiscard) != StatusOK) return StatusDiscard;
+    }
+    if (d->v.contact_solve) {
+        rc = solve_contact(comp, dt, kernel_positions(d, x), F);
+        if (rc == CAT_ERR_UNAVAILABLE) {
+            if (!d->cs.fallback_logged)
+                fmu_log(comp, StatusWarning, FMU_LOG_BY_STATUS,
+                        "doStep(t = %.17g): contact_solve = 1: %s; this step (and any later one without a "
+                        "look-ahead) takes the pantographs' F_contact_J (explicit coupling)", comp->time,
+                        cat_error(d->integ));
+            d->cs.fallback_logged = 1;
+            rc = CAT_OK;
+        }
+    }
+    /* takes a look-ahead of this step */
+    if (rc == CAT_OK && (rc = cat_step_lookahead(d->integ, dt, F, kernel_positions(d, x))) != CAT_OK)
+        fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g, h = %.17g): %s", comp->time, dt,
+                cat_error(d->integ));
+    if (rc == CAT_OK) return StatusOK;
+    /* the kernel left its state as before the call: the importer may restore/retry */
+    if (moved) {
+        char err[256];
+        if (cat_window_set_placement(d->win, row, err, sizeof err) == CAT_OK) {
+            d->integ = cat_window_integrator(d->win);
+            d->sys = (cat_system *)cat_window_system(d->win);
+            if (same_key) cat_state_restore(d->integ, d->rebase_save, cat_system_state_size(d->sys));
+            cat_lookahead_discard(d->integ);
+        }
+    }
+    return StatusDiscard;
+}
+
 Status model_do_step(ModelInstance *comp, double dt)
 {
     CatenaryData *d = data_of(comp);
+    CatenaryValues at;
+    double F[MAX_PANTOGRAPHS];
+    int j;
     if (d->integ == NULL) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "doStep: no initial state (exitInitializationMode failed?)");
         return StatusError;
     }
     /* the integrator's own step (made_with.h): the bound that matters for the work */
     if (fmu_check_substeps(comp, VR_internal_step, d->made_with.h, dt) != StatusOK) return StatusDiscard;
-    if (check_positions(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
-    if (check_forces(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
-    if (d->line) {
-        /* re-base at the start of the step (before it, as the look-ahead did); a failed step
-         * puts the window back where it was */
-        const int row = cat_window_placement(d->win);
-        int moved = 0, same_key = 0;
-        if (cat_window_moves(d->win, trailing(d, &d->v), &same_key) && same_key)
-            cat_state_save(d->integ, d->rebase_save, cat_system_state_size(d->sys));
-        if (place_window(comp, &d->v, 0, &moved, StatusDiscard) != StatusOK) return StatusDiscard;
-        if (cat_step_lookahead(d->integ, dt, d->v.F, kernel_positions(d, d->v.x)) != CAT_OK) {
-            fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g, h = %.17g): %s", comp->time, dt,
-                    cat_error(d->integ));
-            if (moved) {
-                char err[256];
-                if (cat_window_set_placement(d->win, row, err, sizeof err) == CAT_OK) {
-                    d->integ = cat_window_integrator(d->win);
-                    d->sys = (cat_system *)cat_window_system(d->win);
-                    if (same_key) cat_state_restore(d->integ, d->rebase_save, cat_system_state_size(d->sys));
-                    cat_lookahead_discard(d->integ);
-                }
-            }
+    at = d->v;
+    memcpy(F, d->v.F, sizeof F);
+    if (d->v.contact_solve) {
+        if (!(fabs(dt - d->made_with.h) <= 1e-9 * d->made_with.h)) {
+            fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS,
+                    "doStep(t = %.17g, h = %.17g): contact_solve = 1 takes communication steps of one internal_step "
+                    "(%.17g s): the laws of the pantographs and of the wire are for one step", comp->time, dt,
+                    d->made_with.h);
             return StatusDiscard;
         }
-    } else if (cat_step_lookahead(d->integ, dt, d->v.F, d->v.x) != CAT_OK) {   /* takes a look-ahead of this step */
-        /* the kernel left its state as before the call: the importer may restore/retry */
-        fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g, h = %.17g): %s", comp->time, dt,
-                cat_error(d->integ));
-        return StatusDiscard;
+        /* the load at the step's end: the pantograph's position now advanced by its speed,
+         * or, if it has stepped already (its law is for the next step: Gauss-Seidel with the
+         * pantographs first), its position now */
+        for (j = 0; j < MAX_PANTOGRAPHS; j++)
+            at.x[j] = advanced(d, d->v.x[j], d->v.speed[j], dt,
+                               fabs(d->v.law_t[j] - (comp->time + dt)) <= 0.25 * dt);
+        if (!fmu_all_finite(d->v.F0, MAX_PANTOGRAPHS) || !fmu_all_finite(d->v.Fdz, MAX_PANTOGRAPHS)
+            || !fmu_all_finite(d->v.Fdv, MAX_PANTOGRAPHS) || !fmu_all_finite(at.x, MAX_PANTOGRAPHS)) {
+            fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS, "doStep(t = %.17g): contact_solve = 1: a pantograph's "
+                    "law or x_J + speed_J h is not finite", comp->time);
+            return StatusDiscard;
+        }
     }
+    if (check_positions(comp, &at, StatusDiscard) != StatusOK) return StatusDiscard;
+    if (check_forces(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
+    if (kernel_step(comp, dt, at.x, F) != StatusOK) return StatusDiscard;
     d->static_valid = 0;
     remember_good(d);
+    if (d->v.contact_solve) {
+        /* the loads of this step: its outputs' and the next law's */
+        memcpy(d->good_F, F, sizeof d->good_F);
+        memcpy(d->good_x, at.x, sizeof d->good_x);
+        memcpy(d->cs.F_before, d->cs.F, sizeof d->cs.F_before);
+        memcpy(d->cs.F, F, sizeof d->cs.F);
+        memcpy(d->cs.x, at.x, sizeof d->cs.x);
+        d->cs.steps = 2;
+    }
     return StatusOK;
 }
 
 /* ===================================================================== FMU state */
 /* Layout: CatenaryValues, int has_state, cat_params made_with, int have_good, good_F,
- * good_x, the kernel state (cat_system_state_size bytes, zero if there is no integrator
+ * good_x, ContactSolveState, the kernel state (cat_system_state_size bytes, zero if there is no integrator
  * yet). */
 
 #define GOOD_SIZE (sizeof(int) + 2 * MAX_PANTOGRAPHS * sizeof(double))
@@ -645,7 +911,8 @@ static size_t kernel_state_size(const CatenaryData *d)
 
 size_t model_state_size(const ModelInstance *comp)
 {
-    return sizeof(CatenaryValues) + sizeof(int) + sizeof(cat_params) + GOOD_SIZE + kernel_state_size(data_of(comp));
+    return sizeof(CatenaryValues) + sizeof(int) + sizeof(cat_params) + GOOD_SIZE + sizeof(ContactSolveState)
+           + kernel_state_size(data_of(comp));
 }
 
 void model_state_save(const ModelInstance *comp, void *buffer)
@@ -665,6 +932,8 @@ void model_state_save(const ModelInstance *comp, void *buffer)
     p += sizeof d->good_F;
     memcpy(p, d->good_x, sizeof d->good_x);
     p += sizeof d->good_x;
+    memcpy(p, &d->cs, sizeof d->cs);
+    p += sizeof d->cs;
     memset(p, 0, kernel_state_size(d));
     if (d->line) {
         const int row = (has && d->win) ? cat_window_placement(d->win) : -1;
@@ -692,6 +961,7 @@ Status model_state_restore(ModelInstance *comp, const void *buffer, Mode mode)
     int has, have_good, j;
     cat_params made;
     double good_F[MAX_PANTOGRAPHS], good_x[MAX_PANTOGRAPHS];
+    ContactSolveState cs;
     Status status;
     memcpy(&values, p, sizeof values);
     p += sizeof values;
@@ -705,11 +975,16 @@ Status model_state_restore(ModelInstance *comp, const void *buffer, Mode mode)
     p += sizeof good_F;
     memcpy(good_x, p, sizeof good_x);
     p += sizeof good_x;
+    memcpy(&cs, p, sizeof cs);
+    p += sizeof cs;
     /* A deserialized state is importer-supplied bytes, and the layer's checks (token, sizes)
      * do not cover the values inside: check everything before changing anything. */
     if (!fmu_all_finite(&values.kappa, 5) || !fmu_all_finite(values.F, MAX_PANTOGRAPHS)
-        || !fmu_all_finite(values.x, MAX_PANTOGRAPHS))
+        || !fmu_all_finite(values.x, MAX_PANTOGRAPHS) || !fmu_all_finite(values.F0, 5 * MAX_PANTOGRAPHS))
         return corrupt_state(comp, "non-finite parameters or inputs");
+    if (!fmu_all_finite(cs.F, 3 * MAX_PANTOGRAPHS) || cs.steps < 0 || cs.steps > 2
+        || (cs.fallback_logged != 0 && cs.fallback_logged != 1))
+        return corrupt_state(comp, "invalid contact_solve history");
     if ((has != 0 && has != 1) || (have_good != 0 && have_good != 1))
         return corrupt_state(comp, "invalid flags");
     if (have_good && (!fmu_all_finite(good_F, MAX_PANTOGRAPHS) || !fmu_all_finite(good_x, MAX_PANTOGRAPHS)))
@@ -786,5 +1061,6 @@ Status model_state_restore(ModelInstance *comp, const void *buffer, Mode mode)
     d->have_good = have_good;
     memcpy(d->good_F, good_F, sizeof d->good_F);
     memcpy(d->good_x, good_x, sizeof d->good_x);
+    d->cs = cs;
     return StatusOK;
 }

@@ -28,6 +28,10 @@
 typedef struct {
     /* parameters (fixed: settable until exitInitializationMode) */
     int n_masses;
+    int contact_solve;          /* 0: the wire held at z_wire, v_wire over a step; 1: the catenary's
+                                 * law of the step (docs/coupling.md, "Implicit contact in a plain importer") */
+    int fallback_logged;        /* contact_solve = 1: a step without the catenary's law was reported */
+    int last_by_law;            /* contact_solve = 1: the last step was solved with the catenary's law */
     double m[MAX_MASSES];       /* [kg]    m[0] = head */
     double k[MAX_MASSES];       /* [N/m]   k[i] joins mass i and i+1, k[n-1] the base */
     double c[MAX_MASSES];       /* [N s/m] same layout */
@@ -52,6 +56,14 @@ typedef struct {
     double M[MAX_MASSES][MAX_MASSES];
     double C[MAX_MASSES][MAX_MASSES];
     double K[MAX_MASSES][MAX_MASSES];
+
+    /* contact_solve = 1: the catenary's law of the coming step, z_wire = z_wire_free +
+     * wire_compliance F at its end (v alike), for the step that starts at wire_law_time; and
+     * the force the catenary solved in its last step (F_wire), taken when it stepped first */
+    double z_wire_free, v_wire_free, wire_compliance, wire_velocity_compliance, wire_law_time, F_wire;
+    /* the state before the last step and its load, to take that step again with the force the
+     * catenary solved for it when the two differ (a slack set the law did not foresee) */
+    double z_before[MAX_MASSES], v_before[MAX_MASSES], a_before[MAX_MASSES], f_before[MAX_MASSES];
 } PantographData;
 
 #endif /* PANTOGRAPH_CONFIG_H */

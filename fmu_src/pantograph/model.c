@@ -55,6 +55,12 @@ static double *real_parameter_or_input(PantographData *d, ValueReference vr)
     case VR_z_base:            return &d->z_base;
     case VR_v_base:            return &d->v_base;
     case VR_speed:             return &d->speed;
+    case VR_z_wire_free:       return &d->z_wire_free;
+    case VR_v_wire_free:       return &d->v_wire_free;
+    case VR_wire_compliance:   return &d->wire_compliance;
+    case VR_wire_velocity_compliance: return &d->wire_velocity_compliance;
+    case VR_wire_law_time:     return &d->wire_law_time;
+    case VR_F_wire:            return &d->F_wire;
     default:                   return NULL;
     }
 }
@@ -95,6 +101,12 @@ static Status validate_parameters(ModelInstance *comp, const PantographData *d)
     if (!(d->beta > 0.0 && d->beta <= 0.5)) REJECT(VR_beta, d->beta, "Newmark beta must be in (0, 0.5]");
     if (!(d->gamma >= 0.0 && d->gamma <= 1.0)) REJECT(VR_gamma, d->gamma, "Newmark gamma must be in [0, 1]");
     if (!(d->gravity >= 0.0)) REJECT(VR_gravity, d->gravity, "must be >= 0 m/s2");
+    if (d->contact_solve != 0 && d->contact_solve != 1) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS,
+                "contact_solve = %d: must be 0 (the wire held over a step) or 1 (the catenary's law of the step)",
+                d->contact_solve);
+        return StatusError;
+    }
 #undef REJECT
     return StatusOK;
 }
@@ -214,15 +226,13 @@ static void newmark_update(const Newmark *c, int n, const double z_new[], const 
     }
 }
 
-/* One Newmark step of size c->h with implicit unilateral contact (model.py _substep). */
-static void substep(PantographData *d, const Newmark *c, const double f[MAX_MASSES])
+/* The step's effective matrix S = a0 M + a1 C + K, right-hand side f + M u + C w, and w
+ * (v_new = a1 z_new - w) from the state (model.py _substep). */
+static void step_system(const PantographData *d, const Newmark *c, const double f[MAX_MASSES],
+                        double S[MAX_MASSES][MAX_MASSES], double rhs[MAX_MASSES], double w[MAX_MASSES])
 {
     const int n = d->n_masses;
-    const double k_s = d->contact_stiffness, c_s = d->contact_damping;
-    double S[MAX_MASSES][MAX_MASSES], A[MAX_MASSES][MAX_MASSES];
-    double u[MAX_MASSES], w[MAX_MASSES], rhs[MAX_MASSES], b[MAX_MASSES];
-    double z_new[MAX_MASSES], v_new[MAX_MASSES], a_new[MAX_MASSES];
-    double F;
+    double u[MAX_MASSES];
     int i, j;
 
     for (i = 0; i < n; i++) {
@@ -246,15 +256,68 @@ static void substep(PantographData *d, const Newmark *c, const double f[MAX_MASS
         }
         rhs[i] = r;
     }
+}
 
+/* The contact over a step, F = F_p + k_e (z_head - z_r) + c_e (v_head - v_r) at its end.
+ * The wire held at (z_wire, v_wire): F_p = F_static, k_e = k_s, c_e = c_s.  With the
+ * catenary's law of the step, z_wire = z_f + c_z F and v_wire = v_f + c_v F, the same
+ * contact law solved for F gives F D = F_static + k_s (z_head - z_f) + c_s (v_head - v_f),
+ * D = 1 + k_s c_z + c_s c_v: a softer spring and damper and a smaller preload. */
+typedef struct {
+    double F_p, k_e, c_e, z_r, v_r;
+} ContactLaw;
+
+static ContactLaw held_wire(const PantographData *d)
+{
+    ContactLaw law;
+    law.F_p = d->static_force;
+    law.k_e = d->contact_stiffness;
+    law.c_e = d->contact_damping;
+    law.z_r = d->z_wire;
+    law.v_r = d->v_wire;
+    return law;
+}
+
+static ContactLaw wire_law(const PantographData *d)
+{
+    const double D = 1.0 + d->contact_stiffness * d->wire_compliance + d->contact_damping * d->wire_velocity_compliance;
+    ContactLaw law;
+    law.F_p = d->static_force / D;
+    law.k_e = d->contact_stiffness / D;
+    law.c_e = d->contact_damping / D;
+    law.z_r = d->z_wire_free;
+    law.v_r = d->v_wire_free;
+    return law;
+}
+
+static void take_step(PantographData *d, const double z_new[], const double v_new[], const double a_new[], double F)
+{
+    const size_t bytes = sizeof(double) * (size_t)d->n_masses;
+    memcpy(d->z, z_new, bytes);
+    memcpy(d->v, v_new, bytes);
+    memcpy(d->a, a_new, bytes);
+    d->F = F;
+}
+
+/* One Newmark step of size c->h with implicit unilateral contact (model.py _substep); with
+ * law = held_wire(d) exactly model.py's arithmetic (the F_static - F_p term is then 0). */
+static void substep(PantographData *d, const Newmark *c, const double f[MAX_MASSES], const ContactLaw *law)
+{
+    const int n = d->n_masses;
+    double S[MAX_MASSES][MAX_MASSES], A[MAX_MASSES][MAX_MASSES];
+    double w[MAX_MASSES], rhs[MAX_MASSES], b[MAX_MASSES];
+    double z_new[MAX_MASSES], v_new[MAX_MASSES], a_new[MAX_MASSES];
+    double F;
+
+    step_system(d, c, f, S, rhs, w);
     /* Try "in contact": the contact spring and damper act on the head, implicitly. */
     memcpy(A, S, sizeof A);
     memcpy(b, rhs, sizeof b);
-    A[0][0] += k_s + c->a1 * c_s;
-    b[0] += k_s * d->z_wire + c_s * d->v_wire + c_s * w[0];
+    A[0][0] += law->k_e + c->a1 * law->c_e;
+    b[0] += law->k_e * law->z_r + law->c_e * law->v_r + law->c_e * w[0] + (d->static_force - law->F_p);
     solve(n, A, b, z_new);
     newmark_update(c, n, z_new, d->z, d->v, d->a, v_new, a_new);
-    F = d->static_force + k_s * (z_new[0] - d->z_wire) + c_s * (v_new[0] - d->v_wire);
+    F = law->F_p + law->k_e * (z_new[0] - law->z_r) + law->c_e * (v_new[0] - law->v_r);
     if (F < 0.0) {
         /* The head would pull the wire down: lift-off, the preload acts alone. */
         memcpy(A, S, sizeof A);
@@ -264,10 +327,53 @@ static void substep(PantographData *d, const Newmark *c, const double f[MAX_MASS
         newmark_update(c, n, z_new, d->z, d->v, d->a, v_new, a_new);
         F = 0.0;
     }
-    memcpy(d->z, z_new, sizeof(double) * (size_t)n);
-    memcpy(d->v, v_new, sizeof(double) * (size_t)n);
-    memcpy(d->a, a_new, sizeof(double) * (size_t)n);
-    d->F = F;
+    take_step(d, z_new, v_new, a_new, F);
+}
+
+/* One step with the contact force given (the catenary solved it first, with this
+ * pantograph's law of the step): the head carries F_static - F. */
+static void forced_substep(PantographData *d, const Newmark *c, const double f[MAX_MASSES], double F)
+{
+    double S[MAX_MASSES][MAX_MASSES], w[MAX_MASSES], rhs[MAX_MASSES];
+    double z_new[MAX_MASSES], v_new[MAX_MASSES], a_new[MAX_MASSES];
+
+    step_system(d, c, f, S, rhs, w);
+    rhs[0] += d->static_force - F;
+    solve(d->n_masses, S, rhs, z_new);
+    newmark_update(c, d->n_masses, z_new, d->z, d->v, d->a, v_new, a_new);
+    take_step(d, z_new, v_new, a_new, F);
+}
+
+/* The head's law of the coming step of internal_step for the catenary (contact_solve):
+ * while in contact the step is affine in the wire's displacement and velocity at its end,
+ * F = max(0, F0 + dz z_wire + dv v_wire).  With kappa = k_s + a1 c_s, p and g the head's
+ * displacement of the in-contact step against a wire at rest at 0 and per unit of the
+ * wire's pull k_s z_wire + c_s v_wire: F0 = F_static + kappa p - c_s w_0,
+ * dz = k_s (kappa g - 1), dv = c_s (kappa g - 1). */
+static void head_law(const PantographData *d, double *F0, double *dz, double *dv)
+{
+    const int n = d->n_masses;
+    const Newmark c = coefficients(d->internal_step, d->beta, d->gamma);
+    const double k_s = d->contact_stiffness, c_s = d->contact_damping, kappa = k_s + c.a1 * c_s;
+    double f[MAX_MASSES], S[MAX_MASSES][MAX_MASSES], A[MAX_MASSES][MAX_MASSES], w[MAX_MASSES], rhs[MAX_MASSES];
+    double e[MAX_MASSES], p[MAX_MASSES], g[MAX_MASSES];
+    int i;
+
+    if (n < 1 || n > MAX_MASSES) { *F0 = *dz = *dv = 0.0; return; }   /* not validated yet */
+    external_load(d, d->v_base, f);
+    step_system(d, &c, f, S, rhs, w);
+    memcpy(A, S, sizeof A);
+    A[0][0] += kappa;
+    rhs[0] += c_s * w[0];
+    solve(n, A, rhs, p);
+    memcpy(A, S, sizeof A);
+    A[0][0] += kappa;
+    for (i = 0; i < MAX_MASSES; i++) e[i] = 0.0;
+    e[0] = 1.0;
+    solve(n, A, e, g);
+    *F0 = d->static_force + kappa * p[0] - c_s * w[0];
+    *dz = k_s * (kappa * g[0] - 1.0);
+    *dv = c_s * (kappa * g[0] - 1.0);
 }
 
 /* Force on the vehicle roof, downward positive, for the current state and base inputs
@@ -387,6 +493,15 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
     case VR_F_contact: *value = d->F; return StatusOK;
     case VR_v_head:    *value = d->v[0]; return StatusOK;
     case VR_x:         *value = d->x; return StatusOK;
+    case VR_law_time:  *value = comp->time; return StatusOK;
+    case VR_F_next_0:
+    case VR_F_next_dz:
+    case VR_F_next_dv: {
+        double F0, dz, dv;
+        head_law(d, &F0, &dz, &dv);
+        *value = vr == VR_F_next_0 ? F0 : vr == VR_F_next_dz ? dz : dv;
+        return StatusOK;
+    }
     case VR_F_base:
         *value = base_force(d);
         if (!isfinite(*value)) {     /* the roof inputs are finite, but e.g. k z_base overflowed */
@@ -412,6 +527,10 @@ Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
         *value = data_of(comp)->n_masses;
         return StatusOK;
     }
+    if (vr == VR_contact_solve) {
+        *value = data_of(comp)->contact_solve;
+        return StatusOK;
+    }
     return fmu_no_variable(comp, "Integer", vr);
 }
 
@@ -419,6 +538,10 @@ Status model_set_integer(ModelInstance *comp, ValueReference vr, int value)
 {
     if (vr == VR_n_masses) {
         data_of(comp)->n_masses = value; /* range checked at exitInitializationMode */
+        return StatusOK;
+    }
+    if (vr == VR_contact_solve) {
+        data_of(comp)->contact_solve = value; /* range checked at exitInitializationMode */
         return StatusOK;
     }
     return fmu_no_variable(comp, "Integer", vr);
@@ -459,6 +582,60 @@ Status model_set_string(ModelInstance *comp, ValueReference vr, const char *valu
     return fmu_no_variable(comp, "String", vr);
 }
 
+/* contact_solve = 1: one step of internal_step with the catenary's law of this step
+ * (wire_law_time = this step's start: a Jacobi importer, or this FMU stepping first), or
+ * with the force the catenary solved for it (wire_law_time = this step's end: the
+ * catenary stepped first, with this FMU's law).  Anything else (no law: the catenary
+ * could not look ahead, or it is not connected) steps with the wire held, as
+ * contact_solve = 0, and says so once. */
+static Status contact_solved_step(ModelInstance *comp, double dt, double n_full, double h_last, const double f[MAX_MASSES])
+{
+    PantographData *d = data_of(comp);
+    const Newmark c = coefficients(dt, d->beta, d->gamma);
+    const double slack = 0.25 * dt;
+    if (!(n_full == 1.0 && h_last == 0.0)) {
+        fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS,
+                "doStep(t = %.17g, h = %.17g): contact_solve = 1 takes communication steps of one internal_step "
+                "(%.17g s): the catenary's law is for one step", comp->time, dt, d->internal_step);
+        return StatusDiscard;
+    }
+    if (fabs(d->wire_law_time - comp->time) <= slack) {
+        const ContactLaw law = wire_law(d);
+        if (d->last_by_law && d->F_wire != d->F && d->F_wire >= 0.0) {
+            /* The catenary solved the last step exactly and with another force than this law
+             * gave (its slack set changed with the force): that step again with its force, so
+             * that both FMUs continue from the one solution. */
+            memcpy(d->z, d->z_before, sizeof d->z);
+            memcpy(d->v, d->v_before, sizeof d->v);
+            memcpy(d->a, d->a_before, sizeof d->a);
+            forced_substep(d, &c, d->f_before, d->F_wire);
+        }
+        memcpy(d->z_before, d->z, sizeof d->z);
+        memcpy(d->v_before, d->v, sizeof d->v);
+        memcpy(d->a_before, d->a, sizeof d->a);
+        memcpy(d->f_before, f, sizeof d->f_before);
+        substep(d, &c, f, &law);
+        d->last_by_law = 1;
+        return StatusOK;
+    }
+    d->last_by_law = 0;
+    if (fabs(d->wire_law_time - (comp->time + dt)) <= slack && d->F_wire >= 0.0) {
+        forced_substep(d, &c, f, d->F_wire);
+    } else {
+        const ContactLaw law = held_wire(d);
+        if (!d->fallback_logged) {
+            fmu_log(comp, StatusWarning, FMU_LOG_BY_STATUS,
+                    "doStep(t = %.17g): contact_solve = 1 but wire_law_time = %.17g s is neither this step's start "
+                    "nor its end: this step (and any later one without the catenary's law) holds z_wire, v_wire "
+                    "(explicit coupling); connect the catenary's z_wire_free_J, v_wire_free_J, wire_compliance_J, "
+                    "wire_velocity_compliance_J, wire_law_time and F_wire_J", comp->time, d->wire_law_time);
+            d->fallback_logged = 1;
+        }
+        substep(d, &c, f, &law);
+    }
+    return StatusOK;
+}
+
 Status model_do_step(ModelInstance *comp, double dt)
 {
     PantographData *d = data_of(comp);
@@ -483,15 +660,22 @@ Status model_do_step(ModelInstance *comp, double dt)
     }
     save_step_state(d, &before);
     external_load(d, d->v_base, f);
-    if (n_full > 0.0) {
-        const Newmark c = coefficients(h_full, d->beta, d->gamma);
-        for (i = 0; i < (long long)n_full; i++) {
-            substep(d, &c, f);
+    if (d->contact_solve) {
+        if (contact_solved_step(comp, dt, n_full, h_last, f) != StatusOK) {
+            return StatusDiscard;
         }
-    }
-    if (h_last > 0.0) {
-        const Newmark c = coefficients(h_last, d->beta, d->gamma);
-        substep(d, &c, f);
+    } else {
+        const ContactLaw law = held_wire(d);
+        if (n_full > 0.0) {
+            const Newmark c = coefficients(h_full, d->beta, d->gamma);
+            for (i = 0; i < (long long)n_full; i++) {
+                substep(d, &c, f, &law);
+            }
+        }
+        if (h_last > 0.0) {
+            const Newmark c = coefficients(h_last, d->beta, d->gamma);
+            substep(d, &c, f, &law);
+        }
     }
     d->x += d->speed * dt;
     if (!state_finite(d)) {

@@ -1,0 +1,274 @@
+"""Issue 23, item 4: a plain fixed-step importer at the FMUs' own step, with nothing of our
+master, gets the monolithic solution.
+
+The exported SSP's default connection set ("implicit", docs/coupling.md "Implicit contact in a
+plain importer") has each FMU solve the contact of every step with the other's law of that
+step (``contact_solve = 1``).  Measured here against the monolithic Python run
+(simulation.run.run_monolithic, no FMU in it), on the package as it is, in libcosim, in Ecos
+and in an FMU container run by fmpy (importers this project did not write), and in a plain
+Jacobi / Gauss–Seidel loop (either order) over the package's own connections; then off the
+built case (250 and 350 km/h, two pantographs), and what happens when the laws are not
+connected or the step is not the FMUs' step.
+
+Tolerances: the catenary's step is solved exactly (its look-ahead is exact under a slack set);
+the pantograph's side linearises the catenary over the step, so at a step where the slack set
+changes with the force the two forces differ by up to a few 0.01 N for that step (measured:
+0.039 N at one step of 3600) and agree again after it.  So 0.1 N on any force sample and
+1e-3 N / 1e-4 % on the statistics — against 35 N and 1.4 % for the explicit set.
+"""
+from __future__ import annotations
+
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.importers import container_run, ecos_run, libcosim_run
+from evaluation.statistics import contact_statistics
+from scenarios.scenario import load_scenario
+from simulation.case import end_time
+from simulation.run import run_monolithic
+from simulation.ssp_export import export_ssp
+
+SCEN = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def observe(names):
+    return {n: ["F_contact", "x"] for n in names}
+
+
+def statistics(sc, t, x, F, window):
+    s = contact_statistics("p", t, x, F, window)
+    return np.array([s.mean_force_N, s.std_force_N, s.max_force_N, s.min_force_N, s.loss_of_contact_percent])
+
+
+def compare(sc, mono, out, names, n, window, offset=1, tol_F=0.1, tol_stat=1e-3):
+    """The importer's force and position of each pantograph (samples after steps 1..n, or
+    from t = 0 with offset 0) against the monolithic run; returns the largest differences."""
+    worst = {"F": 0.0, "stat": 0.0}
+    for J, name in enumerate(names):
+        F, x = out[(name, "F_contact")], out[(name, "x")]
+        ref_F, ref_x = mono.force[J, offset:offset + len(F)], mono.x[J, offset:offset + len(F)]
+        assert np.max(np.abs(x - ref_x)) <= 1e-9
+        on = np.isfinite(ref_F)
+        worst["F"] = max(worst["F"], float(np.max(np.abs(F[on] - ref_F[on]))))
+        t = mono.t[offset:offset + len(F)]
+        a = statistics(sc, t, ref_x, ref_F, window)
+        # the same window samples (x = 240 m falls on a sample: rounding must not pick it)
+        b = statistics(sc, t, ref_x, np.where(on, F, np.nan), window)
+        worst["stat"] = max(worst["stat"], float(np.max(np.abs(a - b))))
+    assert worst["F"] <= tol_F and worst["stat"] <= tol_stat, worst
+    return worst
+
+
+@pytest.fixture(scope="module")
+def sc():
+    return load_scenario(SCEN / "en50318_300.toml")
+
+
+@pytest.fixture(scope="module")
+def mono(sc):
+    return run_monolithic(sc)
+
+
+@pytest.fixture(scope="module")
+def packages(sc, tmp_path_factory):
+    d = tmp_path_factory.mktemp("plain")
+    return {(fmi, conn): export_ssp(sc, d / f"{conn}_{fmi}.ssp", fmi, connections=conn)
+            for fmi in (2, 3) for conn in ("implicit", "explicit")}
+
+
+WINDOW = (240.0, 360.0)       # en50318_300's evaluation window (its two central spans)
+
+
+def test_libcosim_on_the_package_as_it_is_is_the_monolithic_solution(sc, mono, packages):
+    T = end_time(sc)
+    out, wall = libcosim_run(packages[(2, "implicit")], T, observe(["pantograph"]), H=sc.cosim.communication_step)
+    worst = compare(sc, mono, out, ["pantograph"], len(out[("pantograph", "F_contact")]), WINDOW)
+    print(f"\nlibcosim, implicit set: |dF| <= {worst['F']:.2g} N, statistics {worst['stat']:.2g}; {wall:.2f} s")
+    # the explicit set in the same importer: what the implicit one removes
+    out, _ = libcosim_run(packages[(2, "explicit")], T, observe(["pantograph"]), H=sc.cosim.communication_step)
+    with pytest.raises(AssertionError):
+        compare(sc, mono, out, ["pantograph"], len(out[("pantograph", "F_contact")]), WINDOW, tol_F=1.0)
+
+
+def test_ecos_on_the_package_as_it_comes_is_the_monolithic_solution(sc, mono, packages):
+    out, wall = ecos_run(packages[(2, "implicit")], end_time(sc), observe(["pantograph"]), sc.cosim.communication_step)
+    worst = compare(sc, mono, out, ["pantograph"], len(out[("pantograph", "F_contact")]), WINDOW)
+    print(f"\nEcos, implicit set: |dF| <= {worst['F']:.2g} N, statistics {worst['stat']:.2g}; {wall:.2f} s")
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_container_of_the_package_is_the_monolithic_solution(sc, mono, packages, fmi):
+    """The toolbox breaks the loop of links at initialization (it says so: "initialized without
+    the values its inputs get from the loop"), so the pantograph's first step has no law and
+    couples explicitly (the 7.6 N of its first samples); that transient decays (0.01 N after
+    6 s) and leaves the statistics 0.002 N off — within the bounds by two orders, not to
+    round-off like the importers that propagate initial values."""
+    out, wall, _ = container_run(packages[(fmi, "implicit")], end_time(sc), observe(["pantograph"]),
+                                 sc.cosim.communication_step, fmi_version=fmi)
+    worst = compare(sc, mono, out, ["pantograph"], None, WINDOW, offset=0, tol_F=10.0, tol_stat=5e-3)
+    F, ref = out[("pantograph", "F_contact")], mono.force[0, :len(out[("pantograph", "F_contact")])]
+    assert np.max(np.abs(F - ref)[int(1.0 / sc.cosim.communication_step):-1]) <= 0.3   # after the first second
+    print(f"\ncontainer (FMI {fmi}), implicit set: |dF| <= {worst['F']:.2g} N; {wall:.2f} s")
+
+
+# ---------------------------------------------------------------- a plain loop, either order
+
+def _connections(ssp: Path):
+    import xml.etree.ElementTree as ET
+    with zipfile.ZipFile(ssp) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    return [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+            for c in root.iter() if c.tag.endswith("}Connection")]
+
+
+class PlainLoop:
+    """A minimal fixed-step FMI 2 importer over the package: its FMUs at their own defaults,
+    its connections, outputs read after every doStep and copied to the inputs before the
+    next (Jacobi) or after each FMU's doStep (Gauss–Seidel, in `order`).  Each FMU's log is
+    kept (cosim.host.FmuInstance.messages)."""
+
+    def __init__(self, ssp: Path, folder: Path, log=None):
+        from cosim.host import FmuInstance
+        self.links = _connections(ssp)
+        with zipfile.ZipFile(ssp) as zf:
+            zf.extractall(folder)
+        names = sorted({e for link in self.links for e in (link[0], link[2])})
+        self.instances = {n: FmuInstance(folder / "resources" / f"{n}.fmu", n, logging_on=bool(log)) for n in names}
+        self.fmus = {n: i.fmu for n, i in self.instances.items()}
+        self.refs = {n: i.vr for n, i in self.instances.items()}
+
+    def messages(self) -> list[str]:
+        return [m for i in self.instances.values() for _, _, m in i.messages]
+
+    def transfer(self, source=None):
+        """Every output first, then every input (an output may depend on an input directly)."""
+        links = [link for link in self.links if source is None or link[0] == source]
+        values = [self.fmus[se].getReal([self.refs[se][sc_]])[0] for se, sc_, _, _ in links]
+        for (_, _, ee, ec), v in zip(links, values):
+            self.fmus[ee].setReal([self.refs[ee][ec]], [v])
+
+    def start(self):
+        for f in self.fmus.values():
+            f.setupExperiment(startTime=0.0)
+            f.enterInitializationMode()
+        self.transfer()
+        self.transfer()
+        for f in self.fmus.values():
+            f.exitInitializationMode()
+
+    def run(self, T: float, H: float, order=None, observe=()):
+        self.start()
+        n = int(round(T / H))
+        out = {key: np.empty(n) for key in observe}
+        for k in range(n):
+            t = k * H
+            if order is None:                     # Jacobi (fmpy raises on a status above Warning)
+                for f in self.fmus.values():
+                    f.doStep(t, H)
+                self.observe(out, observe, k)
+                self.transfer()
+            else:                                 # Gauss–Seidel
+                for name in order:
+                    self.fmus[name].doStep(t, H)
+                    self.transfer(name)
+                self.observe(out, observe, k)
+        self.free()
+        return out
+
+    def observe(self, out, observe, k):
+        for c, v in observe:
+            out[(c, v)][k] = self.fmus[c].getReal([self.refs[c][v]])[0]
+
+    def free(self):
+        for i in self.instances.values():
+            i.free()
+
+
+@pytest.mark.parametrize("order", [None, ("pantograph", "catenary"), ("catenary", "pantograph")],
+                         ids=["jacobi", "gauss-seidel pantograph first", "gauss-seidel catenary first"])
+def test_a_plain_loop_in_either_order_is_the_monolithic_solution(sc, mono, packages, tmp_path, order):
+    loop = PlainLoop(packages[(2, "implicit")], tmp_path)
+    out = loop.run(end_time(sc), sc.cosim.communication_step, order,
+                   [("pantograph", "F_contact"), ("pantograph", "x"), ("catenary", "F_wire_1")])
+    worst = compare(sc, mono, out, ["pantograph"], None, WINDOW)
+    both = float(np.max(np.abs(out[("pantograph", "F_contact")] - out[("catenary", "F_wire_1")])))
+    print(f"\nplain loop {order or 'jacobi'}: |dF| <= {worst['F']:.2g} N; pantograph vs catenary force {both:.2g} N")
+    assert both <= 0.1
+
+
+# ---------------------------------------------------------------- off the built case
+
+def _on_wire_dual(sc_dual):
+    """en50318_300_dual with both pantographs on the wire from the start (100 m apart: plain
+    SSP connections cannot hold a pantograph off the wire), run until the leading one is 1 m
+    from the end."""
+    lead, trail = sc_dual.pantographs
+    sc = replace(sc_dual, pantographs=[replace(lead, start_position=100.0), replace(trail, start_position=0.0)])
+    return sc, (600.0 - 100.0 - 1.0) / sc.run.speed
+
+
+@pytest.mark.parametrize("case", ["en50318_250", "en50318_300 at 350 km/h", "two pantographs"])
+def test_off_the_built_case_too(case, tmp_path):
+    if case == "two pantographs":
+        sc, T = _on_wire_dual(load_scenario(SCEN / "en50318_300_dual.toml"))
+        names = ["leading", "trailing"]
+        T = round(T / sc.cosim.communication_step) * sc.cosim.communication_step
+    else:
+        name = case.split()[0]
+        sc = load_scenario(SCEN / f"{name}.toml")
+        if "350" in case:
+            sc = replace(sc, run=replace(sc.run, speed=350 / 3.6))
+        T, names = end_time(sc), ["pantograph"]
+    mono = run_monolithic(sc)
+    window = (240.0, 360.0)
+    ssp = export_ssp(sc, tmp_path / "system.ssp", 2, t_end=T, warn=lambda m: None)
+    out, _ = libcosim_run(ssp, T, observe(names), H=sc.cosim.communication_step)
+    # Two pantographs: the leading one starts mid-span, where the initial equilibrium is
+    # libcosim's two propagation rounds of initialization (a fixed-point iteration between
+    # the static catenary and pantograph), 0.009 N off the converged one the monolithic run
+    # starts from; that start's transient (0.05 N, decaying) is all that is left.
+    tol = (0.1, 0.01) if case == "two pantographs" else (0.1, 1e-3)
+    worst = compare(sc, mono, out, names, None, window, tol_F=tol[0], tol_stat=tol[1])
+    print(f"\n{case}: |dF| <= {worst['F']:.2g} N, statistics {worst['stat']:.2g}")
+
+
+# ---------------------------------------------------------------- what a user gets wrong
+
+def test_laws_not_connected_fall_back_to_the_explicit_coupling_and_say_so(sc, packages, tmp_path):
+    """contact_solve = 1 on both FMUs but only the explicit connections: each says once (a
+    warning through the logger) that it couples explicitly, and the run is the explicit set's."""
+    T, H = 0.2, sc.cosim.communication_step
+    loop = PlainLoop(packages[(2, "explicit")], tmp_path / "a", log=True)
+    for name, f in loop.fmus.items():
+        f.setInteger([loop.refs[name]["contact_solve"]], [1])
+    a = loop.run(T, H, observe=[("pantograph", "F_contact")])
+    text = "\n".join(loop.messages())
+    assert text.count("is neither this step's start nor its end") == 2, text
+    assert "connect the pantograph's F_next_0" in text and "connect the catenary's z_wire_free_J" in text
+    b = PlainLoop(packages[(2, "explicit")], tmp_path / "b").run(T, H, observe=[("pantograph", "F_contact")])
+    assert np.max(np.abs(a[("pantograph", "F_contact")] - b[("pantograph", "F_contact")])) <= 1e-9
+
+
+@pytest.mark.parametrize("name", ["catenary", "pantograph"])
+def test_a_step_that_is_not_the_fmus_step_is_discarded_with_a_reason(packages, tmp_path, name):
+    """With contact_solve = 1 a communication step must be the FMU's one internal step (the
+    DefaultExperiment's stepSize): another is discarded (state untouched) and the log says why."""
+    from fmpy.fmi2 import fmi2Discard
+    loop = PlainLoop(packages[(2, "implicit")], tmp_path, log=True)
+    loop.start()
+    inst = loop.instances[name]
+    step = float(inst.md.defaultExperiment.stepSize)
+    assert step == pytest.approx(2e-3) == float(inst.md.defaultExperiment.stepSize)
+    from fmpy.fmi1 import FMICallException
+    with pytest.raises(FMICallException) as e:
+        inst.fmu.doStep(0.0, 2 * step)
+    assert e.value.status == fmi2Discard
+    assert any("contact_solve = 1 takes communication steps of one internal_step" in m for m in loop.messages())
+    # FMI 2 after a Discard: stepFailed, the outputs of the last good time still readable
+    F = inst.fmu.getReal([inst.vr["F_contact" if name == "pantograph" else "F_wire_1"]])[0]
+    assert F == pytest.approx(120.0)
+    loop.free()
