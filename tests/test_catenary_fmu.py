@@ -138,6 +138,13 @@ def lookahead_output_names(n_ports: int) -> list[str]:
             + [f"velocity_compliance_{j}_{k}" for j in r for k in r])
 
 
+def contact_solve_output_names(n_ports: int) -> list[str]:
+    """The wire's law of the coming step for the pantographs (tests/test_plain_importer.py)."""
+    r = range(1, n_ports + 1)
+    return ([f"{v}_{j}" for v in ("z_wire_free", "v_wire_free", "wire_compliance", "wire_velocity_compliance",
+                                  "F_wire") for j in r] + ["wire_law_time"])
+
+
 def fmu_parameters(algorithm="MK", law="continuous", kappa=0.01, n_ports=1, **extra) -> dict:
     return {"n_pantographs": n_ports, "algorithm": ALGORITHMS.index(algorithm),
             "dropper_law": LAWS.index(law), "kappa": kappa, **extra}
@@ -232,7 +239,8 @@ def test_model_description(fmus, system, options):
         assert float(by_name["kappa"].start) == system.design.droppers.kappa
         assert "[0, 180] m" in by_name["x_1"].description
         assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
-        assert {o.variable.name for o in md.outputs} == set(output_names(4, 2) + lookahead_output_names(4))
+        assert {o.variable.name for o in md.outputs} == set(output_names(4, 2) + lookahead_output_names(4)
+                                                           + contact_solve_output_names(4))
         with zipfile.ZipFile(path) as zf:
             assert zf.read(f"resources/{RESOURCE}").decode() == system_text(system, options)
 
@@ -346,7 +354,10 @@ def test_serialize_into_other_instance(fmu, tmp_path):
 # CatenaryValues (4 ints, 5 doubles, F and x of MAX_PANTOGRAPHS ports), int has_state,
 # cat_params made_with (n_loads at byte 52), then the kernel state; after the layer's header.
 STATE_HEADER = 80
-VALUES_SIZE = 16 + 8 * (5 + 2 * MAX_PANTOGRAPHS)
+# CatenaryValues: 5 ints (padded to 24 bytes), 5 doubles, F, x and the contact_solve inputs
+# (F0, Fdz, Fdv, law_t, speed) per port
+VALUES_SIZE = 24 + 8 * (5 + 7 * MAX_PANTOGRAPHS)
+CONTACT_SOLVE_SIZE = 8 * 3 * MAX_PANTOGRAPHS + 8     # ContactSolveState, after the last valid loads
 N_LOADS_AT = STATE_HEADER + VALUES_SIZE + 4 + 52
 
 
@@ -394,7 +405,7 @@ def test_corrupt_serialized_state_is_rejected(fmu):
 # valid loads (int have_good, good_F[4], good_x[4]): magic, version, 8 ints, 6 doubles (t at
 # index 4), 3 int64 counters, n_droppers int32 slack entries, then q, u_prev, w_prev, u_cur,
 # w_cur (n_dof doubles each, natural order).
-KERNEL_AT = N_LOADS_AT + 4 + 4 + 2 * 4 * 8
+KERNEL_AT = N_LOADS_AT + 4 + 4 + 2 * 4 * 8 + CONTACT_SOLVE_SIZE
 KERNEL_T_AT = KERNEL_AT + 8 + 32 + 4 * 8
 KERNEL_COUNTERS_AT = KERNEL_AT + 8 + 32 + 48
 KERNEL_SLACK_AT = KERNEL_COUNTERS_AT + 24
@@ -850,3 +861,26 @@ def test_sanitizer_c_driver_with_leak_check(builds, system, options, tmp_path):
     for words in ("resource catenary_system.txt: line", "cannot open resource file", "kappa = 1.5",
                   "outside the contact wire", "not settled after 1 iterations", "is not finite"):
         assert words in output, words
+
+
+def test_an_absurd_contact_force_is_refused_before_the_look_ahead_is_touched(fmu):
+    """The fuzzer's finding of 2026-12-24 (seed 16430660390718673647 of the table of then):
+    F_contact_1 = -1e308 made the step fail (non-finite displacements) after it had spent the
+    look-ahead, whose recomputation after the Discard differed in the last digit.  doStep now
+    refuses |F| > 1e6 N with Discard before anything is touched: the look-ahead read before
+    and after is the same, bit for bit."""
+    from fmpy.fmi1 import FMICallException
+    with FmuInstance(fmu, "absurd") as inst:
+        start(inst, one_port)
+        drive(inst, one_port, [H] * 5)
+        inst.set({"x_1": position(6 * H), "F_contact_1": force(6 * H)})
+        before = inst.get("v_wire_next_1", "z_wire_next_1")
+        state = inst.get_state()
+        inst.set({"F_contact_1": -1e308})
+        with pytest.raises(FMICallException) as e:
+            inst.do_step(5 * H, H)
+        assert e.value.status == 2
+        assert any("F_contact_1 = -1e+308 N: not a contact force (allowed: |F| <= 1e+06 N)" in m
+                   for _, _, m in inst.messages)
+        inst.set_state(state)           # FMI 2 stepFailed: back to the state before the step
+        assert inst.get("v_wire_next_1", "z_wire_next_1") == before

@@ -240,7 +240,7 @@ BAD_OPTIONS: dict[str, dict[str, list[str]]] = {
     "schedule": {"scenario": ["/dev/zero", "/"]},
     "build-fmus": {"--scenario": ["/dev/zero"], "--fmi": ["1"], "--out": ["/proc/x"], "--platforms": ["vax-vms"]},
     "export-ssp": {"scenario": ["/dev/zero"], "--output": ["/proc/x.ssp", "/"], "--fmi": ["5"],
-                   "--t-end": ["-1", "nan"], "--communication-step": ["0"]},
+                   "--connections": ["both", ""], "--t-end": ["-1", "nan"], "--communication-step": ["0"]},
     "study kappa": dict(_STUDY, **{"--kappas": ["200", "nan"], "--algorithm": ["x"], "--time-step": ["0"]}),
     "study algorithms": dict(_STUDY, **{"--kappas": ["-5"], "--max-iterations": ["0"], "--time-step": ["nan"]}),
     "study only-wire": dict(_STUDY),

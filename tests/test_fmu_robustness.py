@@ -199,8 +199,8 @@ def rejected(inst, data: bytes) -> bool:
 # PantographData (fmu_src/pantograph/config.h), MAX_MASSES = 3: int n_masses (+4 padding),
 # m, k, c [3], 8 parameters, 5 inputs, z, v, a [3], F, x, then M, C, K [3][3].
 PAN_N_MASSES = STATE_HEADER
-PAN_M1 = STATE_HEADER + 8
-PAN_Z1 = STATE_HEADER + 8 + 72 + 72 + 40      # n_masses (+pad), m k c, 9 scalar parameters, 5 inputs
+PAN_M1 = STATE_HEADER + 16
+PAN_Z1 = STATE_HEADER + 16 + 72 + 72 + 40     # 4 ints (n_masses, contact_solve, 2 flags), m k c, 9 scalar parameters, 5 inputs
 PAN_MATRIX_M = PAN_Z1 + 72 + 16
 
 
@@ -233,8 +233,8 @@ def test_pantograph_state_payload_is_checked(fmus, version):
 
 # the catenary's model part: CatenaryValues (4 ints, kappa, internal_step, beta, gamma,
 # tolerance, F[4], x[4]), int has_state, cat_params, int have_good, good_F[4], good_x[4], kernel
-CAT_KAPPA = STATE_HEADER + 16
-CAT_F1 = STATE_HEADER + 16 + 40
+CAT_KAPPA = STATE_HEADER + 24          # after 5 ints (n_pantographs, ..., contact_solve) and padding
+CAT_F1 = STATE_HEADER + 24 + 40
 
 
 @pytest.mark.parametrize("version", VERSIONS, ids=lambda v: f"fmi{v}")

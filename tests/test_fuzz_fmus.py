@@ -61,17 +61,6 @@ def test_carbody_fuzz_run_finds_nothing(carbody_run):
     assert not carbody_run.findings, "\n".join(f"{f.kind} {f.detail}\n  {f.replay()}" for f in carbody_run.findings)
 
 
-def test_catenary_refuses_an_absurd_contact_force_before_touching_the_look_ahead(targets):
-    """The fuzzer's finding of 2026-12-24: F_contact_1 = -1e308 made the step fail (non-finite
-    displacements) after it had spent the look-ahead, whose recomputation after the Discard
-    differed in the last digit (v_wire_next_1 -7.0447541415413575e+304, then ...565e+304).
-    doStep now refuses |F| > 1e6 N with Discard before anything is touched."""
-    target = next(t for t in targets if t.model == "catenary" and t.fmi == 2)
-    output = fuzz_fmus.replay(target, 16430660390718673647, timeout=120)
-    assert "F_contact_1 = -1e+308 N: not a contact force (allowed: |F| <= 1e+06 N)" in output
-    assert "DONE sequences=1 findings=0" in output
-
-
 def test_replay_prints_every_call(targets):
     target = next(t for t in targets if t.model == "catenary" and t.fmi == 3)
     output = fuzz_fmus.replay(target, 12345, timeout=120)

@@ -374,6 +374,9 @@ static void head_law(const PantographData *d, double *F0, double *dz, double *dv
     *F0 = d->static_force + kappa * p[0] - c_s * w[0];
     *dz = k_s * (kappa * g[0] - 1.0);
     *dv = c_s * (kappa * g[0] - 1.0);
+    if (!(isfinite(*F0) && isfinite(*dz) && isfinite(*dv))) {
+        *F0 = *dz = *dv = 0.0;   /* no valid state (before initialization, after an error): no law */
+    }
 }
 
 /* Force on the vehicle roof, downward positive, for the current state and base inputs
