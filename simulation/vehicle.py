@@ -23,7 +23,7 @@ from pantograph_model.model import base_force
 
 from .case import Scenario, end_time, section_system, solver_options
 from .parameters import catenary_parameters, pantograph_parameters
-from .ssp_export import component_names, off_wire_warnings
+from .ssp_export import component_names, contact_connections, contact_solve_parameters, off_wire_warnings
 
 __all__ = ["CarBody", "static_base_force", "carbody_parameters", "run_with_vehicle", "vehicle_system",
            "export_vehicle_ssp"]
@@ -103,42 +103,48 @@ def vehicle_names(sc: Scenario) -> list[str]:
 
 
 def vehicle_system(sc: Scenario, catenary_fmu: Path, pantograph_fmu: Path, carbody_fmu: Path, body: CarBody,
-                   t_end: float | None = None, communication_step: float | None = None) -> SspSystem:
-    """The three-FMU system: catenary, pantograph(s), a car body under each pantograph."""
+                   t_end: float | None = None, communication_step: float | None = None,
+                   connections: str = "implicit") -> SspSystem:
+    """The three-FMU system: catenary, pantograph(s), a car body under each pantograph.
+    `connections`: simulation.ssp_export.CONNECTION_SETS (implicit: the car body's speed drives
+    the catenary's speed_J too)."""
     _check(sc)
     names = component_names(sc)
-    comps = [SspComponent("catenary", Path(catenary_fmu), {"n_pantographs": len(names), **catenary_parameters(sc)})]
-    connections = []
+    cat_extra, pan_extra = contact_solve_parameters(sc, connections)
+    comps = [SspComponent("catenary", Path(catenary_fmu),
+                          {"n_pantographs": len(names), **catenary_parameters(sc), **cat_extra})]
+    links = []
     for J, (name, vname, entry) in enumerate(zip(names, vehicle_names(sc), sc.pantographs), start=1):
-        comps.append(SspComponent(name, Path(pantograph_fmu), dict(pantograph_parameters(sc, entry))))
+        comps.append(SspComponent(name, Path(pantograph_fmu), {**pantograph_parameters(sc, entry), **pan_extra}))
         cb = carbody_parameters(sc, entry, body)
         if cb["static_load"] != STATIC_LOAD:
             cb["F_base"] = cb["static_load"]          # start value: the body starts in equilibrium
         comps.append(SspComponent(vname, Path(carbody_fmu), cb))
-        connections += [(name, "x", "catenary", f"x_{J}"),
-                        (name, "F_contact", "catenary", f"F_contact_{J}"),
-                        ("catenary", f"z_wire_{J}", name, "z_wire"),
-                        ("catenary", f"v_wire_{J}", name, "v_wire"),
-                        (vname, "z_base", name, "z_base"),
-                        (vname, "v_base", name, "v_base"),
-                        (vname, "speed", name, "speed"),
-                        (name, "F_base", vname, "F_base")]
-    return SspSystem(f"{sc.name}_vehicle", comps, connections, 0.0,
+        links += contact_connections(name, J, connections)
+        links += [(vname, "z_base", name, "z_base"),
+                  (vname, "v_base", name, "v_base"),
+                  (vname, "speed", name, "speed"),
+                  (name, "F_base", vname, "F_base")]
+        if connections == "implicit":
+            links.append((vname, "speed", "catenary", f"speed_{J}"))
+    return SspSystem(f"{sc.name}_vehicle", comps, links, 0.0,
                      float(t_end if t_end is not None else end_time(sc)),
                      float(communication_step or sc.cosim.communication_step),
                      f"{sc.description} (with a car body under each pantograph)")
 
 
 def export_vehicle_ssp(sc: Scenario, body: CarBody, out: str | Path, fmus=None, carbody_fmu: Path | None = None,
-                       t_end: float | None = None, communication_step: float | None = None, warn=None) -> Path:
+                       t_end: float | None = None, communication_step: float | None = None, warn=None,
+                       connections: str = "implicit") -> Path:
     """The three-FMU system as an SSP package (FMI 2.0: libcosim runs FMI 2 only).  warn(message)
-    for a pantograph that leaves the wire during the experiment (default: warnings.warn)."""
+    for a pantograph that leaves the wire during the experiment (default: warnings.warn).
+    `connections`: simulation.ssp_export.CONNECTION_SETS."""
     import warnings
     system = section_system(sc)
     if fmus is None:
         fmus = cached_fmus(system, solver_options(sc), 2)
     carbody_fmu = carbody_fmu or cached_model_fmu("carbody", 2)
-    ssp_system = vehicle_system(sc, *fmus, carbody_fmu, body, t_end, communication_step)
+    ssp_system = vehicle_system(sc, *fmus, carbody_fmu, body, t_end, communication_step, connections)
     for message in off_wire_warnings(sc, system, ssp_system.stop_time, ssp_system.step_size):
         if "follows a speed profile" in message:
             continue                    # here the car body drives the speed (its profile)

@@ -2,14 +2,17 @@
 examples/ as a real process from the repository root, as its README says.
 
 examples/vehicle/run.py: our master and libcosim run the three FMUs (catenary, pantograph, car
-body) and must agree — the script exits 1 when the largest F_contact difference exceeds 1e-9 N;
-with the initialisation rounds libcosim makes (init_rounds=3) the difference is exactly 0 N
-(measured), and this test asserts that and the equal statistics it prints."""
+body) and must agree — the script exits 1 when the largest F_contact difference exceeds 1e-6 N
+(its default: our exact master, libcosim on the implicit package; measured 9e-8 N) or 1e-9 N
+(--connections explicit: Jacobi with libcosim's initialisation rounds, measured exactly 0 N);
+this test asserts that and the statistics it prints."""
 from __future__ import annotations
 
 import re
 import subprocess
 import sys
+
+import pytest
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -19,16 +22,22 @@ def test_every_example_is_tested_here():
     assert sorted(str(p.relative_to(ROOT)) for p in (ROOT / "examples").glob("**/*.py")) == ["examples/vehicle/run.py"]
 
 
-def test_the_vehicle_example_exits_0_with_master_and_libcosim_equal():
-    p = subprocess.run([sys.executable, "examples/vehicle/run.py"], cwd=ROOT, capture_output=True, text=True,
-                       timeout=300)
+@pytest.mark.parametrize("connections", ["implicit", "explicit"])
+def test_the_vehicle_example_exits_0_with_master_and_libcosim_equal(connections):
+    """Default: our exact master and libcosim on the implicit package (the same solution, to
+    the rounding of two orders of operations: 1e-7 N); explicit: our Jacobi master and
+    libcosim bit for bit."""
+    p = subprocess.run([sys.executable, "examples/vehicle/run.py", "--connections", connections], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, (p.returncode, p.stdout[-1500:], p.stderr[-1500:])
-    assert "our master (catenary + pantograph + car body, Jacobi):" in p.stdout
+    scheme = "exact coupling" if connections == "implicit" else "Jacobi"
+    assert f"our master (catenary + pantograph + car body, {scheme}):" in p.stdout
+    tol = 1e-6 if connections == "implicit" else 0.0
     rows = re.findall(r"^  (\w+)\s+master\s+(\S+)\s+libcosim\s+(\S+)\s+difference (\S+)$", p.stdout, re.M)
     assert [r[0] for r in rows] == ["mean_force_N", "std_force_N", "max_force_N", "min_force_N"], p.stdout
-    assert all(float(m) == float(lc) and float(d) == 0.0 for _, m, lc, d in rows), rows
+    assert all(abs(float(d)) <= tol for _, m, lc, d in rows), rows
     m = re.search(r"largest difference over (\d+) steps: F_contact (\S+) N, F_base (\S+) N, roof (\S+) m", p.stdout)
-    assert m and int(m.group(1)) > 1000 and all(float(m.group(k)) == 0.0 for k in (2, 3, 4)), p.stdout[-600:]
+    assert m and int(m.group(1)) > 1000 and all(float(m.group(k)) <= tol for k in (2, 3, 4)), p.stdout[-600:]
 
 
 def test_the_vehicle_example_explains_its_options():
@@ -39,5 +48,6 @@ def test_the_vehicle_example_explains_its_options():
     for option, words in (("--scenario", "bundled name (default: en50318_300)"), ("--sine", "[m, m, rad]"),
                           ("--mass", "[kg] (default: 30000)"), ("--stiffness", "[N/m] (default: 1.2e+06)"),
                           ("--damping", "[N s/m] (default: 60000)"), ("--rigid", "follows the track"),
-                          ("--ssp", "(default: a temporary file)"), ("--out", "master run (default: none)")):
+                          ("--ssp", "(default: a temporary file)"), ("--out", "master run (default: none)"),
+                          ("--connections", "(default: implicit, exact in libcosim)")):
         assert option in text and words in text, (option, words)

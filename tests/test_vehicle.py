@@ -261,7 +261,7 @@ def test_libcosim_runs_the_vehicle_ssp_as_our_master(sc, tmp_path):
     the whole passage."""
     from fmu_helpers import libcosim_run
     body = CarBody(sines=((0.01, sc.run.speed / 0.25, 0.0), (0.002, 20.0, 1.0)))
-    ssp = export_vehicle_ssp(sc, body, tmp_path / "vehicle.ssp")
+    ssp = export_vehicle_ssp(sc, body, tmp_path / "vehicle.ssp", connections="explicit")
     t_end = end_time(sc)
     out, wall = libcosim_run(ssp, t_end, {"pantograph": ["F_contact", "x", "z_head", "F_base"],
                                           "carbody": ["z_base"], "catenary": ["z_wire_1"]})
@@ -379,7 +379,7 @@ def test_libcosim_runs_the_vehicle_ssp_with_a_speed_profile(profiled, tmp_path):
     from fmu_helpers import libcosim_run
     body = CarBody(sines=((0.01, 300.0, 0.0),))
     t_end = 3.0
-    ssp = export_vehicle_ssp(profiled, body, tmp_path / "profiled.ssp", t_end=t_end)
+    ssp = export_vehicle_ssp(profiled, body, tmp_path / "profiled.ssp", t_end=t_end, connections="explicit")
     out, _ = libcosim_run(ssp, t_end, {"pantograph": ["F_contact", "x", "speed"]})
     try:
         r = run_with_vehicle(profiled, body, coupling="jacobi", fmi_version=2, t_end=t_end,
@@ -389,3 +389,38 @@ def test_libcosim_runs_the_vehicle_ssp_with_a_speed_profile(profiled, tmp_path):
     assert out[("pantograph", "speed")][-1] > 250 / 3.6 + 5.0          # it accelerated
     assert np.max(np.abs(out[("pantograph", "F_contact")] - r.force[0, 1:])) <= 1e-9
     assert np.max(np.abs(out[("pantograph", "x")] - r.x[0, 1:])) <= 1e-9
+
+
+def test_the_vehicle_ssp_with_a_speed_profile_is_within_the_bounds_in_libcosim(profiled, tmp_path):
+    """Issue 23 items 2 and 4: the default (implicit) three-FMU package with the car body's
+    speed profile (250 → 300 km/h), in libcosim at the FMUs' step, against the monolithic
+    run of the same scenario (no FMU in it; the car body on a straight track, so that the
+    roof does not move and the monolithic run is the same system).  The contact of each step
+    is exact; what is left is the pantograph FMU's kinematics: its x integrates the speed held
+    over each step (first order), 1.4 cm behind the profile's exact position after the
+    acceleration (3.5 m/s²) — σ −0.10 %, max −0.03 N, min +0.23 N, within issue 23's bounds
+    (0.3 %, 0.5 N).  The explicit set in the same importer: σ −0.31 %, max −1.5 N."""
+    from evaluation.statistics import contact_statistics
+    from fmu_helpers import libcosim_run
+    from simulation.run import run_monolithic
+    body = CarBody(sines=())
+    H = profiled.cosim.communication_step
+    t_end = round(end_time(profiled) / H) * H
+    mono = run_monolithic(profiled)
+    errors = {}
+    for connections in ("implicit", "explicit"):
+        ssp = export_vehicle_ssp(profiled, body, tmp_path / f"{connections}.ssp", t_end=t_end,
+                                 connections=connections, warn=lambda m: None)
+        out, _ = libcosim_run(ssp, t_end, {"pantograph": ["F_contact", "x"]})
+        F = out[("pantograph", "F_contact")]
+        n = len(F)
+        t, x, ref = mono.t[1:n + 1], mono.x[0, 1:n + 1], mono.force[0, 1:n + 1]
+        assert np.max(np.abs(out[("pantograph", "x")] - x)) <= 0.02
+        a = contact_statistics("mono", t, x, ref, (240.0, 360.0))
+        b = contact_statistics("fmu", t, x, np.where(np.isfinite(ref), F, np.nan), (240.0, 360.0))
+        errors[connections] = (100 * (b.std_force_N / a.std_force_N - 1), b.max_force_N - a.max_force_N,
+                               b.min_force_N - a.min_force_N, b.loss_of_contact_percent - a.loss_of_contact_percent)
+    print(f"\nvehicle SSP, speed profile, libcosim vs monolithic (σ %, max, min, loss): {errors}")
+    sigma, dmax, dmin, loss = errors["implicit"]
+    assert abs(sigma) <= 0.3 and abs(dmax) <= 0.5 and abs(dmin) <= 0.5 and loss == 0.0
+    assert abs(errors["explicit"][1]) > 1.0

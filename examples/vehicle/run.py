@@ -3,15 +3,21 @@
 Runs the scenario (default en50318_300) with a car body on its secondary suspension under the
 pantograph, excited by a track irregularity (sines), twice:
 
-1. in our master (cosim.master with the vehicle extension; Jacobi at the scenario's step,
-   libcosim's initialisation and clock, so that the two can be compared step by step);
-2. as an SSP 1.0 package of the three FMUs in libcosim (libcosimpy, FMI 2.0);
+1. in our master (cosim.master with the vehicle extension, its exact coupling of the contact,
+   the scenario's default: the monolithic step);
+2. as an SSP 1.0 package of the three FMUs in libcosim (libcosimpy, FMI 2.0), with the
+   package's default connections ("implicit": each FMU solves the contact of every step with
+   the other's law of it, docs/coupling.md), so that libcosim's plain fixed-step algorithm
+   gets the same solution;
 
-and prints the EN 50318 statistics of both and their largest difference.
+and prints the EN 50318 statistics of both and their largest difference.  ``--connections
+explicit``: the package's force/displacement connections only, and our master with Jacobi,
+libcosim's initialisation and clock — the two then agree bit for bit, both a step-lagged
+coupling.
 
     cd <repository> && python3 examples/vehicle/run.py [--scenario en50318_300]
         [--sine AMPLITUDE_M WAVELENGTH_M PHASE_RAD ...] [--mass KG --stiffness N/m --damping Ns/m]
-        [--rigid] [--ssp vehicle.ssp] [--out DIR]
+        [--rigid] [--ssp vehicle.ssp] [--out DIR] [--connections implicit|explicit]
 
 See docs/using-the-fmus.md, "A vehicle under the pantograph (two-way)".
 """
@@ -74,6 +80,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ssp", default=None, help="where to write the SSP package (default: a temporary file)")
     ap.add_argument("--out", default=None,
                     help="folder for summary.json, timeseries.csv and plots of the master run (default: none)")
+    ap.add_argument("--connections", choices=("implicit", "explicit"), default="implicit",
+                    help="the package's connection set (default: %(default)s, exact in libcosim); explicit: "
+                         "force and displacement only, compared with our master's Jacobi run")
     args = ap.parse_args(argv)
     if args.out:        # checked before any work: a folder of someone else's is refused, not emptied
         from scenarios.runner import OutputError, check_result_dir
@@ -89,19 +98,24 @@ def main(argv=None) -> int:
     t_end, H = end_time(sc), sc.cosim.communication_step
 
     t0 = time.perf_counter()
-    # libcosim's initialisation propagates initial values one round per simulator (three here):
-    # the master does the same, so the two runs start from the same values
-    r = run_with_vehicle(sc, body, coupling="jacobi", fmi_version=2, initial_equilibrium=False,
-                         positions="pantograph", time_grid="ns", init_rounds=3)
+    if args.connections == "implicit":
+        r = run_with_vehicle(sc, body, coupling="compliance", fmi_version=2)
+        scheme, tolerance = "exact coupling", 1e-6
+    else:
+        # libcosim's initialisation propagates initial values one round per simulator (three
+        # here): the master does the same, so the two runs start from the same values
+        r = run_with_vehicle(sc, body, coupling="jacobi", fmi_version=2, initial_equilibrium=False,
+                             positions="pantograph", time_grid="ns", init_rounds=3)
+        scheme, tolerance = "Jacobi", 1e-9
     wall_master = time.perf_counter() - t0
     summary = summarize(sc, r)
-    print("our master (catenary + pantograph + car body, Jacobi):")
+    print(f"our master (catenary + pantograph + car body, {scheme}):")
     print(statistics_table(summary))
 
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
         ssp = Path(args.ssp) if args.ssp else Path(tmp) / f"{sc.name}_vehicle.ssp"
-        export_vehicle_ssp(sc, body, ssp)
+        export_vehicle_ssp(sc, body, ssp, connections=args.connections)
         t0 = time.perf_counter()
         lc = libcosim_history(ssp, t_end, H)
         wall_lc = time.perf_counter() - t0
@@ -116,7 +130,7 @@ def main(argv=None) -> int:
     dFb = float(np.max(np.abs(lc["F_base"][on] - r.details["F_base"][0, 1:][on])))
     dz = float(np.max(np.abs(lc["z_base"] - r.details["z_base"][0, 1:])))
     print()
-    print("libcosim (the three-FMU SSP):")
+    print(f"libcosim (the three-FMU SSP, {args.connections} connections):")
     stats = [(k, summary["pantographs"][0][k], summary_lc["pantographs"][0][k])
              for k in ("mean_force_N", "std_force_N", "max_force_N", "min_force_N")]
     for k, a, b in stats:
@@ -129,7 +143,7 @@ def main(argv=None) -> int:
         from scenarios.runner import save_run
         save_run(Path(args.out), sc, r, summary)
         print(f"written: {args.out}")
-    return 0 if dF <= 1e-9 else 1
+    return 0 if dF <= tolerance else 1
 
 
 if __name__ == "__main__":
