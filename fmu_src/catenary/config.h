@@ -95,6 +95,10 @@ typedef struct {
     unsigned char *rebase_save; /* the state before a re-basing that reuses the same integrator */
     double local_x[MAX_PANTOGRAPHS];   /* positions in the current window's abscissa */
     ContactSolveState cs;
+    /* the wire's law of the coming step, as last computed (read as 6 outputs a step: made
+     * once); law_cached = 0 after anything that may change it (a step, a set, a restore) */
+    int law_cached, law_have;
+    double law_zf[MAX_PANTOGRAPHS], law_vf[MAX_PANTOGRAPHS], law_cz[MAX_PANTOGRAPHS], law_cv[MAX_PANTOGRAPHS];
 } CatenaryData;
 
 #endif /* CATENARY_CONFIG_H */

@@ -281,6 +281,7 @@ static Status initial_state(ModelInstance *comp)
     memcpy(d->cs.F_before, d->v.F, sizeof d->cs.F_before);
     memcpy(d->cs.x, d->v.x, sizeof d->cs.x);
     d->cs.steps = 1;
+    d->law_cached = 0;
     return StatusOK;
 }
 
@@ -391,6 +392,7 @@ Status model_reset(ModelInstance *comp)
     d->integ = NULL;
     d->static_valid = 0;
     d->have_good = 0;
+    d->law_cached = 0;
     memset(&d->v, 0, sizeof d->v);
     memset(&d->made_with, 0, sizeof d->made_with);
     return StatusOK;
@@ -544,15 +546,25 @@ static bool wire_law(ModelInstance *comp, double *zf, double *vf, double *czj, d
     return true;
 }
 
+/* wire_law, made once until something changes (law_cached) */
+static bool cached_wire_law(ModelInstance *comp)
+{
+    CatenaryData *d = data_of(comp);
+    if (!d->law_cached || comp->mode == ModeInitialization) {
+        d->law_have = wire_law(comp, d->law_zf, d->law_vf, d->law_cz, d->law_cv);
+        d->law_cached = comp->mode != ModeInitialization;   /* in initialization: follows the inputs */
+    }
+    return d->law_have != 0;
+}
+
 static bool wire_law_output(ModelInstance *comp, ValueReference vr, double *value)
 {
-    const CatenaryData *d = data_of(comp);
-    double zf[MAX_PANTOGRAPHS], vf[MAX_PANTOGRAPHS], cz[MAX_PANTOGRAPHS], cv[MAX_PANTOGRAPHS];
+    CatenaryData *d = data_of(comp);
     const double *of;
     int j;
     bool have;
     if (vr == VR_wire_law_time) {
-        *value = wire_law(comp, zf, vf, cz, cv) ? comp->time : -1.0;
+        *value = cached_wire_law(comp) ? comp->time : -1.0;
         return true;
     }
     if (fmu_in_group(vr, FMU_GROUP_Fw_FIRST, FMU_GROUP_Fw_COUNT)) {
@@ -560,12 +572,12 @@ static bool wire_law_output(ModelInstance *comp, ValueReference vr, double *valu
         *value = (j < d->v.n_pantographs && d->have_good) ? d->good_F[j] : 0.0;
         return true;
     }
-    if (fmu_in_group(vr, FMU_GROUP_zf_FIRST, FMU_GROUP_zf_COUNT)) { of = zf; j = (int)(vr - FMU_GROUP_zf_FIRST); }
-    else if (fmu_in_group(vr, FMU_GROUP_vf_FIRST, FMU_GROUP_vf_COUNT)) { of = vf; j = (int)(vr - FMU_GROUP_vf_FIRST); }
-    else if (fmu_in_group(vr, FMU_GROUP_wc_FIRST, FMU_GROUP_wc_COUNT)) { of = cz; j = (int)(vr - FMU_GROUP_wc_FIRST); }
-    else if (fmu_in_group(vr, FMU_GROUP_wvc_FIRST, FMU_GROUP_wvc_COUNT)) { of = cv; j = (int)(vr - FMU_GROUP_wvc_FIRST); }
+    if (fmu_in_group(vr, FMU_GROUP_zf_FIRST, FMU_GROUP_zf_COUNT)) { of = d->law_zf; j = (int)(vr - FMU_GROUP_zf_FIRST); }
+    else if (fmu_in_group(vr, FMU_GROUP_vf_FIRST, FMU_GROUP_vf_COUNT)) { of = d->law_vf; j = (int)(vr - FMU_GROUP_vf_FIRST); }
+    else if (fmu_in_group(vr, FMU_GROUP_wc_FIRST, FMU_GROUP_wc_COUNT)) { of = d->law_cz; j = (int)(vr - FMU_GROUP_wc_FIRST); }
+    else if (fmu_in_group(vr, FMU_GROUP_wvc_FIRST, FMU_GROUP_wvc_COUNT)) { of = d->law_cv; j = (int)(vr - FMU_GROUP_wvc_FIRST); }
     else return false;
-    have = j < d->v.n_pantographs && wire_law(comp, zf, vf, cz, cv);
+    have = j < d->v.n_pantographs && cached_wire_law(comp);
     *value = have ? of[j] : 0.0;      /* no law: 0, never NaN (wire_law_time says -1) */
     return true;
 }
@@ -745,6 +757,7 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
 
 Status model_set_real(ModelInstance *comp, ValueReference vr, double value)
 {
+    data_of(comp)->law_cached = 0;
     return fmu_set_real_field(comp, vr, real_parameter_or_input(data_of(comp), vr), value);
 }
 
@@ -770,6 +783,7 @@ Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
 
 Status model_set_integer(ModelInstance *comp, ValueReference vr, int value)
 {
+    data_of(comp)->law_cached = 0;
     return fmu_set_integer_field(comp, vr, integer_parameter(data_of(comp), vr), value);   /* ranges checked at exitInitializationMode */
 }
 
@@ -849,6 +863,7 @@ Status model_do_step(ModelInstance *comp, double dt)
     CatenaryValues at;
     double F[MAX_PANTOGRAPHS];
     int j;
+    d->law_cached = 0;
     if (d->integ == NULL) {
         fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "doStep: no initial state (exitInitializationMode failed?)");
         return StatusError;
@@ -1056,6 +1071,7 @@ Status model_state_restore(ModelInstance *comp, const void *buffer, Mode mode)
         d->integ = NULL;
     }
     if (d->integ) cat_lookahead_discard(d->integ);
+    d->law_cached = 0;
     d->v = values;
     d->static_valid = 0;
     d->have_good = have_good;
