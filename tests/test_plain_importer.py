@@ -112,7 +112,8 @@ def test_a_container_of_the_package_is_the_monolithic_solution(sc, mono, package
     worst = compare(sc, mono, out, ["pantograph"], None, WINDOW, offset=0, tol_F=10.0, tol_stat=5e-3)
     F, ref = out[("pantograph", "F_contact")], mono.force[0, :len(out[("pantograph", "F_contact")])]
     assert np.max(np.abs(F - ref)[int(1.0 / sc.cosim.communication_step):-1]) <= 0.3   # after the first second
-    print(f"\ncontainer (FMI {fmi}), implicit set: |dF| <= {worst['F']:.2g} N; {wall:.2f} s")
+    print(f"\ncontainer (FMI {fmi}), implicit set: |dF| <= {worst['F']:.2g} N, statistics {worst['stat']:.2g}; "
+          f"{wall:.2f} s")
 
 
 # ---------------------------------------------------------------- a plain loop, either order
@@ -196,7 +197,8 @@ def test_a_plain_loop_in_either_order_is_the_monolithic_solution(sc, mono, packa
                    [("pantograph", "F_contact"), ("pantograph", "x"), ("catenary", "F_wire_1")])
     worst = compare(sc, mono, out, ["pantograph"], None, WINDOW)
     both = float(np.max(np.abs(out[("pantograph", "F_contact")] - out[("catenary", "F_wire_1")])))
-    print(f"\nplain loop {order or 'jacobi'}: |dF| <= {worst['F']:.2g} N; pantograph vs catenary force {both:.2g} N")
+    print(f"\nplain loop {order or 'jacobi'}: |dF| <= {worst['F']:.2g} N, statistics {worst['stat']:.2g}; "
+          f"pantograph vs catenary force {both:.2g} N")
     assert both <= 0.1
 
 
