@@ -197,7 +197,7 @@ def lookahead_variables() -> list[Variable]:
     every_input = tuple(f"F_contact_{k}" for k in range(1, P + 1)) + tuple(f"x_{k}" for k in range(1, P + 1))
     out = [Variable("lookahead_available", "Integer", "output", "discrete",
                     "1: the look-ahead outputs hold for the current inputs; 0: no look-ahead now "
-                    "(outside Step Mode, or the coming step takes the kernel's factorising path)",
+                    "(outside Step Mode, contact_solve = 1, or the coming step takes the kernel's factorising path)",
                     dependencies=every_input)]
     for j in range(1, P + 1):
         out.append(Variable(f"z_wire_next_{j}", "Real", "output", "continuous",

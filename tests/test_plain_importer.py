@@ -274,3 +274,31 @@ def test_a_step_that_is_not_the_fmus_step_is_discarded_with_a_reason(packages, t
     F = inst.fmu.getReal([inst.vr["F_contact" if name == "pantograph" else "F_wire_1"]])[0]
     assert F == pytest.approx(120.0)
     loop.free()
+
+
+def test_a_line_in_its_moving_window_too(tmp_path):
+    """The package of a line (5 sections of 3 spans, the moving-load kernel, a 2-2-1 moving
+    window; the line's catenary FMU re-bases its window as the pantograph runs) in libcosim,
+    against the Python moving window (run_monolithic of the same scenario, no FMU).
+
+    A line with slack droppers is sensitive to round-off: the reference itself with its speed
+    changed by one part in 1e15 (positions 1e-12 m apart) moves by up to 0.11 N at a sample
+    (a dropper's slack decision flips a step earlier; measured here).  The pantograph FMU
+    integrates its position (x += speed h, 1e-10 m from the reference's x0 + v t after 9000
+    steps), so the package's run is held to the reference's own sensitivity, not to 1e-9 N."""
+    from fmu_helpers import line_scenario_raw
+    from simulation.schema import scenario_from_data
+    raw = line_scenario_raw(5, local_deflection="moving-load", n_spans=3)
+    raw["moving_window"] = {"spans_ahead": 2, "spans_behind": 2, "layer_spans": 1}
+    sc = scenario_from_data(raw, "line_kernel.toml")
+    mono = run_monolithic(sc)
+    assert mono.details["window"]["shifts"] >= 5
+    nudged = run_monolithic(replace(sc, run=replace(sc.run, speed=sc.run.speed * (1 + 1e-15))))
+    sensitivity = float(np.nanmax(np.abs(nudged.force[0] - mono.force[0])))
+    T = round(end_time(sc) / sc.cosim.communication_step) * sc.cosim.communication_step
+    ssp = export_ssp(sc, tmp_path / "line.ssp", 2, t_end=T, warn=lambda m: None)
+    out, _ = libcosim_run(ssp, T, observe(["pantograph"]), H=sc.cosim.communication_step)
+    worst = compare(sc, mono, out, ["pantograph"], None, (120.0, 240.0), tol_F=max(0.1, 3 * sensitivity))
+    print(f"\nline in its moving window, libcosim: |dF| <= {worst['F']:.2g} N, statistics {worst['stat']:.2g}; "
+          f"the reference's own round-off sensitivity {sensitivity:.2g} N")
+    assert sensitivity > 1e-3          # the tolerance's reason is real

@@ -460,8 +460,10 @@ static bool lookahead_output(ModelInstance *comp, ValueReference vr, double *val
         kind = 3; j = (int)(vr - FMU_GROUP_cv_FIRST) / MAX_PANTOGRAPHS; k = (int)(vr - FMU_GROUP_cv_FIRST) % MAX_PANTOGRAPHS;
     } else return false;
     if (j >= P || k >= P) { *value = 0.0; return true; }                    /* port not used */
-    /* after a discarded step (FMI 2 stepFailed) the state is the one before it: the same look-ahead */
-    if ((comp->mode != ModeStep && comp->mode != ModeStepFailed) || d->integ == NULL
+    /* after a discarded step (FMI 2 stepFailed) the state is the one before it: the same look-ahead.
+     * contact_solve = 1: none (the FMU solves the contact itself; a look-ahead at the inputs'
+     * start-of-step positions would also move a line's window away from the step's) */
+    if ((comp->mode != ModeStep && comp->mode != ModeStepFailed) || d->integ == NULL || d->v.contact_solve
         || !lookahead_window(comp)
         || cat_lookahead(d->integ, d->v.F, kernel_positions(d, d->v.x), z, v, cz, cv) != CAT_OK) {
         *value = 0.0;    /* no look-ahead (lookahead_available = 0): the importer steps with FMU states */
@@ -768,7 +770,7 @@ Status model_get_integer(ModelInstance *comp, ValueReference vr, int *value)
         double z[MAX_PANTOGRAPHS], v[MAX_PANTOGRAPHS], cz[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS],
             cv[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS];
         *value = (comp->mode == ModeStep || comp->mode == ModeStepFailed) && d->integ != NULL
-                 && lookahead_window(comp)
+                 && !d->v.contact_solve && lookahead_window(comp)
                  && cat_lookahead(d->integ, d->v.F, kernel_positions(d, d->v.x), z, v, cz, cv) == CAT_OK;
         return StatusOK;
     }
