@@ -192,15 +192,45 @@ def cost(name: str, v: float) -> dict:
     return out
 
 
+def table(info: dict, scenario: str, every: float = 25.0, extra=(320.0, 335.0, 350.0)) -> str:
+    """The markdown table of a result file: per speed (every `every` km/h and `extra`), the
+    largest |error| of the implicit set over libcosim and Ecos, and the explicit set's
+    errors in libcosim."""
+    lines = ["| speed [km/h] | implicit, libcosim and Ecos: largest \\|Δσ\\| [%] / \\|Δmax\\|, \\|Δmin\\| [N] | "
+             "explicit, libcosim: Δσ [%] | Δmax [N] | Δmin [N] | Δloss of contact [points] | Δuplift [mm] |",
+             "|---|---|---|---|---|---|---|"]
+    for r in info["rows"]:
+        v = r["speed_kmh"]
+        if r["scenario"] != scenario or not (v % every == 0 or v in extra):
+            continue
+        imp = [r[k] for k in ("libcosim_implicit", "ecos_implicit")]
+        e = r["libcosim_explicit"]
+        worst = (max(abs(i["std_force_percent"]) for i in imp), max(abs(i["max_force_N"]) for i in imp),
+                 max(abs(i["min_force_N"]) for i in imp))
+        lines.append(f"| {v:g} | {worst[0]:.1e} / {worst[1]:.1e}, {worst[2]:.1e} | {e['std_force_percent']:+.2f} | "
+                     f"{e['max_force_N']:+.2f} | {e['min_force_N']:+.2f} | {e['loss_of_contact_points']:+.2f} | "
+                     f"{e['max_uplift_at_support_mm']:+.3f} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenarios", nargs="+", default=["en50318_300", "en50318_250"])
+    ap.add_argument("--scenarios", nargs="+", default=["en50318_300", "en50318_250"],
+                    help="bundled scenarios (default: both EN 50318 files; they share the design, so at one "
+                         "speed they are the same run)")
     ap.add_argument("--speeds", type=speeds_arg, default=speeds_arg("100:400:5"),
                     help="km/h: a:b:step or a comma list (default 100:400:5, the 61 speeds of issue 23)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--cost-speed", type=float, default=300.0, help="speed of the cost measurement [km/h]")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "plain_importers.json")
+    ap.add_argument("--table-from", type=Path, default=None, metavar="JSON",
+                    help="print the markdown table of a result file (its first scenario) and exit")
     args = ap.parse_args(argv)
+    if args.table_from is not None:
+        import json
+        info = json.loads(args.table_from.read_text())
+        print(table(info, info["rows"][0]["scenario"]))
+        return 0
     jobs = [(name, v) for name in args.scenarios for v in args.speeds]
     t0 = time.perf_counter()
     rows = map_jobs(one, jobs, args.workers)
