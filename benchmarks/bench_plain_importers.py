@@ -3,6 +3,8 @@ against the monolithic solution, at every speed — and what the implicit connec
 
     python benchmarks/bench_plain_importers.py [--scenarios en50318_300 en50318_250]
         [--speeds 100:400:5] [--workers 2] [--cost-speed 300] [--json PATH]
+    python benchmarks/bench_plain_importers.py --variants --speeds 250,300,350 \
+        --json benchmarks/results/plain_importers_variants.json
 
 Per scenario and speed (the scenario file as it is, its speed replaced): the monolithic Python
 run (simulation.run.run_monolithic: no FMU in it) is the reference; the package
@@ -50,9 +52,18 @@ def speeds_arg(text: str) -> list[float]:
     return [float(v) for v in text.split(",")]
 
 
-def scenario_at(name: str, speed_kmh: float):
+def scenario_at(name: str, speed_kmh: float, variant: str | None = None):
+    """The bundled scenario at a speed; with `variant` (bench_variants.VARIANTS: damping,
+    tensions, spans, a 3-mass pantograph, κ) that design change on the scenario's own
+    discretisation."""
     from scenarios.scenario import load_scenario
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    if variant is not None:
+        from bench_discretisation import scenario_for
+        from bench_variants import VARIANTS
+        design, pantograph, _ = VARIANTS[variant]
+        sc = scenario_for(name, sc.catenary.element_length, sc.run.time_step, None, design,
+                          {"_pantograph": pantograph} if pantograph else None)
     return replace(sc, run=replace(sc.run, speed=speed_kmh / 3.6))
 
 
@@ -80,8 +91,8 @@ def one(job) -> dict:
     from simulation.run import run_monolithic
     from simulation.ssp_export import export_ssp
     from simulation.summary import summarize
-    name, v = job
-    sc = scenario_at(name, v)
+    name, v, variant = job
+    sc = scenario_at(name, v, variant)
     H, T = sc.cosim.communication_step, end_time(sc)
     t0 = time.perf_counter()
     mono = run_monolithic(sc)
@@ -93,7 +104,8 @@ def one(job) -> dict:
     t, x, ref_F = mono.t[1:n + 1], mono.x[0, 1:n + 1], mono.force[0, 1:n + 1]
     on = np.isfinite(ref_F)
     ref = statistics(t, x, ref_F, mono.uplift[:, 1:n + 1], support_x, window)
-    row = {"scenario": name, "speed_kmh": v, "step_s": H, "reference": ref, "monolithic_wall_s": wall_mono}
+    row = {"scenario": name, "variant": variant, "speed_kmh": v, "step_s": H, "reference": ref,
+           "monolithic_wall_s": wall_mono}
     observe = {"pantograph": ["F_contact", "x"], "catenary": [f"uplift_support_{k}" for k in range(1, K + 1)]}
     with tempfile.TemporaryDirectory(prefix="plain_importers_") as tmp:
         for connections in ("implicit", "explicit"):
@@ -108,7 +120,7 @@ def one(job) -> dict:
                                                      "max_force_sample_error_N": float(np.nanmax(np.abs(F - ref_F)))}
     cells = " ".join(f"{k} σ {row[k]['std_force_percent']:+.3g} % max {row[k]['max_force_N']:+.3g} "
                      f"min {row[k]['min_force_N']:+.3g}" for k in ("libcosim_implicit", "libcosim_explicit"))
-    print(f"  {name} {v:g} km/h: {cells}", flush=True)
+    print(f"  {name}{'/' + variant if variant else ''} {v:g} km/h: {cells}", flush=True)
     return row
 
 
@@ -220,6 +232,9 @@ def main(argv=None) -> int:
                          "speed they are the same run)")
     ap.add_argument("--speeds", type=speeds_arg, default=speeds_arg("100:400:5"),
                     help="km/h: a:b:step or a comma list (default 100:400:5, the 61 speeds of issue 23)")
+    ap.add_argument("--variants", nargs="*", default=None, metavar="VARIANT",
+                    help="bench_variants.py's design variants of the first scenario instead of the scenarios "
+                         "as bundled (no name: all of them)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--cost-speed", type=float, default=300.0, help="speed of the cost measurement [km/h]")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "plain_importers.json")
@@ -231,23 +246,32 @@ def main(argv=None) -> int:
         info = json.loads(args.table_from.read_text())
         print(table(info, info["rows"][0]["scenario"]))
         return 0
-    jobs = [(name, v) for name in args.scenarios for v in args.speeds]
+    if args.variants is not None:
+        from bench_variants import VARIANTS
+        variants = args.variants or list(VARIANTS)
+        unknown = sorted(set(variants) - set(VARIANTS))
+        if unknown:
+            ap.error(f"--variants: {unknown[0]!r} is not one of {', '.join(VARIANTS)}")
+        jobs = [(args.scenarios[0], v, var) for var in variants for v in args.speeds]
+    else:
+        jobs = [(name, v, None) for name in args.scenarios for v in args.speeds]
     t0 = time.perf_counter()
     rows = map_jobs(one, jobs, args.workers)
-    costs = [cost(name, args.cost_speed) for name in args.scenarios]
+    costs = [cost(name, args.cost_speed) for name in args.scenarios] if args.variants is None else []
     for c in costs:
         print(f"  cost {c['scenario']} {c['speed_kmh']:g} km/h: implicit {c['real_time_factor_implicit']:.0f}x, "
               f"explicit {c['real_time_factor_explicit']:.0f}x real time; inside the FMUs "
               f"{c['fmu_us_per_step_implicit']:.1f} against {c['fmu_us_per_step_explicit']:.1f} µs a step")
     summary = {}
-    for name in args.scenarios:
-        mine = [r for r in rows if r["scenario"] == name]
-        summary[name] = {k: sum(r[k]["within_bounds"] for r in mine)
-                         for k in ("libcosim_implicit", "ecos_implicit", "libcosim_explicit")}
-        summary[name]["speeds"] = len(mine)
-        summary[name]["largest_abs_error_implicit"] = {
+    for key in sorted({(r["scenario"], r["variant"]) for r in rows}, key=str):
+        mine = [r for r in rows if (r["scenario"], r["variant"]) == key]
+        label = key[0] + (f"/{key[1]}" if key[1] else "")
+        summary[label] = {k: sum(r[k]["within_bounds"] for r in mine)
+                          for k in ("libcosim_implicit", "ecos_implicit", "libcosim_explicit")}
+        summary[label]["runs"] = len(mine)
+        summary[label]["largest_abs_error_implicit"] = {
             k: max(abs(r[imp][k]) for r in mine for imp in ("libcosim_implicit", "ecos_implicit")) for k in BOUNDS}
-        print(f"  {name}: within the bounds at {summary[name]}")
+        print(f"  {label}: within the bounds at {summary[label]}")
     write_result(args.json, {"command": command("bench_plain_importers.py", argv), "bounds": BOUNDS,
                              "rows": rows, "cost": costs, "summary": summary,
                              "wall_s": time.perf_counter() - t0})

@@ -417,9 +417,9 @@ static int ds_slack_set(const cat_integrator *I, const double *delta, int *out)
     return k;
 }
 
-/* Solve the r x r system in place (partial pivoting).  Returns 0, or 1 if a pivot is tiny
- * against the matrix scale (then the factorising path decides). */
-static int dense_solve(double *A, double *rhs, int *piv, int r)
+/* kernel.h: the r x r system in place (partial pivoting); 1 if a pivot is tiny against the
+ * matrix scale (here the factorising path then decides). */
+int cat_dense_solve(double *A, double *rhs, int *piv, int r)
 {
     double scale = 0.0;
     int i, j, k;
@@ -507,7 +507,7 @@ int cat_ds_iterate_mk(cat_integrator *I, int *iters, int *ns)
             }
             I->ds.mk_rhs[a] = t;
         }
-        if (dense_solve(I->ds.mk_matrix, I->ds.mk_rhs, I->ds.mk_pivot, r)) return CAT_FALLBACK;
+        if (cat_dense_solve(I->ds.mk_matrix, I->ds.mk_rhs, I->ds.mk_pivot, r)) return CAT_FALLBACK;
         for (a = 0; a < r; a++) {
             const int k = Sset[a];
             I->ds.force[k] = I->lost_stiffness[k]

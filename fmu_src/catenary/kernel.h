@@ -186,6 +186,14 @@ void cat_lookahead_discard(cat_integrator *integ);
  * in a correction, look-aheads taken by cat_step_lookahead. */
 void cat_lookahead_counts(const cat_integrator *integ, long long out[4]);
 
+/* ---- small dense systems (dropper_space.c) ---------------------------------------------- */
+
+/* Solve A x = rhs for the r x r row-major A in place (partial pivoting; A and rhs are
+ * overwritten, x returned in rhs, piv r ints of scratch).  Returns 0, or 1 if a pivot is below
+ * 1e-10 of the largest |A_ij| (nothing solved).  The MK dropper system, and the contact of a
+ * step with contact_solve (model.c). */
+int cat_dense_solve(double *A, double *rhs, int *piv, int r);
+
 #ifdef __cplusplus
 }
 #endif

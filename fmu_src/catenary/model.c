@@ -584,33 +584,6 @@ static bool wire_law_output(ModelInstance *comp, ValueReference vr, double *valu
     return true;
 }
 
-/* Solve a x = b (n <= MAX_PANTOGRAPHS, partial pivoting); a and b are overwritten. */
-static bool small_solve(int n, double *a, double *b, double *x)
-{
-    int i, j, k;
-    for (k = 0; k < n; k++) {
-        int p = k;
-        for (i = k + 1; i < n; i++) if (fabs(a[i * n + k]) > fabs(a[p * n + k])) p = i;
-        if (!(fabs(a[p * n + k]) > 0.0)) return false;
-        if (p != k) {
-            double t;
-            for (j = 0; j < n; j++) { t = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = t; }
-            t = b[k]; b[k] = b[p]; b[p] = t;
-        }
-        for (i = k + 1; i < n; i++) {
-            const double f = a[i * n + k] / a[k * n + k];
-            for (j = k; j < n; j++) a[i * n + j] -= f * a[k * n + j];
-            b[i] -= f * b[k];
-        }
-    }
-    for (i = n - 1; i >= 0; i--) {
-        double t = b[i];
-        for (j = i + 1; j < n; j++) t -= a[i * n + j] * x[j];
-        x[i] = t / a[i * n + i];
-    }
-    return true;
-}
-
 /* The contact forces F of the step at the (kernel) load positions x, the window placed.
  * Pantograph J with its law of this step (law_time_J = t: a Jacobi importer, or the
  * catenary stepping first): Newton on F_J = max(0, F0_J + dz_J z_J(F) + dv_J v_J(F)) with
@@ -641,9 +614,9 @@ static int solve_contact(ModelInstance *comp, double dt, const double *x, double
     }
     for (it = 0; it < CS_MAX_NEWTON; it++) {
         double z[MAX_PANTOGRAPHS], v[MAX_PANTOGRAPHS], cz[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS],
-            cv[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS], r[MAX_PANTOGRAPHS], a[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS],
-            dF[MAX_PANTOGRAPHS];
+            cv[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS], r[MAX_PANTOGRAPHS], a[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS];
         double worst = 0.0;
+        int piv[MAX_PANTOGRAPHS];
         rc = cat_lookahead(d->integ, F, x, z, v, cz, cv);
         if (rc != CAT_OK) {
             if (rc == CAT_ERR_UNAVAILABLE) for (j = 0; j < P; j++) F[j] = d->v.F[j];
@@ -659,9 +632,9 @@ static int solve_contact(ModelInstance *comp, double dt, const double *x, double
                                - (active ? d->v.Fdz[j] * cz[j * P + k] + d->v.Fdv[j] * cv[j * P + k] : 0.0);
         }
         if (worst <= CS_TOLERANCE) return CAT_OK;
-        if (!small_solve(P, a, r, dF)) break;
+        if (cat_dense_solve(a, r, piv, P)) break;             /* r: the Newton step */
         for (j = 0; j < P; j++) {
-            F[j] += dF[j];
+            F[j] += r[j];
             if (law[j] && F[j] < 0.0) F[j] = 0.0;
         }
     }
