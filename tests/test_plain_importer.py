@@ -324,3 +324,47 @@ def test_a_line_in_its_moving_window_too(tmp_path):
     print(f"\nline in its moving window, libcosim: |dF| <= {worst['F']:.2g} N, statistics {worst['stat']:.2g}; "
           f"the reference's own round-off sensitivity {sensitivity:.2g} N")
     assert sensitivity > 1e-3          # the tolerance's reason is real
+
+
+def test_a_state_saved_mid_run_continues_bit_for_bit(sc, packages, tmp_path):
+    """contact_solve = 1 keeps its history (the last two steps' forces and load positions,
+    the pantograph's step before the last) in the FMU state: a master that saves both FMUs'
+    states, runs on, restores and runs again gets the same steps bit for bit."""
+    H = sc.cosim.communication_step
+    loop = PlainLoop(packages[(2, "implicit")], tmp_path)
+    loop.start()
+    for k in range(100):
+        for f in loop.fmus.values():
+            f.doStep(k * H, H)
+        loop.transfer()
+    states = {n: f.getFMUState() for n, f in loop.fmus.items()}
+
+    def run_on(k0, n):
+        out = []
+        for k in range(k0, k0 + n):
+            for f in loop.fmus.values():
+                f.doStep(k * H, H)
+            loop.transfer()
+            out.append((loop.fmus["pantograph"].getReal([loop.refs["pantograph"]["F_contact"]])[0],
+                        loop.fmus["catenary"].getReal([loop.refs["catenary"]["F_wire_1"]])[0]))
+        return out
+    first = run_on(100, 200)
+    for n, f in loop.fmus.items():
+        f.setFMUState(states[n])
+    loop.transfer()            # the inputs as they were after step 100
+    assert run_on(100, 200) == first
+    for n, f in loop.fmus.items():
+        f.freeFMUState(states[n])
+    loop.free()
+
+
+def test_the_package_fmus_are_standard_clean(packages, tmp_path):
+    """fmpy validate finds nothing in the package's FMUs (contact_solve = 1 by default, the
+    laws' variables), FMI 2 and FMI 3."""
+    from fmpy.validation import validate_fmu
+    for fmi in (2, 3):
+        with zipfile.ZipFile(packages[(fmi, "implicit")]) as zf:
+            zf.extractall(tmp_path / f"fmi{fmi}")
+        for name in ("catenary", "pantograph"):
+            problems = validate_fmu(str(tmp_path / f"fmi{fmi}" / "resources" / f"{name}.fmu"))
+            assert problems == [], (fmi, name, problems)
