@@ -269,24 +269,15 @@ typedef struct {
 
 static ContactLaw held_wire(const PantographData *d)
 {
-    ContactLaw law;
-    law.F_p = d->static_force;
-    law.k_e = d->contact_stiffness;
-    law.c_e = d->contact_damping;
-    law.z_r = d->z_wire;
-    law.v_r = d->v_wire;
+    const ContactLaw law = {d->static_force, d->contact_stiffness, d->contact_damping, d->z_wire, d->v_wire};
     return law;
 }
 
 static ContactLaw wire_law(const PantographData *d)
 {
     const double D = 1.0 + d->contact_stiffness * d->wire_compliance + d->contact_damping * d->wire_velocity_compliance;
-    ContactLaw law;
-    law.F_p = d->static_force / D;
-    law.k_e = d->contact_stiffness / D;
-    law.c_e = d->contact_damping / D;
-    law.z_r = d->z_wire_free;
-    law.v_r = d->v_wire_free;
+    const ContactLaw law = {d->static_force / D, d->contact_stiffness / D, d->contact_damping / D, d->z_wire_free,
+                            d->v_wire_free};
     return law;
 }
 
