@@ -100,7 +100,10 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     if args.connections == "implicit":
         r = run_with_vehicle(sc, body, coupling="compliance", fmi_version=2)
-        scheme, tolerance = "exact coupling", 1e-6
+        # the same solution; at the odd step where a dropper's slack set changes with the force
+        # the pantograph's published force differs by up to a few 0.01 N before it takes that
+        # step again with the catenary's (docs/coupling.md, "Implicit contact in a plain importer")
+        scheme, tolerance = "exact coupling", 0.05
     else:
         # libcosim's initialisation propagates initial values one round per simulator (three
         # here): the master does the same, so the two runs start from the same values
