@@ -161,7 +161,11 @@ def contact_solve_variables() -> list[Variable]:
               ("F_next_dv", "Fdv", "N.s/m", "d F / d v_wire of pantograph {j}'s law of the coming step", 0.0),
               ("law_time", "lt", "s", "start time of the step pantograph {j}'s law is for (-1: no law)", -1.0),
               ("speed", "sp", "m/s", "speed of pantograph {j} (contact_solve = 1: the step's load position is "
-               "x_{j} + speed_{j} h)", 0.0))
+               "x_{j} + speed_{j} h)", 0.0),
+              ("F_static_0", "Fs0", "N", "the constant of pantograph {j}'s static law, F = max(0, F_static_0 + "
+               "F_static_dz z_wire) (contact_solve = 1: the initial equilibrium is solved with it)", 0.0),
+              ("F_static_dz", "Fsdz", "N/m", "d F / d z_wire of pantograph {j}'s static law (0: none; the initial "
+               "equilibrium then takes F_contact_{j})", 0.0))
     for name, group, unit, text, start in inputs:
         for j in range(1, P + 1):
             out.append(Variable(f"{name}_{j}", "Real", "input", "continuous", text.format(j=j), start=start,

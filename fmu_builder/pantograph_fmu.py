@@ -141,6 +141,12 @@ def contact_solve_variables() -> list[Variable]:
         Variable("law_time", "Real", "output", "continuous",
                  "Start time of the step F_next_0, F_next_dz, F_next_dv are for (the current time)", unit="s",
                  dependencies=()),
+        Variable("F_static_0", "Real", "output", "continuous",
+                 "The head's static law (at rest, for the initial equilibrium): F_contact = max(0, F_static_0 + "
+                 "F_static_dz z_wire)", unit="N", dependencies=("z_base", "speed")),
+        Variable("F_static_dz", "Real", "output", "continuous",
+                 "d F_contact / d z_wire of the static law while in contact", unit="N/m",
+                 dependencies=("z_base", "speed")),
     ]
 
 

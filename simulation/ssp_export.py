@@ -31,7 +31,8 @@ def contact_connections(name: str, J: int, connections: str = "implicit") -> lis
            ("catenary", f"z_wire_{J}", name, "z_wire"),
            ("catenary", f"v_wire_{J}", name, "v_wire")]
     if connections == "implicit":
-        out += [(name, v, "catenary", f"{v}_{J}") for v in ("F_next_0", "F_next_dz", "F_next_dv", "law_time")]
+        out += [(name, v, "catenary", f"{v}_{J}")
+                for v in ("F_next_0", "F_next_dz", "F_next_dv", "law_time", "F_static_0", "F_static_dz")]
         out += [("catenary", f"{v}_{J}", name, v)
                 for v in ("z_wire_free", "v_wire_free", "wire_compliance", "wire_velocity_compliance", "F_wire")]
         out.append(("catenary", "wire_law_time", name, "wire_law_time"))

@@ -355,8 +355,8 @@ def test_serialize_into_other_instance(fmu, tmp_path):
 # cat_params made_with (n_loads at byte 52), then the kernel state; after the layer's header.
 STATE_HEADER = 80
 # CatenaryValues: 5 ints (padded to 24 bytes), 5 doubles, F, x and the contact_solve inputs
-# (F0, Fdz, Fdv, law_t, speed) per port
-VALUES_SIZE = 24 + 8 * (5 + 7 * MAX_PANTOGRAPHS)
+# (F0, Fdz, Fdv, law_t, speed, Fs0, Fsdz) per port
+VALUES_SIZE = 24 + 8 * (5 + 9 * MAX_PANTOGRAPHS)
 CONTACT_SOLVE_SIZE = 8 * 3 * MAX_PANTOGRAPHS + 8     # ContactSolveState, after the last valid loads
 N_LOADS_AT = STATE_HEADER + VALUES_SIZE + 4 + 52
 

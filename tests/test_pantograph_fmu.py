@@ -72,9 +72,9 @@ def test_model_description_content(fmus):
         assert by_name["F_contact"].unit == "N" and by_name["F_contact"].causality == "output"
         assert by_name["m_1"].start in ("7.2", 7.2)
         assert md.defaultExperiment.stepSize in ("0.001", 1e-3)
-        # 8 outputs of the state and the roof force, 4 of the head's law of the coming step
-        # (contact_solve, tests/test_plain_importer.py)
-        assert len(md.outputs) == 12 and len(md.initialUnknowns) == 12
+        # 8 outputs of the state and the roof force, 4 of the head's law of the coming step and
+        # 2 of its static law (contact_solve, tests/test_plain_importer.py)
+        assert len(md.outputs) == 14 and len(md.initialUnknowns) == 14
     guids = {read_model_description(str(p)).guid for p in fmus.values()}
     assert len(guids) == 2, "FMI 2 and FMI 3 builds must have different GUIDs"
 

@@ -241,13 +241,12 @@ def test_off_the_built_case_too(case, tmp_path):
     window = (240.0, 360.0)
     ssp = export_ssp(sc, tmp_path / "system.ssp", 2, t_end=T, warn=lambda m: None)
     out, _ = libcosim_run(ssp, T, observe(names), H=sc.cosim.communication_step)
-    # Two or three pantographs: the leading ones start mid-span, where the initial equilibrium
-    # is libcosim's propagation rounds of initialization (a fixed-point iteration between the
-    # static catenary and pantographs), off the converged one the monolithic run starts from
-    # (two: 0.009 N; three: the first sample 1.1 N off); that start's transient, decaying
-    # (≤ 0.1 N after 0.2 s), is all that is left.  The two FMUs agree with each other to 1e-9 N.
-    tol = (2.0, 0.01) if "pantographs" in case else (0.1, 1e-3)
-    worst = compare(sc, mono, out, names, None, window, tol_F=tol[0], tol_stat=tol[1])
+    # Two or three pantographs: the leading ones start mid-span, where the loaded static
+    # equilibrium is not the anchor's; the catenary solves it at initialization with the
+    # pantographs' static laws (F_static_0, F_static_dz), so libcosim's two propagation rounds
+    # start exactly where the monolithic run starts (without those laws they were a fixed-point
+    # iteration 0.3–1.1 N off at the first sample).
+    worst = compare(sc, mono, out, names, None, window)
     if "pantographs" in case:
         # the coupling alone: the two FMUs' forces agree (each solved the same contact) but at
         # the odd step where a slack set changed with the force (then the pantograph takes that

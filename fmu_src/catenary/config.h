@@ -60,6 +60,7 @@ typedef struct {
      * the start time of the step it is for, and the pantograph's speed */
     double F0[MAX_PANTOGRAPHS], Fdz[MAX_PANTOGRAPHS], Fdv[MAX_PANTOGRAPHS], law_t[MAX_PANTOGRAPHS];
     double speed[MAX_PANTOGRAPHS];
+    double Fs0[MAX_PANTOGRAPHS], Fsdz[MAX_PANTOGRAPHS];   /* pantograph J's static law (initial equilibrium) */
 } CatenaryValues;
 
 /* contact_solve = 1: what the law of the coming step is made from (kept in the FMU state) */

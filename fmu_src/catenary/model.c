@@ -26,6 +26,10 @@
 #include "model.h"
 
 #define RESOURCE_NAME "catenary_system.txt"
+/* contact_solve = 1: Newton on the contact with the pantographs' laws (of a step: 1-2
+ * iterations in practice; static, at initialization: a few) */
+#define CS_MAX_NEWTON 30
+#define CS_TOLERANCE 1e-9     /* on |F_law(F) - F| / (1 N + |F|) */
 #define WINDOWS_RESOURCE_NAME "catenary_windows.txt"   /* an FMU built for a line (WINDOWED) */
 
 static CatenaryData *data_of(const ModelInstance *comp)
@@ -53,7 +57,8 @@ static bool same_values(const CatenaryValues *a, const CatenaryValues *b)
         || a->contact_solve != b->contact_solve)
         return false;
     for (j = 0; j < MAX_PANTOGRAPHS; j++)
-        if (a->F[j] != b->F[j] || a->x[j] != b->x[j]) return false;
+        if (a->F[j] != b->F[j] || a->x[j] != b->x[j] || a->Fs0[j] != b->Fs0[j] || a->Fsdz[j] != b->Fsdz[j])
+            return false;
     return true;
 }
 
@@ -75,6 +80,8 @@ static double *real_parameter_or_input(CatenaryData *d, ValueReference vr)
     if (fmu_in_group(vr, FMU_GROUP_Fdv_FIRST, FMU_GROUP_Fdv_COUNT)) return &d->v.Fdv[vr - FMU_GROUP_Fdv_FIRST];
     if (fmu_in_group(vr, FMU_GROUP_lt_FIRST, FMU_GROUP_lt_COUNT)) return &d->v.law_t[vr - FMU_GROUP_lt_FIRST];
     if (fmu_in_group(vr, FMU_GROUP_sp_FIRST, FMU_GROUP_sp_COUNT)) return &d->v.speed[vr - FMU_GROUP_sp_FIRST];
+    if (fmu_in_group(vr, FMU_GROUP_Fs0_FIRST, FMU_GROUP_Fs0_COUNT)) return &d->v.Fs0[vr - FMU_GROUP_Fs0_FIRST];
+    if (fmu_in_group(vr, FMU_GROUP_Fsdz_FIRST, FMU_GROUP_Fsdz_COUNT)) return &d->v.Fsdz[vr - FMU_GROUP_Fsdz_FIRST];
     switch (vr) {
     case VR_kappa:         return &d->v.kappa;
     case VR_internal_step: return &d->v.internal_step;
@@ -256,12 +263,70 @@ static Status place_window(ModelInstance *comp, const CatenaryValues *v, int fre
     return StatusOK;
 }
 
+/* contact_solve = 1: every used port has its pantograph's static law (F_static_dz_J < 0: the
+ * force falls as the wire rises). */
+static bool static_laws_given(const CatenaryData *d)
+{
+    int j;
+    for (j = 0; j < d->v.n_pantographs && j < MAX_PANTOGRAPHS; j++)
+        if (!(d->v.Fsdz[j] < 0.0) || !isfinite(d->v.Fs0[j])) return false;
+    return true;
+}
+
+/* The static state under forces F at the inputs' positions, and the wire's displacement under
+ * each load (as z_wire_J gives it). */
+static int static_wire(CatenaryData *d, const double *F, double *z)
+{
+    const double *x = kernel_positions(d, d->v.x);
+    double v;
+    int j, rc = cat_static(d->integ, F, x);
+    for (j = 0; rc == CAT_OK && j < d->v.n_pantographs; j++) rc = cat_load_displacement(d->integ, j, x[j], F[j], &z[j], &v);
+    return rc;
+}
+
+/* contact_solve = 1 with each pantograph's static law: the initial equilibrium solved here, by
+ * Newton on F_J = max(0, F_static_0_J + F_static_dz_J z_J(F)) with z_J(F) the static wire (its
+ * slopes by a 1 N difference: the static state is affine in F under a slack set), so that an
+ * importer starts from the loaded equilibrium however few rounds of values it propagates in
+ * initialization.  F: the forces to start from (F_contact_J), then the solution; the state is
+ * the static one under it. */
+static int static_contact(CatenaryData *d, double *F)
+{
+    const int P = d->v.n_pantographs;
+    int it, j, k, rc;
+    for (it = 0; it < CS_MAX_NEWTON; it++) {
+        double z[MAX_PANTOGRAPHS], zk[MAX_PANTOGRAPHS], Fk[MAX_PANTOGRAPHS], r[MAX_PANTOGRAPHS],
+            a[MAX_PANTOGRAPHS * MAX_PANTOGRAPHS], worst = 0.0;
+        int active[MAX_PANTOGRAPHS], piv[MAX_PANTOGRAPHS];
+        if ((rc = static_wire(d, F, z)) != CAT_OK) return rc;
+        for (j = 0; j < P; j++) {
+            const double pred = d->v.Fs0[j] + d->v.Fsdz[j] * z[j];
+            active[j] = pred > 0.0;
+            r[j] = (active[j] ? pred : 0.0) - F[j];
+            if (fabs(r[j]) / (1.0 + fabs(F[j])) > worst) worst = fabs(r[j]) / (1.0 + fabs(F[j]));
+        }
+        if (worst <= CS_TOLERANCE) return CAT_OK;              /* the state is the static one under F */
+        for (k = 0; k < P; k++) {
+            memcpy(Fk, F, sizeof Fk);
+            Fk[k] += 1.0;
+            if ((rc = static_wire(d, Fk, zk)) != CAT_OK) return rc;
+            for (j = 0; j < P; j++)
+                a[j * P + k] = (j == k ? 1.0 : 0.0) - (active[j] ? d->v.Fsdz[j] * (zk[j] - z[j]) : 0.0);
+        }
+        if (cat_dense_solve(a, r, piv, P)) break;
+        for (j = 0; j < P; j++) F[j] = F[j] + r[j] > 0.0 ? F[j] + r[j] : 0.0;
+    }
+    return CAT_ERR_NOCONV;
+}
+
 /* The static equilibrium under the current inputs becomes the state (v = a = 0). */
 static Status initial_state(ModelInstance *comp)
 {
     CatenaryData *d = data_of(comp);
     cat_params p;
     Status status;
+    double F[MAX_PANTOGRAPHS];
+    int rc;
     if (d->static_valid && d->integ && same_values(&d->static_for, &d->v)) return StatusOK;
     if ((status = validate_parameters(comp, &d->v)) > StatusWarning) return status;
     if ((status = check_positions(comp, &d->v, StatusError)) > StatusWarning) return status;
@@ -269,27 +334,39 @@ static Status initial_state(ModelInstance *comp)
     if ((status = make_integrator(comp, &p)) > StatusWarning) return status;
     if ((status = place_window(comp, &d->v, 1, NULL, StatusError)) > StatusWarning) return status;
     cat_reset(d->integ, comp->start_time);
-    if (cat_static(d->integ, d->v.F, kernel_positions(d, d->v.x)) != CAT_OK) {
-        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "static equilibrium: %s", cat_error(d->integ));
+    memcpy(F, d->v.F, sizeof F);
+    rc = d->v.contact_solve && static_laws_given(d) ? static_contact(d, F)
+                                                    : cat_static(d->integ, F, kernel_positions(d, d->v.x));
+    if (rc != CAT_OK) {
+        fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "static equilibrium: %s",
+                rc == CAT_ERR_NOCONV && !cat_error(d->integ)[0]
+                    ? "contact_solve = 1: the contact with the pantographs' static laws did not converge"
+                    : cat_error(d->integ));
         d->static_valid = 0;
         return StatusError;
     }
     cat_lookahead_discard(d->integ);
     d->static_valid = 1;
     d->static_for = d->v;
-    memcpy(d->cs.F, d->v.F, sizeof d->cs.F);
-    memcpy(d->cs.F_before, d->v.F, sizeof d->cs.F_before);
+    memcpy(d->cs.F, F, sizeof d->cs.F);
+    memcpy(d->cs.F_before, F, sizeof d->cs.F_before);
     memcpy(d->cs.x, d->v.x, sizeof d->cs.x);
     d->cs.steps = 1;
     d->law_cached = 0;
+    if (d->v.contact_solve) {      /* the outputs' loads: the solved ones */
+        memcpy(d->good_F, F, sizeof d->good_F);
+        memcpy(d->good_x, d->v.x, sizeof d->good_x);
+        d->have_good = 1;
+    }
     return StatusOK;
 }
 
-/* The inputs just used by a successful initialization or step become the last valid ones. */
+/* The loads just used by a successful initialization or step become the last valid ones (with
+ * contact_solve = 1 the solved forces, model_do_step then puts its own). */
 static void remember_good(CatenaryData *d)
 {
-    memcpy(d->good_F, d->v.F, sizeof d->good_F);
-    memcpy(d->good_x, d->v.x, sizeof d->good_x);
+    memcpy(d->good_F, d->v.contact_solve ? d->cs.F : d->v.F, sizeof d->good_F);
+    memcpy(d->good_x, d->v.contact_solve ? d->cs.x : d->v.x, sizeof d->good_x);
     d->have_good = 1;
 }
 
@@ -482,8 +559,6 @@ static bool lookahead_output(ModelInstance *comp, ValueReference vr, double *val
  * same contact with it, so in a fixed-step importer both take the monolithic step although
  * neither sees the other's result of that step. */
 
-#define CS_MAX_NEWTON 30      /* Newton iterations on the contact of a step (1-2 in practice) */
-#define CS_TOLERANCE 1e-9     /* on |F_pan(F) - F| / (1 N + |F|) */
 
 /* The load position at the end of a step of dt: y = x + speed dt (x the position at the
  * step's start) or y = x (the pantograph has stepped already).  A pantograph that runs past a
@@ -664,7 +739,7 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
         const int j = (int)(vr - (is_z ? FMU_GROUP_z_FIRST : FMU_GROUP_v_FIRST));
         double z, v;
         if (j >= d->v.n_pantographs) { *value = 0.0; return StatusOK; }     /* port not used */
-        if (d->v.contact_solve && comp->mode != ModeInitialization && d->have_good) {
+        if (d->v.contact_solve && d->have_good) {
             /* the loads of the last step: its solved forces at its load positions */
             if (cat_load_displacement(d->integ, j, kernel_positions(d, d->good_x)[j], d->good_F[j], &z, &v) != CAT_OK) {
                 fmu_log(comp, StatusError, FMU_LOG_BY_STATUS, "%s: %s", fmu_variable_name(vr), cat_error(d->integ));
@@ -970,7 +1045,7 @@ Status model_state_restore(ModelInstance *comp, const void *buffer, Mode mode)
     /* A deserialized state is importer-supplied bytes, and the layer's checks (token, sizes)
      * do not cover the values inside: check everything before changing anything. */
     if (!fmu_all_finite(&values.kappa, 5) || !fmu_all_finite(values.F, MAX_PANTOGRAPHS)
-        || !fmu_all_finite(values.x, MAX_PANTOGRAPHS) || !fmu_all_finite(values.F0, 5 * MAX_PANTOGRAPHS))
+        || !fmu_all_finite(values.x, MAX_PANTOGRAPHS) || !fmu_all_finite(values.F0, 7 * MAX_PANTOGRAPHS))
         return corrupt_state(comp, "non-finite parameters or inputs");
     if (!fmu_all_finite(cs.F, 3 * MAX_PANTOGRAPHS) || cs.steps < 0 || cs.steps > 2
         || (cs.fallback_logged != 0 && cs.fallback_logged != 1))

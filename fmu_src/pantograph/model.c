@@ -335,6 +335,31 @@ static void forced_substep(PantographData *d, const Newmark *c, const double f[M
     take_step(d, z_new, v_new, a_new, F);
 }
 
+/* The head's static law for the catenary's initial equilibrium (contact_solve): with the
+ * contact spring on the head, z = p + g k_s z_wire (p the head's static displacement against a
+ * wire at 0, g its response to a unit force), so F = F_static + k_s p_0 + k_s (k_s g_0 - 1) z_wire
+ * while in contact (static_equilibrium's in-contact branch, solved for the wire). */
+static void static_law(const PantographData *d, double *F0, double *dz)
+{
+    const int n = d->n_masses;
+    const double k_s = d->contact_stiffness;
+    double f[MAX_MASSES], A[MAX_MASSES][MAX_MASSES], e[MAX_MASSES], p[MAX_MASSES], g[MAX_MASSES];
+    int i;
+    if (n < 1 || n > MAX_MASSES) { *F0 = *dz = 0.0; return; }   /* not validated yet */
+    external_load(d, 0.0, f);
+    memcpy(A, d->K, sizeof A);
+    A[0][0] += k_s;
+    solve(n, A, f, p);
+    memcpy(A, d->K, sizeof A);
+    A[0][0] += k_s;
+    for (i = 0; i < MAX_MASSES; i++) e[i] = 0.0;
+    e[0] = 1.0;
+    solve(n, A, e, g);
+    *F0 = d->static_force + k_s * p[0];
+    *dz = k_s * (k_s * g[0] - 1.0);
+    if (!(isfinite(*F0) && isfinite(*dz))) *F0 = *dz = 0.0;   /* no valid state: no law */
+}
+
 /* The head's law of the coming step of internal_step for the catenary (contact_solve):
  * while in contact the step is affine in the wire's displacement and velocity at its end,
  * F = max(0, F0 + dz z_wire + dv v_wire).  With kappa = k_s + a1 c_s, p and g the head's
@@ -488,6 +513,13 @@ Status model_get_real(ModelInstance *comp, ValueReference vr, double *value)
     case VR_v_head:    *value = d->v[0]; return StatusOK;
     case VR_x:         *value = d->x; return StatusOK;
     case VR_law_time:  *value = comp->time; return StatusOK;
+    case VR_F_static_0:
+    case VR_F_static_dz: {
+        double F0, dz;
+        static_law(d, &F0, &dz);
+        *value = vr == VR_F_static_0 ? F0 : dz;
+        return StatusOK;
+    }
     case VR_F_next_0:
     case VR_F_next_dz:
     case VR_F_next_dv: {
