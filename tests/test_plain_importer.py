@@ -367,3 +367,21 @@ def test_the_package_fmus_are_standard_clean(packages, tmp_path):
         for name in ("catenary", "pantograph"):
             problems = validate_fmu(str(tmp_path / f"fmi{fmi}" / "resources" / f"{name}.fmu"))
             assert problems == [], (fmi, name, problems)
+
+
+def test_an_absurd_law_is_refused_with_a_reason(packages, tmp_path):
+    """A pantograph law that gives a force no pantograph exerts (a broken connection, a wrong
+    unit) is refused by the catenary's doStep (Discard, the state untouched) and the log says
+    which law and which force."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Discard
+    loop = PlainLoop(packages[(2, "implicit")], tmp_path, log=True)
+    loop.start()
+    cat, vr = loop.fmus["catenary"], loop.refs["catenary"]
+    cat.setReal([vr["F_next_0_1"], vr["F_next_dz_1"], vr["F_next_dv_1"], vr["law_time_1"]], [1e9, 0.0, 0.0, 0.0])
+    with pytest.raises(FMICallException) as e:
+        cat.doStep(0.0, 2e-3)
+    assert e.value.status == fmi2Discard
+    assert any("the pantographs' laws give pantograph 1 a contact force of 1000000000 N: not a contact force" in m
+               for m in loop.messages()), loop.messages()
+    loop.free()

@@ -878,7 +878,18 @@ static Status kernel_step(ModelInstance *comp, double dt, const double *x, doubl
         if (window_for(comp, x, &moved, StatusDiscard) != StatusOK) return StatusDiscard;
     }
     if (d->v.contact_solve) {
+        int j;
         rc = solve_contact(comp, dt, kernel_positions(d, x), F);
+        for (j = 0; rc == CAT_OK && j < d->v.n_pantographs; j++)
+            if (!(fabs(F[j]) <= MAX_CONTACT_FORCE)) {
+                /* refused before the look-ahead is taken (as check_forces does for F_contact_J) */
+                fmu_log(comp, StatusDiscard, FMU_LOG_BY_STATUS,
+                        "doStep(t = %.17g): contact_solve = 1: the pantographs' laws give pantograph %d a contact "
+                        "force of %.17g N: not a contact force (allowed: |F| <= %g N; %s = %.17g, %s = %.17g)",
+                        comp->time, j + 1, F[j], MAX_CONTACT_FORCE, fmu_variable_name(FMU_GROUP_F0_FIRST + (ValueReference)j),
+                        d->v.F0[j], fmu_variable_name(FMU_GROUP_Fdz_FIRST + (ValueReference)j), d->v.Fdz[j]);
+                rc = CAT_ERR_ARG;
+            }
         if (rc == CAT_ERR_UNAVAILABLE) {
             if (!d->cs.fallback_logged)
                 fmu_log(comp, StatusWarning, FMU_LOG_BY_STATUS,
