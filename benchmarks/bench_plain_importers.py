@@ -126,21 +126,14 @@ def one(job) -> dict:
 
 # ----------------------------------------------------------------- cost of the FMU pair
 
-def _links(ssp: Path):
-    import xml.etree.ElementTree as ET
-    with zipfile.ZipFile(ssp) as zf:
-        root = ET.fromstring(zf.read("SystemStructure.ssd"))
-    return [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
-            for c in root.iter() if c.tag.endswith("}Connection")]
-
-
 def jacobi_cost(ssp: Path, T: float, H: float, repeat: int = 3) -> tuple[float, float]:
     """Simulated time over wall time of the pair in a plain Jacobi loop through raw calls, and
     the time inside the FMUs' calls (doStep, the get and the set of the linked values) per
     step [µs]: the FMUs' own cost, without the loop's Python."""
     from time import perf_counter
     from cosim.host import FmuInstance
-    links = _links(ssp)
+    from cosim.ssp import read_connections
+    links = read_connections(ssp)
     best = None
     with tempfile.TemporaryDirectory(prefix="plain_cost_") as tmp:
         with zipfile.ZipFile(ssp) as zf:

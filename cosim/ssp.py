@@ -48,7 +48,7 @@ from pathlib import Path
 from numerics.files import atomic_path
 
 __all__ = ["SspComponent", "SspSystem", "OSP_NAMESPACE", "PARAMETER_SET", "write_ssp", "validate_ssp",
-           "read_parameter_sets", "fmu_with_defaults"]
+           "read_connections", "read_parameter_sets", "fmu_with_defaults"]
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_ANNOTATION = "com.opensimulationplatform"
@@ -411,3 +411,14 @@ def read_parameter_sets(path: str | Path) -> dict[str, dict[str, tuple[str, str]
                     typed = p[0]
                     values[p.get("name")] = (ET.QName(typed).localname, typed.get("value"))
     return out
+
+
+def read_connections(path: str | Path) -> list[tuple[str, str, str, str]]:
+    """The package's connections as (start element, connector, end element, connector), in the
+    order of its SystemStructure.ssd (as SspSystem.connections)."""
+    from lxml import etree as ET
+    from pyssp_standard.standard import ModelicaStandard
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    return [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+            for c in root.iterfind(".//ssd:Connection", ModelicaStandard.namespaces)]

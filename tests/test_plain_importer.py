@@ -118,14 +118,6 @@ def test_a_container_of_the_package_is_the_monolithic_solution(sc, mono, package
 
 # ---------------------------------------------------------------- a plain loop, either order
 
-def _connections(ssp: Path):
-    import xml.etree.ElementTree as ET
-    with zipfile.ZipFile(ssp) as zf:
-        root = ET.fromstring(zf.read("SystemStructure.ssd"))
-    return [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
-            for c in root.iter() if c.tag.endswith("}Connection")]
-
-
 class PlainLoop:
     """A minimal fixed-step FMI 2 importer over the package: its FMUs at their own defaults,
     its connections, outputs read after every doStep and copied to the inputs before the
@@ -134,7 +126,8 @@ class PlainLoop:
 
     def __init__(self, ssp: Path, folder: Path, log=None):
         from cosim.host import FmuInstance
-        self.links = _connections(ssp)
+        from cosim.ssp import read_connections
+        self.links = read_connections(ssp)
         with zipfile.ZipFile(ssp) as zf:
             zf.extractall(folder)
         names = sorted({e for link in self.links for e in (link[0], link[2])})

@@ -319,6 +319,15 @@ static int static_contact(CatenaryData *d, double *F)
     return CAT_ERR_NOCONV;
 }
 
+/* The loads just used by a successful initialization or step become the last valid ones: the
+ * inputs, or with contact_solve = 1 the solved forces at the step's load positions (cs). */
+static void remember_good(CatenaryData *d)
+{
+    memcpy(d->good_F, d->v.contact_solve ? d->cs.F : d->v.F, sizeof d->good_F);
+    memcpy(d->good_x, d->v.contact_solve ? d->cs.x : d->v.x, sizeof d->good_x);
+    d->have_good = 1;
+}
+
 /* The static equilibrium under the current inputs becomes the state (v = a = 0). */
 static Status initial_state(ModelInstance *comp)
 {
@@ -353,21 +362,8 @@ static Status initial_state(ModelInstance *comp)
     memcpy(d->cs.x, d->v.x, sizeof d->cs.x);
     d->cs.steps = 1;
     d->law_cached = 0;
-    if (d->v.contact_solve) {      /* the outputs' loads: the solved ones */
-        memcpy(d->good_F, F, sizeof d->good_F);
-        memcpy(d->good_x, d->v.x, sizeof d->good_x);
-        d->have_good = 1;
-    }
+    if (d->v.contact_solve) remember_good(d);     /* the outputs' loads already in initialization */
     return StatusOK;
-}
-
-/* The loads just used by a successful initialization or step become the last valid ones (with
- * contact_solve = 1 the solved forces, model_do_step then puts its own). */
-static void remember_good(CatenaryData *d)
-{
-    memcpy(d->good_F, d->v.contact_solve ? d->cs.F : d->v.F, sizeof d->good_F);
-    memcpy(d->good_x, d->v.contact_solve ? d->cs.x : d->v.x, sizeof d->good_x);
-    d->have_good = 1;
 }
 
 static bool on_wire(const CatenaryData *d, double x)
@@ -576,7 +572,7 @@ static double advanced(const CatenaryData *d, double x, double speed, double dt,
 
 /* The forces and load positions the coming step is predicted at: the forces extrapolated
  * from the last two steps (the law is exact for any force while the slack set holds; a good
- * guess keeps it), the positions advanced by speed_J h. */
+ * guess keeps it), the positions advanced by speed_J h (x may be NULL). */
 static void law_point(const CatenaryData *d, double *F, double *x)
 {
     const double h = d->made_with.h;
@@ -584,7 +580,7 @@ static void law_point(const CatenaryData *d, double *F, double *x)
     for (j = 0; j < MAX_PANTOGRAPHS; j++) {
         const double g = d->cs.steps >= 2 ? 2.0 * d->cs.F[j] - d->cs.F_before[j] : d->cs.F[j];
         F[j] = g > 0.0 ? g : 0.0;
-        x[j] = advanced(d, d->cs.x[j], d->v.speed[j], h, 0);
+        if (x) x[j] = advanced(d, d->cs.x[j], d->v.speed[j], h, 0);
     }
 }
 
@@ -671,9 +667,9 @@ static int solve_contact(ModelInstance *comp, double dt, const double *x, double
     CatenaryData *d = data_of(comp);
     const int P = d->v.n_pantographs;
     const double t = comp->time, slack = 0.25 * dt;
-    double Fg[MAX_PANTOGRAPHS], xg[MAX_PANTOGRAPHS];
+    double Fg[MAX_PANTOGRAPHS];
     int law[MAX_PANTOGRAPHS], j, k, it, rc;
-    law_point(d, Fg, xg);
+    law_point(d, Fg, NULL);
     for (j = 0; j < P; j++) {
         law[j] = fabs(d->v.law_t[j] - t) <= slack;
         F[j] = law[j] ? Fg[j] : d->v.F[j];
@@ -958,16 +954,13 @@ Status model_do_step(ModelInstance *comp, double dt)
     if (check_forces(comp, &d->v, StatusDiscard) != StatusOK) return StatusDiscard;
     if (kernel_step(comp, dt, at.x, F) != StatusOK) return StatusDiscard;
     d->static_valid = 0;
-    remember_good(d);
-    if (d->v.contact_solve) {
-        /* the loads of this step: its outputs' and the next law's */
-        memcpy(d->good_F, F, sizeof d->good_F);
-        memcpy(d->good_x, at.x, sizeof d->good_x);
+    if (d->v.contact_solve) {      /* the loads of this step: its outputs' and the next law's */
         memcpy(d->cs.F_before, d->cs.F, sizeof d->cs.F_before);
         memcpy(d->cs.F, F, sizeof d->cs.F);
         memcpy(d->cs.x, at.x, sizeof d->cs.x);
         d->cs.steps = 2;
     }
+    remember_good(d);
     return StatusOK;
 }
 

@@ -335,28 +335,39 @@ static void forced_substep(PantographData *d, const Newmark *c, const double f[M
     take_step(d, z_new, v_new, a_new, F);
 }
 
+/* The head's displacement with the contact spring on it: for A = A0 + add e_0 e_0^T, p_0 of
+ * A p = rhs and g_0 of A g = e_0 (the response to a unit force on the head); the laws below. */
+static void head_responses(int n, const double A0[MAX_MASSES][MAX_MASSES], double add, const double rhs[MAX_MASSES],
+                           double *p0, double *g0)
+{
+    double A[MAX_MASSES][MAX_MASSES], b[MAX_MASSES], e[MAX_MASSES], x[MAX_MASSES];
+    int i;
+    memcpy(A, A0, sizeof A);
+    memcpy(b, rhs, sizeof b);
+    A[0][0] += add;
+    solve(n, A, b, x);
+    *p0 = x[0];
+    memcpy(A, A0, sizeof A);
+    A[0][0] += add;
+    for (i = 0; i < MAX_MASSES; i++) e[i] = 0.0;
+    e[0] = 1.0;
+    solve(n, A, e, x);
+    *g0 = x[0];
+}
+
 /* The head's static law for the catenary's initial equilibrium (contact_solve): with the
  * contact spring on the head, z = p + g k_s z_wire (p the head's static displacement against a
  * wire at 0, g its response to a unit force), so F = F_static + k_s p_0 + k_s (k_s g_0 - 1) z_wire
  * while in contact (static_equilibrium's in-contact branch, solved for the wire). */
 static void static_law(const PantographData *d, double *F0, double *dz)
 {
-    const int n = d->n_masses;
     const double k_s = d->contact_stiffness;
-    double f[MAX_MASSES], A[MAX_MASSES][MAX_MASSES], e[MAX_MASSES], p[MAX_MASSES], g[MAX_MASSES];
-    int i;
-    if (n < 1 || n > MAX_MASSES) { *F0 = *dz = 0.0; return; }   /* not validated yet */
+    double f[MAX_MASSES], p0, g0;
+    if (d->n_masses < 1 || d->n_masses > MAX_MASSES) { *F0 = *dz = 0.0; return; }   /* not validated yet */
     external_load(d, 0.0, f);
-    memcpy(A, d->K, sizeof A);
-    A[0][0] += k_s;
-    solve(n, A, f, p);
-    memcpy(A, d->K, sizeof A);
-    A[0][0] += k_s;
-    for (i = 0; i < MAX_MASSES; i++) e[i] = 0.0;
-    e[0] = 1.0;
-    solve(n, A, e, g);
-    *F0 = d->static_force + k_s * p[0];
-    *dz = k_s * (k_s * g[0] - 1.0);
+    head_responses(d->n_masses, d->K, k_s, f, &p0, &g0);
+    *F0 = d->static_force + k_s * p0;
+    *dz = k_s * (k_s * g0 - 1.0);
     if (!(isfinite(*F0) && isfinite(*dz))) *F0 = *dz = 0.0;   /* no valid state: no law */
 }
 
@@ -368,28 +379,18 @@ static void static_law(const PantographData *d, double *F0, double *dz)
  * dz = k_s (kappa g - 1), dv = c_s (kappa g - 1). */
 static void head_law(const PantographData *d, double *F0, double *dz, double *dv)
 {
-    const int n = d->n_masses;
     const Newmark c = coefficients(d->internal_step, d->beta, d->gamma);
     const double k_s = d->contact_stiffness, c_s = d->contact_damping, kappa = k_s + c.a1 * c_s;
-    double f[MAX_MASSES], S[MAX_MASSES][MAX_MASSES], A[MAX_MASSES][MAX_MASSES], w[MAX_MASSES], rhs[MAX_MASSES];
-    double e[MAX_MASSES], p[MAX_MASSES], g[MAX_MASSES];
-    int i;
+    double f[MAX_MASSES], S[MAX_MASSES][MAX_MASSES], w[MAX_MASSES], rhs[MAX_MASSES], p0, g0;
 
-    if (n < 1 || n > MAX_MASSES) { *F0 = *dz = *dv = 0.0; return; }   /* not validated yet */
+    if (d->n_masses < 1 || d->n_masses > MAX_MASSES) { *F0 = *dz = *dv = 0.0; return; }   /* not validated yet */
     external_load(d, d->v_base, f);
     step_system(d, &c, f, S, rhs, w);
-    memcpy(A, S, sizeof A);
-    A[0][0] += kappa;
     rhs[0] += c_s * w[0];
-    solve(n, A, rhs, p);
-    memcpy(A, S, sizeof A);
-    A[0][0] += kappa;
-    for (i = 0; i < MAX_MASSES; i++) e[i] = 0.0;
-    e[0] = 1.0;
-    solve(n, A, e, g);
-    *F0 = d->static_force + kappa * p[0] - c_s * w[0];
-    *dz = k_s * (kappa * g[0] - 1.0);
-    *dv = c_s * (kappa * g[0] - 1.0);
+    head_responses(d->n_masses, S, kappa, rhs, &p0, &g0);
+    *F0 = d->static_force + kappa * p0 - c_s * w[0];
+    *dz = k_s * (kappa * g0 - 1.0);
+    *dv = c_s * (kappa * g0 - 1.0);
     if (!(isfinite(*F0) && isfinite(*dz) && isfinite(*dv))) {
         *F0 = *dz = *dv = 0.0;   /* no valid state (before initialization, after an error): no law */
     }
