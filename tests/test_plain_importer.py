@@ -378,3 +378,17 @@ def test_an_absurd_law_is_refused_with_a_reason(packages, tmp_path):
     assert any("the pantographs' laws give pantograph 1 a contact force of 1000000000 N: not a contact force" in m
                for m in loop.messages()), loop.messages()
     loop.free()
+
+
+@pytest.mark.parametrize("name", ["catenary", "pantograph"])
+def test_contact_solve_other_than_0_or_1_is_refused_at_initialization(packages, tmp_path, name):
+    from fmpy.fmi1 import FMICallException
+    loop = PlainLoop(packages[(2, "implicit")], tmp_path, log=True)
+    f = loop.fmus[name]
+    f.setInteger([loop.refs[name]["contact_solve"]], [2])
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        f.exitInitializationMode()
+    assert any("contact_solve = 2: must be 0" in m for m in loop.messages()), loop.messages()
+    loop.free()
